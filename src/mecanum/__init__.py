@@ -1,0 +1,32 @@
+"""mecanum: model, control and simulate Mecanum-wheeled omni-directional vehicles.
+
+Implements the system of "Position Rectification Control for Mecanum Wheeled
+Omni-directional Vehicles" (Viboonchaicheep, Shimada, Kosaka): kinematics, Lagrangian wheel
+dynamics, the digital servo inside a position loop, multi-rate sensing, and symptomatic and
+preventive position rectification.
+"""
+
+from .errors import MecanumError
+from .params import (
+    EncoderParams,
+    PositionParams,
+    RectificationParams,
+    ServoParams,
+    TimingParams,
+    VehicleParams,
+    VisionParams,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "EncoderParams",
+    "MecanumError",
+    "PositionParams",
+    "RectificationParams",
+    "ServoParams",
+    "TimingParams",
+    "VehicleParams",
+    "VisionParams",
+    "__version__",
+]

@@ -1,0 +1,91 @@
+"""Input checks shared by every public entry point (one helper, one message style)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .errors import MecanumError
+
+
+def positive(name: str, value: object) -> float:
+    """Return ``value`` as a finite float > 0, or raise naming ``name``."""
+    v = finite(name, value)
+    if v <= 0.0:
+        raise MecanumError(f"{name}: expected a positive number, got {value!r}")
+    return v
+
+
+def nonnegative(name: str, value: object) -> float:
+    """Return ``value`` as a finite float >= 0, or raise naming ``name``."""
+    v = finite(name, value)
+    if v < 0.0:
+        raise MecanumError(f"{name}: expected a number >= 0, got {value!r}")
+    return v
+
+
+def finite(name: str, value: object) -> float:
+    """Return ``value`` as a finite float, or raise naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise MecanumError(f"{name}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise MecanumError(f"{name}: expected a finite number, got {value!r}")
+    return v
+
+
+def in_range(name: str, value: object, lo: float, hi: float, *, closed: bool = True) -> float:
+    """Return ``value`` as a float in [lo, hi] (or (lo, hi) when ``closed`` is False)."""
+    v = finite(name, value)
+    ok = (lo <= v <= hi) if closed else (lo < v < hi)
+    if not ok:
+        br = ("[", "]") if closed else ("(", ")")
+        raise MecanumError(f"{name}: expected a value in {br[0]}{lo}, {hi}{br[1]}, got {value!r}")
+    return v
+
+
+def array(name: str, value: object, shape: Sequence[int | None]) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of ``shape`` (None = any length there).
+
+    A leading batch axis is allowed when ``shape`` starts with ``...`` semantics handled by
+    the caller; here the shape must match exactly on the given axes.
+    """
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise MecanumError(f"{name}: expected an array of numbers, got {value!r}") from exc
+    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise MecanumError(f"{name}: expected shape {want}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise MecanumError(f"{name}: expected finite values, got {a.tolist()}")
+    return a
+
+
+def trailing(name: str, value: object, n: int) -> np.ndarray:
+    """Return ``value`` as a finite float64 array whose last axis has length ``n``.
+
+    Any number of leading (batch) axes is accepted.
+    """
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise MecanumError(f"{name}: expected an array of numbers, got {value!r}") from exc
+    if a.ndim == 0 or a.shape[-1] != n:
+        raise MecanumError(f"{name}: expected a last axis of length {n}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise MecanumError(f"{name}: expected finite values")
+    return a
+
+
+def multiple_of(name: str, period_s: float, base_s: float, base_name: str) -> int:
+    """Return period_s / base_s as an int >= 1, or raise if it is not an integer multiple."""
+    ratio = period_s / base_s
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise MecanumError(
+            f"{name}: expected an integer multiple of {base_name} ({base_s} s), got {period_s} s"
+        )
+    return int(n)

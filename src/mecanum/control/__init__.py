@@ -1,0 +1,1 @@
+"""The paper's control system: the digital velocity servo inside an outer position loop."""

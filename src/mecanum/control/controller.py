@@ -1,0 +1,235 @@
+"""The whole on-vehicle controller as one compiled tick: estimator, position loop, servo.
+
+:func:`controller_tick` is what runs at every servo sample (T_s) on the vehicle and inside the
+simulator: what is simulated is what runs. :class:`Controller` is the deployable object: wheel
+angles, wheel rates and an optional fix in, torques out, all state kept inside.
+
+Schedule within tick i (t = i·T_s), all on integer tick counts:
+
+1. encoder sample (every ``n_enc`` ticks, i > 0): odometry and rectification;
+2. a fix that has arrived this tick (``has_fix``): rectification;
+3. estimate p_hat (the oracle: the true pose handed in);
+4. position loop (every ``n_pos`` ticks): wheel-rate references;
+5. velocity servo: torques, held over [t, t + T_s).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .. import _checks
+from ..errors import MecanumError
+from ..estimation.rectification import (
+    RectifierConfig,
+    RectifierState,
+    make_config,
+    make_state,
+    rectifier_encoder,
+    rectifier_estimate,
+    rectifier_fix,
+)
+from ..kinematics import jacobian, jacobian_pinv
+from ..params import (
+    PositionParams,
+    RectificationParams,
+    ServoParams,
+    TimingParams,
+    VehicleParams,
+)
+from .position import position_step
+from .servo import design, servo_step
+
+EST_ORACLE = 0
+EST_ENCODER = 1  # odometry / symptomatic / preventive / both: the rectifier core
+EST_EXTERNAL = 2  # an estimate supplied from outside (e.g. WPILib's estimator)
+
+
+class ControllerConfig(NamedTuple):
+    """Constant numbers of the controller (derived from the parameter dataclasses)."""
+
+    servo_period: float
+    n_pos: int
+    n_enc: int
+    h_rate: np.ndarray
+    k: np.ndarray
+    tau_max: float
+    anti_windup: bool
+    kp: np.ndarray
+    speed_limit: float
+    yaw_rate_limit: float
+    j_over_r: np.ndarray
+    wheel_limit: float
+    jp_r: np.ndarray
+    est_kind: int
+
+
+class ControllerState(NamedTuple):
+    """Mutable arrays of the controller (besides the estimator's)."""
+
+    z: np.ndarray  # (4,) servo integrators
+    wheel_ref: np.ndarray  # (4,) rad/s, held between position samples
+    est: np.ndarray  # (3,) current estimate, world
+    tau: np.ndarray  # (4,) last torques, N·m
+
+
+def make_controller(
+    vehicle: VehicleParams,
+    timing: TimingParams,
+    servo: ServoParams,
+    position: PositionParams,
+    est_kind: int,
+):
+    """(ControllerConfig, ControllerState, ServoGains) for the given parameters."""
+    gains = design(vehicle, servo, timing.servo_period)
+    cfg = ControllerConfig(
+        servo_period=float(timing.servo_period),
+        n_pos=timing.position_ticks,
+        n_enc=timing.encoder_ticks,
+        h_rate=np.ascontiguousarray(gains.h_rate),
+        k=np.ascontiguousarray(gains.k),
+        tau_max=float(vehicle.torque_limit),
+        anti_windup=bool(servo.anti_windup),
+        kp=np.array(position.kp, dtype=float),
+        speed_limit=float(position.speed_limit),
+        yaw_rate_limit=float(position.yaw_rate_limit),
+        j_over_r=jacobian(vehicle) / vehicle.wheel_radius,
+        wheel_limit=float(vehicle.wheel_speed_limit),
+        jp_r=vehicle.wheel_radius * jacobian_pinv(vehicle),
+        est_kind=int(est_kind),
+    )
+    st = ControllerState(np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(4))
+    return cfg, st, gains
+
+
+@numba.njit(cache=True)
+def controller_tick(
+    cc,
+    cs,
+    rcfg,
+    rst,
+    tick,
+    theta_meas,
+    rate_meas,
+    has_fix,
+    t_capture,
+    fix_pose,
+    r,
+    r_dot,
+    outside_pose,
+):
+    """One servo tick of the controller (see the module docstring for the schedule).
+
+    theta_meas (4,) rad: encoder reading (used on encoder ticks); rate_meas (4,) rad/s: the
+    drives' wheel rates; fix_pose (3,) captured at t_capture s (used when has_fix); r, r_dot
+    (3,): reference pose and rate (used on position ticks); outside_pose (3,): the estimate
+    for the oracle / external estimators. Torques land in cs.tau.
+    """
+    t = tick * cc.servo_period
+    if tick > 0 and tick % cc.n_enc == 0:
+        rectifier_encoder(rcfg, cc.jp_r, rst, t, theta_meas)
+    if has_fix:
+        rectifier_fix(rcfg, rst, t_capture, fix_pose)
+    if cc.est_kind == EST_ENCODER:
+        rectifier_estimate(rst, cs.est)
+    else:
+        for j in range(3):
+            cs.est[j] = outside_pose[j]
+    if tick % cc.n_pos == 0:
+        position_step(
+            cc.kp,
+            cc.speed_limit,
+            cc.yaw_rate_limit,
+            cc.j_over_r,
+            cc.wheel_limit,
+            rst.kappa,
+            r,
+            r_dot,
+            cs.est,
+            cs.wheel_ref,
+        )
+    servo_step(cc.h_rate, cc.k, cc.tau_max, cc.anti_windup, rate_meas, cs.wheel_ref, cs.z, cs.tau)
+
+
+class Controller:
+    """Deployable controller: call :meth:`tick` once per servo period.
+
+    ``tick(wheel_angles, wheel_rates, r, r_dot, fix=None)`` with angles (4,) rad from the
+    encoders, rates (4,) rad/s from the drives, the reference pose and rate (world), and an
+    optional fix ``(capture_time_s, (x, y, theta))``; returns the torques (4,) N·m.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        timing: TimingParams | None = None,
+        servo: ServoParams | None = None,
+        position: PositionParams | None = None,
+        rectification: RectificationParams | None = None,
+        history_s: float = 2.0,
+        initial_pose: object = (0.0, 0.0, 0.0),
+        initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+    ) -> None:
+        timing = timing or TimingParams()
+        rect = rectification or RectificationParams()
+        self.cfg, self.state, self.gains = make_controller(
+            vehicle, timing, servo or ServoParams(), position or PositionParams(), EST_ENCODER
+        )
+        self.rect_cfg: RectifierConfig = make_config(rect, timing.encoder_period)
+        self.rect_state: RectifierState = make_state(
+            rect, timing.encoder_period, history_s, initial_pose, initial_angles
+        )
+        self._tick = 0
+        self._nofix = np.zeros(3)
+
+    @property
+    def time(self) -> float:
+        """Controller time of the next tick, s."""
+        return self._tick * self.cfg.servo_period
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """Pose estimate used by the last tick (x m, y m, theta rad), world."""
+        return self.state.est.copy()
+
+    @property
+    def kappa(self) -> np.ndarray:
+        """Effective-radius factors (4,) in use."""
+        return self.rect_state.kappa.copy()
+
+    def tick(self, wheel_angles, wheel_rates, r, r_dot, fix=None) -> np.ndarray:
+        """Run one servo period; see the class docstring. Returns torques (4,) N·m."""
+        theta = np.asarray(wheel_angles, dtype=np.float64)
+        rate = np.asarray(wheel_rates, dtype=np.float64)
+        rr = np.asarray(r, dtype=np.float64)
+        rd = np.asarray(r_dot, dtype=np.float64)
+        if theta.shape != (4,) or rate.shape != (4,) or rr.shape != (3,) or rd.shape != (3,):
+            raise MecanumError(
+                "tick: expected wheel_angles (4,), wheel_rates (4,), r (3,), r_dot (3,), got "
+                f"{theta.shape}, {rate.shape}, {rr.shape}, {rd.shape}"
+            )
+        if fix is None:
+            has, tc, fp = False, 0.0, self._nofix
+        else:
+            tc = _checks.finite("fix capture time", fix[0])
+            fp = _checks.array("fix pose", fix[1], (3,))
+            has = True
+        controller_tick(
+            self.cfg,
+            self.state,
+            self.rect_cfg,
+            self.rect_state,
+            self._tick,
+            theta,
+            rate,
+            has,
+            tc,
+            fp,
+            rr,
+            rd,
+            self._nofix,
+        )
+        self._tick += 1
+        return self.state.tau.copy()

@@ -1,0 +1,1 @@
+"""Pose estimation: encoder odometry and its rectification from absolute fixes."""

@@ -1,0 +1,49 @@
+"""SE(2) helpers: heading wrap and the exponential map of a constant body twist.
+
+These are compiled with numba so the simulator core calls them without Python overhead;
+they are also plain callables on floats (and, for :func:`wrap_angle`, on numpy arrays).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def wrap_angle(a):
+    """Wrap an angle (rad) to (-pi, pi]. Works on floats and numpy arrays."""
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+@numba.njit(cache=True)
+def se2_exp(x, y, th, dx_b, dy_b, dth):
+    """Compose the world pose (x, y, th) with the SE(2) exponential of a body displacement.
+
+    (dx_b, dy_b) m and dth rad are the integral over one step of a body twist held constant
+    over that step (body frame at the start of the step: x forward, y left). Returns the new
+    world pose (x, y, th) with th continuous (not wrapped). Exact for a constant twist.
+    """
+    # sin(d)/d and (1 - cos d)/d without a branch at d = 0
+    if abs(dth) < 1e-9:
+        s = 1.0 - dth * dth / 6.0
+        c = 0.5 * dth
+    else:
+        s = math.sin(dth) / dth
+        c = (1.0 - math.cos(dth)) / dth
+    # displacement in the start-of-step body frame
+    ux = s * dx_b - c * dy_b
+    uy = c * dx_b + s * dy_b
+    ct = math.cos(th)
+    st = math.sin(th)
+    return x + ct * ux - st * uy, y + st * ux + ct * uy, th + dth
+
+
+@numba.njit(cache=True)
+def rotate(th, vx, vy):
+    """Rotate the planar vector (vx, vy) by th rad (body to world when th is the heading)."""
+    c = math.cos(th)
+    s = math.sin(th)
+    return c * vx - s * vy, s * vx + c * vy

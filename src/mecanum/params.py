@@ -1,0 +1,298 @@
+"""Parameters: the vehicle, timing, sensors, controllers and rectification.
+
+Every parameter set is a frozen dataclass validated on construction: a non-finite, zero or
+negative value (where a positive one is needed) raises :class:`~mecanum.errors.MecanumError`
+naming the field and the value. SI units everywhere (m, s, rad, kg, N·m).
+
+The defaults of :class:`VehicleParams` are the Mecanum wheelchair of the project's design
+reference (the paper "Position Rectification Control for Mecanum Wheeled Omni-directional
+Vehicles" gives no numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from . import _checks
+from .errors import MecanumError
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """The vehicle (paper section II).
+
+    Wheels are numbered 1 front-left (+L, +l), 2 front-right (+L, -l), 3 rear-left (-L, +l),
+    4 rear-right (-L, -l) in the body frame (x forward, y left); positive wheel rotation drives
+    the vehicle forward.
+    """
+
+    mass: float = 100.0
+    """m: total vehicle mass, kg."""
+    yaw_inertia: float = 8.0
+    """J_z: vehicle moment of inertia about the vertical axis through the centre, kg·m²."""
+    wheel_inertia: float = 0.05
+    """J_w: one wheel's moment of inertia about its axle, kg·m²."""
+    wheel_radius: float = 0.10
+    """R_w: wheel radius, m."""
+    half_wheelbase: float = 0.30
+    """L: longitudinal distance from the centre to a wheel axle, m."""
+    half_track: float = 0.25
+    """l: lateral distance from the centre to a wheel's contact point, m."""
+    viscous_friction: float = 0.5
+    """D_theta: viscous friction of one wheel, N·m·s/rad."""
+    torque_limit: float = 40.0
+    """tau_max: largest torque one wheel drive delivers, N·m (|tau_i| <= tau_max)."""
+    wheel_speed_limit: float = 15.0
+    """Largest commanded wheel rate, rad/s; references are scaled down together above it."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _checks.positive(f"vehicle.{f.name}", getattr(self, f.name))
+
+    @property
+    def lever(self) -> float:
+        """L + l, m: the yaw lever arm of every wheel in the Jacobian."""
+        return self.half_wheelbase + self.half_track
+
+
+@dataclass(frozen=True)
+class TimingParams:
+    """Sampling periods of the multi-rate loop, s.
+
+    Every period is an integer multiple of ``servo_period`` (checked here); the simulator
+    schedules on integer tick counts so nothing drifts over long runs.
+    """
+
+    servo_period: float = 1e-3
+    """T_s: velocity servo and plant step, s."""
+    position_period: float = 1e-2
+    """T_p: outer position loop, s."""
+    encoder_period: float = 1e-3
+    """T_enc: encoder sampling (odometry), s."""
+    duration: float | None = None
+    """Simulated time, s; None means the trajectory's end plus 5 s."""
+
+    def __post_init__(self) -> None:
+        _checks.positive("timing.servo_period", self.servo_period)
+        _checks.positive("timing.position_period", self.position_period)
+        _checks.positive("timing.encoder_period", self.encoder_period)
+        _checks.multiple_of(
+            "timing.position_period", self.position_period, self.servo_period, "servo_period"
+        )
+        _checks.multiple_of(
+            "timing.encoder_period", self.encoder_period, self.servo_period, "servo_period"
+        )
+        if self.duration is not None:
+            _checks.positive("timing.duration", self.duration)
+
+    @property
+    def position_ticks(self) -> int:
+        """Servo ticks per position-loop sample."""
+        return _checks.multiple_of(
+            "timing.position_period", self.position_period, self.servo_period, "servo_period"
+        )
+
+    @property
+    def encoder_ticks(self) -> int:
+        """Servo ticks per encoder sample."""
+        return _checks.multiple_of(
+            "timing.encoder_period", self.encoder_period, self.servo_period, "servo_period"
+        )
+
+
+@dataclass(frozen=True)
+class ServoParams:
+    """Design of the digital velocity servo (paper eq. 26-28).
+
+    ``design="lq"``: discrete LQ on the reduced augmented model (theta_dot, z) with diagonal
+    weights ``q_velocity`` on each wheel-rate error state ((rad/s)^-2), ``q_integral`` on each
+    integrator state ((rad)^-2: z is summed rad/s over samples, i.e. rad / T_s) and
+    ``r_torque`` on each torque ((N·m)^-2). ``design="poles"``: the closed-loop poles of the
+    reduced augmented system (z-plane): 8 values, or 2 values each used for all four wheels.
+    """
+
+    design: str = "lq"
+    q_velocity: float = 1.0
+    q_integral: float = 4e-4
+    r_torque: float = 1e-4
+    poles: tuple[float, ...] = ()
+    anti_windup: bool = True
+    """Conditional integration: a saturated wheel's integrator stops while its error would
+    drive it further into saturation."""
+
+    def __post_init__(self) -> None:
+        if self.design not in ("lq", "poles"):
+            raise MecanumError(f"servo.design: expected 'lq' or 'poles', got {self.design!r}")
+        _checks.positive("servo.q_velocity", self.q_velocity)
+        _checks.positive("servo.q_integral", self.q_integral)
+        _checks.positive("servo.r_torque", self.r_torque)
+        if self.design == "poles":
+            if len(self.poles) not in (2, 8):
+                raise MecanumError(
+                    f"servo.poles: expected 2 or 8 z-plane poles, got {len(self.poles)}"
+                )
+            for i, p in enumerate(self.poles):
+                _checks.in_range(f"servo.poles[{i}]", p, -1.0, 1.0, closed=False)
+
+
+@dataclass(frozen=True)
+class PositionParams:
+    """Outer position loop (paper Fig. 4), world frame.
+
+    v = r_dot + diag(kp)·(r - p_hat) with the heading error wrapped; the position part of v is
+    limited to ``speed_limit`` in norm and the yaw rate to ``yaw_rate_limit``.
+    """
+
+    kp: tuple[float, float, float] = (3.0, 3.0, 3.0)
+    """Proportional gains on x, y, theta errors, 1/s."""
+    speed_limit: float = 0.5
+    """Largest commanded translation speed, m/s."""
+    yaw_rate_limit: float = 1.0
+    """Largest commanded yaw rate, rad/s."""
+
+    def __post_init__(self) -> None:
+        if len(self.kp) != 3:
+            raise MecanumError(f"position.kp: expected 3 gains [kx, ky, kth], got {self.kp!r}")
+        for i, k in enumerate(self.kp):
+            _checks.nonnegative(f"position.kp[{i}]", k)
+        _checks.positive("position.speed_limit", self.speed_limit)
+        _checks.positive("position.yaw_rate_limit", self.yaw_rate_limit)
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    """Wheel encoders: sampled every ``timing.encoder_period``.
+
+    ``counts_per_rev`` = 0 means ideal (unquantised) angles; ``noise_rad`` is the standard
+    deviation of additive Gaussian angle noise, rad.
+    """
+
+    counts_per_rev: int = 0
+    noise_rad: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int):
+            raise MecanumError(
+                f"encoder.counts_per_rev: expected an integer, got {self.counts_per_rev!r}"
+            )
+        if self.counts_per_rev < 0:
+            raise MecanumError(
+                f"encoder.counts_per_rev: expected >= 0, got {self.counts_per_rev!r}"
+            )
+        _checks.nonnegative("encoder.noise_rad", self.noise_rad)
+
+
+@dataclass(frozen=True)
+class VisionParams:
+    """Absolute pose sensor: one fix of the true pose every ``period`` s, the first at
+    t = period. A fix describes capture time t_k and arrives at t_k + ``latency``.
+
+    ``noise_xy`` (m) and ``noise_heading`` (rad) are Gaussian standard deviations;
+    ``dropout`` is the probability that a fix never arrives; ``outliers`` the probability that
+    an arriving fix is displaced by ``outlier_size`` m in a random direction (and heading by
+    ``outlier_heading`` rad). ``enabled=False`` means no fix at all.
+    """
+
+    enabled: bool = True
+    period: float = 3.0
+    latency: float = 0.0
+    noise_xy: float = 0.0
+    noise_heading: float = 0.0
+    dropout: float = 0.0
+    outliers: float = 0.0
+    outlier_size: float = 0.5
+    outlier_heading: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _checks.positive("vision.period", self.period)
+        _checks.nonnegative("vision.latency", self.latency)
+        if self.latency >= self.period:
+            raise MecanumError(
+                f"vision.latency: expected less than vision.period ({self.period} s), "
+                f"got {self.latency} s"
+            )
+        _checks.nonnegative("vision.noise_xy", self.noise_xy)
+        _checks.nonnegative("vision.noise_heading", self.noise_heading)
+        _checks.in_range("vision.dropout", self.dropout, 0.0, 1.0)
+        _checks.in_range("vision.outliers", self.outliers, 0.0, 1.0)
+        _checks.nonnegative("vision.outlier_size", self.outlier_size)
+        _checks.nonnegative("vision.outlier_heading", self.outlier_heading)
+
+
+PREVENTIVE_MODES = ("off", "paper", "per-wheel")
+
+
+@dataclass(frozen=True)
+class RectificationParams:
+    """Position rectification (paper section IV).
+
+    Symptomatic: the error e_k = p_vis(t_k) - p_odo(t_k) is held (zero-order hold) and
+    low-pass filtered with time constant ``lowpass_time_constant`` (T_f, s); the estimate is
+    odometry plus the filtered correction.
+
+    Preventive: the effective-radius factors kappa = 1 - beta are learned from the fixes and
+    used in the odometry and in the inverse kinematics. ``paper``: one beta for all wheels by
+    least squares over the interval between fixes (skipped when the odometry travelled less
+    than ``min_travel`` m); ``per-wheel``: recursive least squares with forgetting factor
+    ``forgetting`` and a covariance bound ``covariance_limit`` (regularises towards the
+    previous estimate); ``initial_covariance`` is the prior variance of each factor,
+    ``measurement_sigma`` (m) the standard deviation of one displacement component of a fix
+    (the heading row is scaled by ``heading_weight`` m/rad). kappa stays in [``kappa_min``, ``kappa_max``]; ``smoothing`` in (0, 1]
+    is the fraction of each paper-mode update applied. An interval whose redundancy residual
+    exceeded ``skid_threshold`` (dimensionless: residual rate over mean absolute wheel rate,
+    plus ``skid_floor`` rad/s) is a skid and teaches nothing.
+    """
+
+    symptomatic: bool = False
+    lowpass_time_constant: float = 4.0
+    preventive: str = "off"
+    min_travel: float = 0.05
+    smoothing: float = 1.0
+    forgetting: float = 0.95
+    initial_covariance: float = 0.01
+    covariance_limit: float = 0.01
+    heading_weight: float = 0.55
+    measurement_sigma: float = 0.005
+    kappa_min: float = 0.5
+    kappa_max: float = 1.2
+    skid_threshold: float = 0.2
+    skid_floor: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.symptomatic, bool):
+            raise MecanumError(
+                f"rectification.symptomatic: expected true or false, got {self.symptomatic!r}"
+            )
+        _checks.positive("rectification.lowpass_time_constant", self.lowpass_time_constant)
+        if self.preventive not in PREVENTIVE_MODES:
+            raise MecanumError(
+                "rectification.preventive: expected one of "
+                f"{', '.join(PREVENTIVE_MODES)}, got {self.preventive!r}"
+            )
+        _checks.nonnegative("rectification.min_travel", self.min_travel)
+        _checks.in_range("rectification.smoothing", self.smoothing, 0.0, 1.0)
+        if self.smoothing == 0.0:
+            raise MecanumError("rectification.smoothing: expected a value in (0, 1], got 0")
+        _checks.in_range("rectification.forgetting", self.forgetting, 0.0, 1.0)
+        if self.forgetting == 0.0:
+            raise MecanumError("rectification.forgetting: expected a value in (0, 1], got 0")
+        _checks.positive("rectification.initial_covariance", self.initial_covariance)
+        _checks.positive("rectification.covariance_limit", self.covariance_limit)
+        _checks.positive("rectification.heading_weight", self.heading_weight)
+        _checks.positive("rectification.measurement_sigma", self.measurement_sigma)
+        _checks.positive("rectification.kappa_min", self.kappa_min)
+        _checks.positive("rectification.kappa_max", self.kappa_max)
+        if not self.kappa_min < 1.0 < self.kappa_max:
+            raise MecanumError(
+                "rectification.kappa_min/kappa_max: expected kappa_min < 1 < kappa_max, got "
+                f"{self.kappa_min}, {self.kappa_max}"
+            )
+        _checks.positive("rectification.skid_threshold", self.skid_threshold)
+        _checks.nonnegative("rectification.skid_floor", self.skid_floor)
+
+    @property
+    def preventive_code(self) -> int:
+        """0 off, 1 paper, 2 per-wheel (the integer the compiled core switches on)."""
+        return PREVENTIVE_MODES.index(self.preventive)

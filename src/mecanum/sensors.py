@@ -1,0 +1,112 @@
+"""Multi-rate sensors: wheel encoders (every millisecond) and an absolute pose fix (every few
+seconds, with latency, noise, dropouts and outliers). All randomness comes from a seeded
+``numpy.random.Generator``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from . import _checks
+from .params import EncoderParams, VisionParams
+
+
+@numba.njit(cache=True)
+def quantise(theta, counts_per_rev, out):
+    """Encoder reading of angles theta (4,) rad: floor to whole counts (0 = ideal)."""
+    if counts_per_rev <= 0:
+        for i in range(4):
+            out[i] = theta[i]
+    else:
+        q = 2.0 * math.pi / counts_per_rev
+        for i in range(4):
+            out[i] = math.floor(theta[i] / q) * q
+
+
+class Encoders:
+    """The four wheel encoders: quantisation (counts per revolution) and Gaussian noise."""
+
+    def __init__(self, params: EncoderParams, rng: np.random.Generator | None = None) -> None:
+        self.params = params
+        self._rng = rng if rng is not None else np.random.default_rng(params.seed)
+
+    def measure(self, wheel_angles: object) -> np.ndarray:
+        """Measured angles (4,) rad for the true wheel angles (4,) rad."""
+        theta = _checks.array("wheel_angles", wheel_angles, (4,))
+        out = np.empty(4)
+        quantise(theta, self.params.counts_per_rev, out)
+        if self.params.noise_rad > 0.0:
+            out += self._rng.normal(0.0, self.params.noise_rad, 4)
+        return out
+
+
+@dataclass(frozen=True)
+class FixPlan:
+    """The random draws of every vision fix of a run, made before the run (seeded).
+
+    Row k describes fix k+1, captured at t = (k+1)·period: ``arrives`` (False = dropped),
+    ``offset`` (3,) additive error (x m, y m, theta rad: noise plus any outlier).
+    """
+
+    capture_times: np.ndarray
+    arrives: np.ndarray
+    offset: np.ndarray
+    outlier: np.ndarray
+
+
+def plan_fixes(params: VisionParams, duration: float) -> FixPlan:
+    """Draw dropouts, noise and outliers for every fix within ``duration`` s (seeded)."""
+    dur = _checks.positive("duration", duration)
+    n = int(math.floor(dur / params.period + 1e-9)) if params.enabled else 0
+    rng = np.random.default_rng(params.seed)
+    times = params.period * np.arange(1, n + 1)
+    arrives = rng.random(n) >= params.dropout
+    noise = rng.standard_normal((n, 3)) * np.array(
+        [params.noise_xy, params.noise_xy, params.noise_heading]
+    )
+    outlier = rng.random(n) < params.outliers
+    ang = rng.uniform(-math.pi, math.pi, n)
+    sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
+    off = noise.copy()
+    off[:, 0] += np.where(outlier, params.outlier_size * np.cos(ang), 0.0)
+    off[:, 1] += np.where(outlier, params.outlier_size * np.sin(ang), 0.0)
+    off[:, 2] += np.where(outlier, params.outlier_heading * sign, 0.0)
+    return FixPlan(times, arrives, off, outlier)
+
+
+@dataclass(frozen=True)
+class Fix:
+    """One absolute pose fix: the pose (x m, y m, theta rad) at ``capture_time`` s."""
+
+    capture_time: float
+    pose: np.ndarray
+
+
+class Vision:
+    """Absolute pose sensor for the Python-level loop: ``capture(t, true_pose)`` at each
+    capture instant, ``poll(t)`` returns the fix arriving at t, or None ("no measurement").
+    A dropped fix is None, never a stale value.
+    """
+
+    def __init__(self, params: VisionParams, duration: float) -> None:
+        self.params = params
+        self.plan = plan_fixes(params, duration)
+        self._pending: list[tuple[float, Fix]] = []
+
+    def capture(self, k: int, true_pose: object) -> None:
+        """Record fix k (0-based, captured at plan.capture_times[k]) of the true pose."""
+        if not self.plan.arrives[k]:
+            return
+        pose = _checks.array("true_pose", true_pose, (3,)) + self.plan.offset[k]
+        t = float(self.plan.capture_times[k])
+        self._pending.append((t + self.params.latency, Fix(t, pose)))
+
+    def poll(self, t: float) -> Fix | None:
+        """The fix that has arrived by time t (s), oldest first, or None."""
+        if self._pending and self._pending[0][0] <= t + 1e-12:
+            return self._pending.pop(0)[1]
+        return None
