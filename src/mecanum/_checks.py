@@ -56,7 +56,9 @@ def array(name: str, value: object, shape: Sequence[int | None]) -> np.ndarray:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise MecanumError(f"{name}: expected an array of numbers, got {value!r}") from exc
-    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
+    if a.ndim != len(shape) or any(
+        s is not None and s != n for s, n in zip(shape, a.shape, strict=False)
+    ):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise MecanumError(f"{name}: expected shape {want}, got {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from ._jit import njit
 
-@numba.njit(cache=True)
+
+@njit
 def wrap_angle(a):
     """Wrap an angle (rad) to (-pi, pi]. Works on floats and numpy arrays."""
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
-@numba.njit(cache=True)
+@njit
 def se2_exp(x, y, th, dx_b, dy_b, dth):
     """Compose the world pose (x, y, th) with the SE(2) exponential of a body displacement.
 
@@ -41,7 +42,7 @@ def se2_exp(x, y, th, dx_b, dy_b, dth):
     return x + ct * ux - st * uy, y + st * ux + ct * uy, th + dth
 
 
-@numba.njit(cache=True)
+@njit
 def rotate(th, vx, vy):
     """Rotate the planar vector (vx, vy) by th rad (body to world when th is the heading)."""
     c = math.cos(th)

@@ -10,10 +10,10 @@ shape (..., 4).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from . import _checks
+from ._jit import njit
 from .params import VehicleParams
 
 NULL_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0]) / 2.0
@@ -68,7 +68,7 @@ def desaturate(wheel_rates: object, limit: float) -> np.ndarray:
     return flat.reshape(w.shape)
 
 
-@numba.njit(cache=True)
+@njit
 def desaturate_inplace(w, limit):
     """Compiled kernel of :func:`desaturate` on one (4,) array, in place."""
     peak = 0.0

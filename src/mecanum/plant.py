@@ -15,10 +15,10 @@ from __future__ import annotations
 
 from typing import Protocol
 
-import numba
 import numpy as np
 
 from . import _checks
+from ._jit import njit
 from .dynamics import discretize
 from .errors import MecanumError
 from .geometry import se2_exp
@@ -41,7 +41,7 @@ class Plant(Protocol):
     def step(self, torques: object, dt: float) -> None: ...
 
 
-@numba.njit(cache=True)
+@njit
 def plant_step(ad, bd, jp_r, q, pose, tau, slip):
     """Advance the kinematic-slip plant one servo period in place.
 

@@ -8,14 +8,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from . import _checks
+from ._jit import njit
 from .params import EncoderParams, VisionParams
 
 
-@numba.njit(cache=True)
+@njit
 def quantise(theta, counts_per_rev, out):
     """Encoder reading of angles theta (4,) rad: floor to whole counts (0 = ideal)."""
     if counts_per_rev <= 0:
@@ -61,7 +61,7 @@ class FixPlan:
 def plan_fixes(params: VisionParams, duration: float) -> FixPlan:
     """Draw dropouts, noise and outliers for every fix within ``duration`` s (seeded)."""
     dur = _checks.positive("duration", duration)
-    n = int(math.floor(dur / params.period + 1e-9)) if params.enabled else 0
+    n = math.floor(dur / params.period + 1e-9) if params.enabled else 0
     rng = np.random.default_rng(params.seed)
     times = params.period * np.arange(1, n + 1)
     arrives = rng.random(n) >= params.dropout

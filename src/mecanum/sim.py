@@ -15,10 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from . import _checks
+from ._jit import njit
 from .control.controller import (
     EST_ENCODER,
     EST_ORACLE,
@@ -64,7 +64,7 @@ M_COUNT, M_JUMP_MAX, M_TRK_TH_MAX = 10, 11, 12
 N_METRICS = 13
 
 
-@numba.njit(cache=True)
+@njit
 def _metrics_sample(acc, r, pose, est):
     ex = pose[0] - r[0]
     ey = pose[1] - r[1]
@@ -88,7 +88,7 @@ def _metrics_sample(acc, r, pose, est):
     acc[M_COUNT] += 1.0
 
 
-@numba.njit(cache=True)
+@njit
 def run_loop(
     n_ticks,
     n_log,
@@ -125,7 +125,7 @@ def run_loop(
     planned fixes. fix_log (F, 4): [capture time, arrived (0/1), used (0/1), unused].
     """
     if enc_noise > 0.0:
-        np.random.seed(enc_seed)
+        np.random.seed(enc_seed)  # noqa: NPY002 (numba: the in-kernel generator, seeded)
     theta_meas = np.empty(4)
     rate = np.empty(4)
     slip = np.zeros(4)
@@ -144,7 +144,7 @@ def run_loop(
         quantise(q[:4], counts_per_rev, theta_meas)
         if enc_noise > 0.0:
             for c in range(4):
-                theta_meas[c] += enc_noise * np.random.normal()
+                theta_meas[c] += enc_noise * np.random.normal()  # noqa: NPY002
         for c in range(4):
             rate[c] = q[4 + c]
         while kc < n_fix and fix_capture[kc] == i:

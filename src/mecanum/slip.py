@@ -15,10 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from . import _checks
+from ._jit import njit
 from .errors import MecanumError
 
 
@@ -83,7 +83,7 @@ class SlipProfile:
         return out[0] if np.ndim(t) == 0 else out
 
 
-@numba.njit(cache=True)
+@njit
 def slip_at(times, values, amplitude, period, phase, t, out):
     """Evaluate a :class:`SlipProfile` at time t (s) into ``out`` (4,). Compiled kernel."""
     k = times.shape[0]

@@ -17,10 +17,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import _checks
+from .._jit import njit
 from ..errors import MecanumError
 from ..estimation.rectification import (
     RectifierConfig,
@@ -104,7 +104,7 @@ def make_controller(
     return cfg, st, gains
 
 
-@numba.njit(cache=True)
+@njit
 def controller_tick(
     cc,
     cs,

@@ -11,16 +11,16 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from .. import _checks
+from .._jit import njit
 from ..geometry import rotate, wrap_angle
 from ..kinematics import desaturate_inplace, jacobian
 from ..params import PositionParams, VehicleParams
 
 
-@numba.njit(cache=True)
+@njit
 def position_step(
     kp, speed_limit, yaw_rate_limit, j_over_r, wheel_limit, kappa, r, r_dot, est, ref
 ):

@@ -24,9 +24,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import control
-import numba
 import numpy as np
 
+from .._jit import njit
 from ..dynamics import discretize, free_wheel_mass_matrix
 from ..errors import MecanumError
 from ..params import ServoParams, VehicleParams
@@ -107,7 +107,7 @@ def design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoG
     return ServoGains(h, h_rate, k, float(period_s), locked, free)
 
 
-@numba.njit(cache=True)
+@njit
 def servo_step(h_rate, k, tau_max, anti_windup, rate, ref, z, tau):
     """One servo sample: wheel rates ``rate`` (4,) rad/s, references ``ref`` (4,) rad/s,
     integrators ``z`` (4,) updated in place, torques written to ``tau`` (4,) N·m."""

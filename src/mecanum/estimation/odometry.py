@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from .. import _checks
+from .._jit import njit
 from ..errors import MecanumError
 from ..geometry import se2_exp
 from ..kinematics import jacobian_pinv
 from ..params import VehicleParams
 
 
-@numba.njit(cache=True)
+@njit
 def odometry_increment(jp_r, kappa, dtheta, pose):
     """Advance ``pose`` (3,) in place by one encoder increment ``dtheta`` (4,) rad.
 
@@ -38,7 +38,7 @@ def odometry_increment(jp_r, kappa, dtheta, pose):
     return dx, dy, dth
 
 
-@numba.njit(cache=True)
+@njit
 def history_push(hist_t, hist_v, hist_i, t, row):
     """Append (t, row) to the ring buffer (hist_t (H,), hist_v (H, W)); hist_i = [next, n]."""
     h = hist_t.shape[0]
@@ -51,7 +51,7 @@ def history_push(hist_t, hist_v, hist_i, t, row):
         hist_i[1] += 1
 
 
-@numba.njit(cache=True)
+@njit
 def history_lookup(hist_t, hist_v, hist_i, t, out):
     """Linearly interpolate the ring buffer at time t into ``out`` (W,).
 

@@ -45,10 +45,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from .. import _checks
+from .._jit import njit
 from ..errors import MecanumError
 from ..geometry import wrap_angle
 from ..kinematics import NULL_DIRECTION, jacobian_pinv
@@ -157,7 +157,7 @@ def make_state(
     return st
 
 
-@numba.njit(cache=True)
+@njit
 def rectifier_encoder(cfg, jp_r, st, t, theta):
     """One encoder sample at time t (s): angles theta (4,) rad. Updates ``st`` in place."""
     dtheta = np.empty(4)
@@ -169,7 +169,7 @@ def rectifier_encoder(cfg, jp_r, st, t, theta):
         mean_abs += 0.25 * abs(dtheta[c])
     resid = 0.5 * (dtheta[0] + dtheta[1] - dtheta[2] - dtheta[3])
     th0 = st.pose[2] + st.corr[2]
-    dx, dy, dth = odometry_increment(jp_r, st.kappa, dtheta, st.pose)
+    _, _, dth = odometry_increment(jp_r, st.kappa, dtheta, st.pose)
     # regressor at the midpoint heading estimate
     thm = th0 + 0.5 * dth
     cm = math.cos(thm)
@@ -190,13 +190,13 @@ def rectifier_encoder(cfg, jp_r, st, t, theta):
     history_push(st.hist_t, st.hist_v, st.hist_i, t, st.acc)
 
 
-@numba.njit(cache=True)
+@njit
 def _clip_kappa(cfg, kappa):
     for c in range(4):
         kappa[c] = min(max(kappa[c], cfg.kappa_min), cfg.kappa_max)
 
 
-@numba.njit(cache=True)
+@njit
 def _rls_update(cfg, st, phi, dp):
     """RLS with forgetting on dp (3,) ≈ phi (3, 4)·kappa, heading row weighted."""
     h = phi.copy()
@@ -219,7 +219,7 @@ def _rls_update(cfg, st, phi, dp):
     st.P[:, :] = p
 
 
-@numba.njit(cache=True)
+@njit
 def rectifier_fix(cfg, st, t_capture, fix):
     """A fix ``fix`` (3,) of the pose at ``t_capture`` s arrives. Updates ``st`` in place.
 
@@ -273,7 +273,7 @@ def rectifier_fix(cfg, st, t_capture, fix):
     return 0
 
 
-@numba.njit(cache=True)
+@njit
 def rectifier_estimate(st, out):
     """p_hat = p_odo + c into ``out`` (3,), world (m, m, rad continuous)."""
     for j in range(3):

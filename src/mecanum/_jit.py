@@ -1,0 +1,42 @@
+"""The compiler of the simulation core: numba's ``njit`` with an on-disk cache.
+
+numba keys a cached function on its own source file only, so a kernel that inlines a kernel
+from another module would keep stale machine code after that module changes. The cache
+therefore lives in a directory named after a hash of every source file of this package
+(under ``$XDG_CACHE_HOME/mecanum`` or ``~/.cache/mecanum``): any change to the package
+compiles afresh, an unchanged package loads in well under a second. Set ``NUMBA_CACHE_DIR``
+to choose the place yourself (then you own its invalidation); ``NUMBA_DISABLE_JIT=1`` runs
+the kernels as plain Python (slow, for debugging).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+
+def _source_hash() -> str:
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256(numba.__version__.encode())
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _configure_cache() -> None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mecanum"
+    numba.config.CACHE_DIR = str(base / f"numba-{_source_hash()}")
+
+
+_configure_cache()
+
+
+def njit(func):
+    """Compile ``func`` in nopython mode with the on-disk cache."""
+    return numba.njit(cache=True)(func)
