@@ -239,7 +239,8 @@ class RectificationParams:
     ``forgetting`` and a covariance bound ``covariance_limit`` (regularises towards the
     previous estimate); ``initial_covariance`` is the prior variance of each factor,
     ``measurement_sigma`` (m) the standard deviation of one displacement component of a fix
-    (the heading row is scaled by ``heading_weight`` m/rad). kappa stays in [``kappa_min``, ``kappa_max``]; ``smoothing`` in (0, 1]
+    (the heading row is scaled by ``heading_weight`` m/rad). kappa stays in
+    [``kappa_min``, ``kappa_max``]; ``smoothing`` in (0, 1]
     is the fraction of each paper-mode update applied. An interval whose redundancy residual
     exceeded ``skid_threshold`` (dimensionless: residual rate over mean absolute wheel rate,
     plus ``skid_floor`` rad/s) is a skid and teaches nothing.
