@@ -251,7 +251,7 @@ class RectificationParams:
     preventive: str = "off"
     min_travel: float = 0.05
     smoothing: float = 1.0
-    forgetting: float = 0.95
+    forgetting: float = 0.8
     initial_covariance: float = 0.01
     covariance_limit: float = 0.01
     heading_weight: float = 0.55

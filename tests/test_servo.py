@@ -1,0 +1,99 @@
+"""The digital velocity servo (eq. 26-28): design properties and closed-loop behaviour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mecanum import MecanumError, ServoParams, VehicleParams, slip
+from mecanum.control.servo import VelocityServo, augmented, closed_loop, design
+from mecanum.dynamics import free_wheel_mass_matrix
+from mecanum.plant import KinematicSlipPlant
+
+T_S = 1e-3
+
+
+def test_placed_poles_are_the_closed_loop_eigenvalues():
+    poles = (0.90, 0.95)
+    g = design(VehicleParams(), ServoParams(design="poles", poles=poles), T_S)
+    want = np.sort(np.array([poles[0]] * 4 + [poles[1]] * 4))
+    got = np.sort(g.poles_locked.real)
+    np.testing.assert_allclose(got, want, atol=1e-8)
+    np.testing.assert_allclose(g.poles_locked.imag, 0.0, atol=1e-8)
+
+
+def test_eight_distinct_poles_placed():
+    poles = (0.80, 0.82, 0.84, 0.86, 0.90, 0.92, 0.94, 0.96)
+    g = design(VehicleParams(), ServoParams(design="poles", poles=poles), T_S)
+    np.testing.assert_allclose(np.sort(g.poles_locked.real), poles, atol=1e-8)
+
+
+def test_lq_gain_matches_dlqr_closed_loop():
+    p = VehicleParams()
+    g = design(p, ServoParams(), T_S)
+    a, b = augmented(p, T_S)
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(closed_loop(a, b, g.h_rate, g.k))),
+        np.sort_complex(g.poles_locked),
+        atol=1e-12,
+    )
+    # h acts on x = [theta; theta_dot] with zeros on theta
+    assert g.h.shape == (4, 8)
+    np.testing.assert_array_equal(g.h[:, :4], 0.0)
+    np.testing.assert_array_equal(g.h[:, 4:], g.h_rate)
+
+
+def test_default_design_stable_on_locked_and_free_wheel_models():
+    p = VehicleParams()
+    g = design(p, ServoParams(), T_S)
+    assert np.max(np.abs(g.poles_locked)) < 1.0
+    assert np.max(np.abs(g.poles_free)) < 1.0
+    af, bf = augmented(p, T_S, free_wheel_mass_matrix(p))
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(closed_loop(af, bf, g.h_rate, g.k))),
+        np.sort_complex(g.poles_free),
+        atol=1e-12,
+    )
+
+
+def test_aggressive_lq_unstable_on_free_wheel_model_is_refused():
+    # very cheap torque: a gain tuned on M alone that a free (slipping) wheel cannot take
+    with pytest.raises(MecanumError, match="free-wheel"):
+        design(VehicleParams(), ServoParams(q_velocity=1.0, q_integral=1.0, r_torque=1e-9), T_S)
+
+
+def test_unstable_pole_request_is_refused_at_construction():
+    with pytest.raises(MecanumError, match=r"servo\.poles\[0\]"):
+        ServoParams(design="poles", poles=(1.2, 0.9))
+
+
+def _step(torque_limit: float, anti_windup: bool, ref: float = 10.0, n: int = 6000):
+    p = VehicleParams(torque_limit=torque_limit)
+    g = design(p, ServoParams(), T_S)
+    plant = KinematicSlipPlant(p, slip.none(), T_S)
+    servo = VelocityServo(g, p.torque_limit, anti_windup)
+    r = np.full(4, ref)
+    peak = 0.0
+    saturated = 0
+    for _ in range(n):
+        tau = servo.step(plant.wheel_rates, r)
+        saturated += bool(np.any(np.abs(tau) >= p.torque_limit - 1e-12))
+        assert np.all(np.abs(tau) <= p.torque_limit + 1e-12)
+        plant.step(tau, T_S)
+        peak = max(peak, float(plant.wheel_rates.max()))
+    return plant.wheel_rates, (peak - ref) / ref, saturated
+
+
+def test_wheel_speed_step_settles_with_zero_steady_state_error():
+    rates, overshoot, _ = _step(torque_limit=40.0, anti_windup=True)
+    np.testing.assert_allclose(rates, 10.0, atol=1e-9)
+    assert overshoot < 0.01
+
+
+def test_anti_windup_bounds_overshoot_under_saturation():
+    _, over_aw, sat_aw = _step(torque_limit=8.0, anti_windup=True)
+    _, over_raw, sat_raw = _step(torque_limit=8.0, anti_windup=False)
+    assert sat_aw > 100  # the limit is really active
+    assert over_aw < 0.01  # conditional integration: no wind-up overshoot
+    assert over_raw > 0.2  # without it the integrator winds up (measured: ~41 %)
+    assert sat_raw > sat_aw
