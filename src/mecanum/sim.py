@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,15 +22,20 @@ from . import _checks
 from ._jit import njit
 from .control.controller import (
     EST_ENCODER,
+    EST_EXTERNAL,
+    EST_KALMAN,
     EST_ORACLE,
+    ControllerConfig,
     ControllerState,
     controller_tick,
     make_controller,
+    make_estimators,
 )
 from .control.servo import ServoGains
 from .dynamics import discretize
 from .errors import MecanumError
-from .estimation.rectification import make_config, make_state
+from .estimation.kalman import KalmanConfig, KalmanParams, KalmanState
+from .estimation.rectification import RectifierConfig, RectifierState
 from .geometry import wrap_angle
 from .kinematics import jacobian_pinv
 from .plant import plant_step
@@ -88,124 +94,199 @@ def _metrics_sample(acc, r, pose, est):
     acc[M_COUNT] += 1.0
 
 
+class PlantArrays(NamedTuple):
+    """The kinematic-slip plant as arrays: ZOH matrices, R_w·J^+, state q, true pose."""
+
+    ad: np.ndarray
+    bd: np.ndarray
+    jp_r: np.ndarray
+    q: np.ndarray
+    pose: np.ndarray
+
+
+class SlipArrays(NamedTuple):
+    """A SlipProfile as arrays (see mecanum.slip.slip_at)."""
+
+    times: np.ndarray
+    values: np.ndarray
+    amplitude: np.ndarray
+    period: np.ndarray
+    phase: np.ndarray
+
+
+class SensorPlan(NamedTuple):
+    """Encoder settings and the planned fixes: capture/arrival ticks, arrival flag, error."""
+
+    counts_per_rev: int
+    enc_noise: float
+    fix_capture: np.ndarray
+    fix_arrive: np.ndarray
+    fix_ok: np.ndarray
+    fix_offset: np.ndarray
+
+
+class LoopState(NamedTuple):
+    """What the loop carries from tick to tick, and the latest sensor readings."""
+
+    idx: np.ndarray  # int64 [next capture, next arrival, next log row]
+    theta_meas: np.ndarray  # (4,) encoder reading, rad
+    rate: np.ndarray  # (4,) wheel rates, rad/s
+    slip: np.ndarray  # (4,) slip over the coming step
+    fix: np.ndarray  # (5,) [has fix (0/1), capture time s, x, y, theta] arrived this tick
+    pending: np.ndarray  # (3,) captured fix waiting for its arrival
+    prev: np.ndarray  # (6,) previous estimate and true pose (jump metric)
+
+
+class Outputs(NamedTuple):
+    """Log rows, metric accumulator, and per-fix record [capture t, arrived, used, 0]."""
+
+    log: np.ndarray
+    acc: np.ndarray
+    fix_log: np.ndarray
+
+
 @njit
-def run_loop(
+def sense(i, cc, ls, plant, plan, out):
+    """Sensors at tick i: encoders, the drives' rates, fix capture and arrival."""
+    quantise(plant.q[:4], plan.counts_per_rev, ls.theta_meas)
+    if plan.enc_noise > 0.0:
+        for c in range(4):
+            ls.theta_meas[c] += plan.enc_noise * np.random.normal()  # noqa: NPY002
+    for c in range(4):
+        ls.rate[c] = plant.q[4 + c]
+    n_fix = plan.fix_capture.shape[0]
+    while ls.idx[0] < n_fix and plan.fix_capture[ls.idx[0]] == i:
+        for j in range(3):
+            ls.pending[j] = plant.pose[j] + plan.fix_offset[ls.idx[0], j]
+        ls.idx[0] += 1
+    ls.fix[0] = 0.0
+    while ls.idx[1] < n_fix and plan.fix_arrive[ls.idx[1]] == i:
+        k = ls.idx[1]
+        out.fix_log[k, 0] = plan.fix_capture[k] * cc.servo_period
+        if plan.fix_ok[k]:
+            out.fix_log[k, 1] = 1.0
+            out.fix_log[k, 2] = 1.0
+            ls.fix[0] = 1.0
+            ls.fix[1] = plan.fix_capture[k] * cc.servo_period
+            for j in range(3):
+                ls.fix[2 + j] = ls.pending[j]
+        ls.idx[1] += 1
+
+
+@njit
+def act(
+    i,
     n_ticks,
     n_log,
     cc,
     cs,
     rcfg,
     rst,
-    ad,
-    bd,
-    jp_r_plant,
-    slip_times,
-    slip_values,
-    slip_amp,
-    slip_period,
-    slip_phase,
+    kcfg,
+    kst,
+    ls,
+    plant,
+    slip,
     ref_r,
     ref_rdot,
-    counts_per_rev,
-    enc_noise,
-    enc_seed,
-    fix_capture,
-    fix_arrive,
-    fix_ok,
-    fix_offset,
-    q,
-    pose,
-    log,
-    acc,
-    fix_log,
+    outside_pose,
+    out,
 ):
-    """The closed loop over ticks 0..n_ticks (the last only senses, logs and scores).
-
-    fix_capture / fix_arrive (F,) int64 ticks, fix_ok (F,) bool, fix_offset (F, 3): the
-    planned fixes. fix_log (F, 4): [capture time, arrived (0/1), used (0/1), unused].
-    """
-    if enc_noise > 0.0:
-        np.random.seed(enc_seed)  # noqa: NPY002 (numba: the in-kernel generator, seeded)
-    theta_meas = np.empty(4)
-    rate = np.empty(4)
-    slip = np.zeros(4)
-    fix_pose = np.empty(3)
-    pending = np.empty(3)
-    prev_est = np.empty(3)
-    prev_pose = np.empty(3)
-    n_fix = fix_capture.shape[0]
-    kc = 0
-    ka = 0
-    n_pos = cc.n_pos
-    row = 0
-    for i in range(n_ticks + 1):
-        t = i * cc.servo_period
-        # sensors at t
-        quantise(q[:4], counts_per_rev, theta_meas)
-        if enc_noise > 0.0:
-            for c in range(4):
-                theta_meas[c] += enc_noise * np.random.normal()  # noqa: NPY002
+    """Controller, scoring, logging and the plant step of tick i."""
+    ip = i // cc.n_pos
+    controller_tick(
+        cc,
+        cs,
+        rcfg,
+        rst,
+        kcfg,
+        kst,
+        i,
+        ls.theta_meas,
+        ls.rate,
+        ls.fix[0] > 0.5,
+        ls.fix[1],
+        ls.fix[2:],
+        ref_r[ip],
+        ref_rdot[ip],
+        outside_pose,
+    )
+    pose = plant.pose
+    acc = out.acc
+    if i > 0:
+        jx = (cs.est[0] - ls.prev[0]) - (pose[0] - ls.prev[3])
+        jy = (cs.est[1] - ls.prev[1]) - (pose[1] - ls.prev[4])
+        acc[M_JUMP_MAX] = max(acc[M_JUMP_MAX], math.sqrt(jx * jx + jy * jy))
+    for j in range(3):
+        ls.prev[j] = cs.est[j]
+        ls.prev[3 + j] = pose[j]
+    t = i * cc.servo_period
+    slip_at(slip.times, slip.values, slip.amplitude, slip.period, slip.phase, t, ls.slip)
+    if i % cc.n_pos == 0:
+        _metrics_sample(acc, ref_r[ip], pose, cs.est)
+    row = ls.idx[2]
+    if n_log > 0 and i % n_log == 0 and row < out.log.shape[0]:
+        log = out.log
+        log[row, 0] = t
+        kappa = kst.x[3:] if cc.est_kind == EST_KALMAN else rst.kappa
+        for j in range(3):
+            log[row, 1 + j] = ref_r[ip, j]
+            log[row, 4 + j] = pose[j]
+            log[row, 7 + j] = cs.est[j]
         for c in range(4):
-            rate[c] = q[4 + c]
-        while kc < n_fix and fix_capture[kc] == i:
-            for j in range(3):
-                pending[j] = pose[j] + fix_offset[kc, j]
-            kc += 1
-        has_fix = False
-        t_cap = 0.0
-        while ka < n_fix and fix_arrive[ka] == i:
-            fix_log[ka, 0] = fix_capture[ka] * cc.servo_period
-            fix_log[ka, 1] = 1.0 if fix_ok[ka] else 0.0
-            if fix_ok[ka]:
-                has_fix = True
-                t_cap = fix_capture[ka] * cc.servo_period
-                for j in range(3):
-                    fix_pose[j] = pending[j]
-                fix_log[ka, 2] = 1.0
-            ka += 1
-        ip = i // n_pos
-        controller_tick(
+            b = 10 + 5 * c
+            log[row, b] = plant.q[4 + c]
+            log[row, b + 1] = cs.wheel_ref[c]
+            log[row, b + 2] = cs.tau[c]
+            log[row, b + 3] = ls.slip[c]
+            log[row, b + 4] = kappa[c]
+        ls.idx[2] += 1
+    if i < n_ticks:
+        plant_step(plant.ad, plant.bd, plant.jp_r, plant.q, pose, cs.tau, ls.slip)
+
+
+@njit
+def run_loop(
+    n_ticks,
+    n_log,
+    enc_seed,
+    cc,
+    cs,
+    rcfg,
+    rst,
+    kcfg,
+    kst,
+    ls,
+    plant,
+    slip,
+    plan,
+    ref_r,
+    ref_rdot,
+    out,
+):
+    """The closed loop over ticks 0..n_ticks (the last only senses, logs and scores)."""
+    if plan.enc_noise > 0.0:
+        np.random.seed(enc_seed)  # noqa: NPY002 (numba's in-kernel generator, seeded)
+    for i in range(n_ticks + 1):
+        sense(i, cc, ls, plant, plan, out)
+        act(
+            i,
+            n_ticks,
+            n_log,
             cc,
             cs,
             rcfg,
             rst,
-            i,
-            theta_meas,
-            rate,
-            has_fix,
-            t_cap,
-            fix_pose,
-            ref_r[ip],
-            ref_rdot[ip],
-            pose,
+            kcfg,
+            kst,
+            ls,
+            plant,
+            slip,
+            ref_r,
+            ref_rdot,
+            plant.pose,
+            out,
         )
-        # scoring
-        if i > 0:
-            jx = (cs.est[0] - prev_est[0]) - (pose[0] - prev_pose[0])
-            jy = (cs.est[1] - prev_est[1]) - (pose[1] - prev_pose[1])
-            acc[M_JUMP_MAX] = max(acc[M_JUMP_MAX], math.sqrt(jx * jx + jy * jy))
-        for j in range(3):
-            prev_est[j] = cs.est[j]
-            prev_pose[j] = pose[j]
-        slip_at(slip_times, slip_values, slip_amp, slip_period, slip_phase, t, slip)
-        if i % n_pos == 0:
-            _metrics_sample(acc, ref_r[ip], pose, cs.est)
-        if n_log > 0 and i % n_log == 0 and row < log.shape[0]:
-            log[row, 0] = t
-            for j in range(3):
-                log[row, 1 + j] = ref_r[ip, j]
-                log[row, 4 + j] = pose[j]
-                log[row, 7 + j] = cs.est[j]
-            for c in range(4):
-                b = 10 + 5 * c
-                log[row, b] = q[4 + c]
-                log[row, b + 1] = cs.wheel_ref[c]
-                log[row, b + 2] = cs.tau[c]
-                log[row, b + 3] = slip[c]
-                log[row, b + 4] = rst.kappa[c]
-            row += 1
-        if i < n_ticks:
-            plant_step(ad, bd, jp_r_plant, q, pose, cs.tau, slip)
 
 
 @dataclass(frozen=True)
@@ -236,17 +317,71 @@ def _ticks(name: str, period_s: float, servo_s: float) -> int:
     return _checks.multiple_of(name, period_s, servo_s, "timing.servo_period")
 
 
-def simulate(scenario: Scenario) -> SimResult:
-    """Run one scenario through the compiled closed loop."""
-    sc = scenario
-    if sc.estimator in ("kalman", "wpilib"):
-        from .estimation.comparators import simulate_with  # issue: comparators
+@dataclass
+class Prepared:
+    """Everything one run needs, as arrays the compiled loop takes (see :func:`prepare`)."""
 
-        return simulate_with(sc)
+    scenario: Scenario
+    n_ticks: int
+    n_log: int
+    duration: float
+    cc: ControllerConfig
+    cs: ControllerState
+    gains: ServoGains
+    rcfg: RectifierConfig
+    rst: RectifierState
+    kcfg: KalmanConfig
+    kst: KalmanState
+    ls: LoopState
+    plant: PlantArrays
+    slip: SlipArrays
+    plan: SensorPlan
+    ref_r: np.ndarray
+    ref_rdot: np.ndarray
+    out: Outputs
+
+    def result(self) -> SimResult:
+        """The SimResult of the (finished) run."""
+        kal = self.cc.est_kind == EST_KALMAN
+        counters = {
+            "fixes_used": int(self.kst.counters[0] if kal else self.rst.counters[0]),
+            "fixes_rejected": int(self.kst.counters[1]) if kal else 0,
+            "kappa_updates": int(self.kst.counters[0] if kal else self.rst.counters[1]),
+            "skid_skips": int(self.kst.counters[3] if kal else self.rst.counters[2]),
+            "short_skips": 0 if kal else int(self.rst.counters[3]),
+            "late_fixes": int(self.kst.counters[2] if kal else self.rst.counters[4]),
+        }
+        return SimResult(
+            scenario=self.scenario,
+            log=self.out.log,
+            metrics=metrics_from(self.out.acc, self.duration, self.n_ticks),
+            fixes=self.out.fix_log[:, :3],
+            kappa=(self.kst.x[3:] if kal else self.rst.kappa).copy(),
+            counters=counters,
+            gains=self.gains,
+            final_pose=self.plant.pose.copy(),
+        )
+
+
+ESTIMATOR_KINDS = {
+    "oracle": EST_ORACLE,
+    "odometry": EST_ENCODER,
+    "rectified": EST_ENCODER,
+    "symptomatic": EST_ENCODER,
+    "preventive-paper": EST_ENCODER,
+    "preventive-per-wheel": EST_ENCODER,
+    "both": EST_ENCODER,
+    "kalman": EST_KALMAN,
+    "wpilib": EST_EXTERNAL,
+}
+
+
+def prepare(scenario: Scenario) -> Prepared:
+    """Validate the scenario's timing and build every array of the run."""
+    sc = scenario
     timing = sc.timing
     ts = timing.servo_period
-    duration = sc.duration
-    n_ticks = math.ceil(duration / ts - 1e-9)  # whole servo ticks covering the duration
+    n_ticks = math.ceil(sc.duration / ts - 1e-9)  # whole servo ticks covering the duration
     duration = n_ticks * ts
     n_pos = timing.position_ticks
     n_log = 0
@@ -257,86 +392,105 @@ def simulate(scenario: Scenario) -> SimResult:
                 "output.log_period: expected a multiple of timing.position_period "
                 f"({timing.position_period} s), got {sc.log_period} s"
             )
-    est_kind = EST_ORACLE if sc.estimator == "oracle" else EST_ENCODER
+    est_kind = ESTIMATOR_KINDS[sc.estimator]
     cc, cs, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est_kind)
-    rect = sc.effective_rectification()
     vis = sc.vision
     n_vis = _ticks("vision.period", vis.period, ts)
     n_lat = 0 if vis.latency == 0.0 else _ticks("vision.latency", vis.latency, ts)
-    history_s = vis.latency + 0.5
-    rcfg = make_config(rect, timing.encoder_period)
-    rst = make_state(rect, timing.encoder_period, history_s)
-
-    plan = plan_fixes(vis, duration)
-    k = np.arange(1, plan.capture_times.shape[0] + 1, dtype=np.int64)
-    fix_capture = k * n_vis
+    rcfg, rst, kcfg, kst = make_estimators(
+        est_kind,
+        sc.vehicle,
+        timing,
+        sc.effective_rectification(),
+        getattr(sc, "kalman", None) or KalmanParams(),
+        vis.latency + 0.5,
+    )
+    fixes = plan_fixes(vis, duration)
+    fix_capture = np.arange(1, fixes.capture_times.shape[0] + 1, dtype=np.int64) * n_vis
     fix_arrive = fix_capture + n_lat
     keep = fix_arrive <= n_ticks
-    fix_capture, fix_arrive = fix_capture[keep], fix_arrive[keep]
-    fix_ok = plan.arrives[keep].copy()
-    fix_offset = np.ascontiguousarray(plan.offset[keep])
-
-    n_ref = n_ticks // n_pos + 1
-    t_ref = np.arange(n_ref) * timing.position_period
+    plan = SensorPlan(
+        counts_per_rev=int(sc.encoder.counts_per_rev),
+        enc_noise=float(sc.encoder.noise_rad),
+        fix_capture=fix_capture[keep],
+        fix_arrive=fix_arrive[keep],
+        fix_ok=fixes.arrives[keep].copy(),
+        fix_offset=np.ascontiguousarray(fixes.offset[keep]),
+    )
+    t_ref = np.arange(n_ticks // n_pos + 1) * timing.position_period
     ref_r, ref_rdot = sc.trajectory.sample(t_ref)
-    ref_r = np.ascontiguousarray(ref_r, dtype=float)
-    ref_rdot = np.ascontiguousarray(ref_rdot, dtype=float)
-
     model = discretize(sc.vehicle, ts)
-    jp_r = sc.vehicle.wheel_radius * jacobian_pinv(sc.vehicle)
-    q = np.zeros(8)
-    pose = np.zeros(3)
-    n_rows = (n_ticks // n_log + 1) if n_log else 0
-    log = np.zeros((n_rows, len(LOG_COLUMNS)))
-    acc = np.zeros(N_METRICS)
-    fix_log = np.zeros((fix_capture.shape[0], 4))
-    sp = sc.slip
-    run_loop(
-        n_ticks,
-        n_log,
-        cc,
-        cs,
-        rcfg,
-        rst,
+    plant = PlantArrays(
         np.ascontiguousarray(model.A),
         np.ascontiguousarray(model.B),
-        jp_r,
-        sp.times,
-        sp.values,
-        sp.amplitude,
-        sp.period,
-        sp.phase,
-        ref_r,
-        ref_rdot,
-        sc.encoder.counts_per_rev,
-        sc.encoder.noise_rad,
-        sc.encoder.seed,
-        fix_capture,
-        fix_arrive,
-        fix_ok,
-        fix_offset,
-        q,
-        pose,
-        log,
-        acc,
-        fix_log,
+        sc.vehicle.wheel_radius * jacobian_pinv(sc.vehicle),
+        np.zeros(8),
+        np.zeros(3),
     )
-    return SimResult(
+    sp = sc.slip
+    n_rows = (n_ticks // n_log + 1) if n_log else 0
+    out = Outputs(
+        np.zeros((n_rows, len(LOG_COLUMNS))),
+        np.zeros(N_METRICS),
+        np.zeros((plan.fix_capture.shape[0], 4)),
+    )
+    ls = LoopState(
+        np.zeros(3, dtype=np.int64),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(4),
+        np.zeros(5),
+        np.zeros(3),
+        np.zeros(6),
+    )
+    return Prepared(
         scenario=sc,
-        log=log,
-        metrics=metrics_from(acc, duration, n_ticks),
-        fixes=fix_log[:, :3],
-        kappa=rst.kappa.copy(),
-        counters={
-            "fixes_used": int(rst.counters[0]),
-            "kappa_updates": int(rst.counters[1]),
-            "skid_skips": int(rst.counters[2]),
-            "short_skips": int(rst.counters[3]),
-            "late_fixes": int(rst.counters[4]),
-        },
+        n_ticks=n_ticks,
+        n_log=n_log,
+        duration=duration,
+        cc=cc,
+        cs=cs,
         gains=gains,
-        final_pose=pose.copy(),
+        rcfg=rcfg,
+        rst=rst,
+        kcfg=kcfg,
+        kst=kst,
+        ls=ls,
+        plant=plant,
+        slip=SlipArrays(sp.times, sp.values, sp.amplitude, sp.period, sp.phase),
+        plan=plan,
+        ref_r=np.ascontiguousarray(ref_r, dtype=float),
+        ref_rdot=np.ascontiguousarray(ref_rdot, dtype=float),
+        out=out,
     )
+
+
+def simulate(scenario: Scenario) -> SimResult:
+    """Run one scenario through the compiled closed loop."""
+    if scenario.estimator == "wpilib":
+        from .estimation.wpilib import simulate_wpilib
+
+        return simulate_wpilib(scenario)
+    p = prepare(scenario)
+    run_loop(
+        p.n_ticks,
+        p.n_log,
+        p.scenario.encoder.seed,
+        p.cc,
+        p.cs,
+        p.rcfg,
+        p.rst,
+        p.kcfg,
+        p.kst,
+        p.ls,
+        p.plant,
+        p.slip,
+        p.plan,
+        p.ref_r,
+        p.ref_rdot,
+        p.out,
+    )
+    return p.result()
 
 
 def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, float]:
@@ -358,6 +512,3 @@ def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, fl
         "duration_s": float(duration),
         "servo_steps": int(n_ticks),
     }
-
-
-_ = ControllerState  # re-exported for users building their own loops

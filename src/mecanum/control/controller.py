@@ -19,12 +19,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import _checks
 from .._jit import njit
 from ..errors import MecanumError
+from ..estimation.kalman import (
+    KalmanParams,
+    kalman_encoder,
+    kalman_estimate,
+    kalman_fix,
+    make_kalman,
+)
 from ..estimation.rectification import (
-    RectifierConfig,
-    RectifierState,
     make_config,
     make_state,
     rectifier_encoder,
@@ -45,6 +49,7 @@ from .servo import design, servo_step
 EST_ORACLE = 0
 EST_ENCODER = 1  # odometry / symptomatic / preventive / both: the rectifier core
 EST_EXTERNAL = 2  # an estimate supplied from outside (e.g. WPILib's estimator)
+EST_KALMAN = 3  # the multi-rate EKF of mecanum.estimation.kalman
 
 
 class ControllerConfig(NamedTuple):
@@ -110,6 +115,8 @@ def controller_tick(
     cs,
     rcfg,
     rst,
+    kcfg,
+    kst,
     tick,
     theta_meas,
     rate_meas,
@@ -125,26 +132,37 @@ def controller_tick(
     theta_meas (4,) rad: encoder reading (used on encoder ticks); rate_meas (4,) rad/s: the
     drives' wheel rates; fix_pose (3,) captured at t_capture s (used when has_fix); r, r_dot
     (3,): reference pose and rate (used on position ticks); outside_pose (3,): the estimate
-    for the oracle / external estimators. Torques land in cs.tau.
+    for the oracle / external estimators. (rcfg, rst) is the rectifier, (kcfg, kst) the
+    Kalman filter; only the one ``cc.est_kind`` names is advanced. Torques land in cs.tau.
     """
     t = tick * cc.servo_period
+    kalman = cc.est_kind == EST_KALMAN
     if tick > 0 and tick % cc.n_enc == 0:
-        rectifier_encoder(rcfg, cc.jp_r, rst, t, theta_meas)
+        if kalman:
+            kalman_encoder(kcfg, cc.jp_r, kst, t, theta_meas)
+        else:
+            rectifier_encoder(rcfg, cc.jp_r, rst, t, theta_meas)
     if has_fix:
-        rectifier_fix(rcfg, rst, t_capture, fix_pose)
+        if kalman:
+            kalman_fix(kcfg, cc.jp_r, kst, t_capture, fix_pose)
+        else:
+            rectifier_fix(rcfg, rst, t_capture, fix_pose)
     if cc.est_kind == EST_ENCODER:
         rectifier_estimate(rst, cs.est)
+    elif kalman:
+        kalman_estimate(kst, cs.est)
     else:
         for j in range(3):
             cs.est[j] = outside_pose[j]
     if tick % cc.n_pos == 0:
+        kappa = kst.x[3:] if kalman else rst.kappa
         position_step(
             cc.kp,
             cc.speed_limit,
             cc.yaw_rate_limit,
             cc.j_over_r,
             cc.wheel_limit,
-            rst.kappa,
+            kappa,
             r,
             r_dot,
             cs.est,
@@ -153,12 +171,44 @@ def controller_tick(
     servo_step(cc.h_rate, cc.k, cc.tau_max, cc.anti_windup, rate_meas, cs.wheel_ref, cs.z, cs.tau)
 
 
+def make_estimators(
+    est_kind: int,
+    vehicle: VehicleParams,
+    timing: TimingParams,
+    rect: RectificationParams,
+    kalman: KalmanParams,
+    history_s: float,
+    initial_pose: object = (0.0, 0.0, 0.0),
+    initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+):
+    """(rcfg, rst, kcfg, kst): the rectifier and the Kalman filter the tick kernel takes.
+
+    The one not selected by ``est_kind`` gets a minimal history (it is never advanced).
+    """
+    kal = est_kind == EST_KALMAN
+    rcfg = make_config(rect, timing.encoder_period)
+    rst = make_state(
+        rect, timing.encoder_period, 0.0 if kal else history_s, initial_pose, initial_angles
+    )
+    kcfg, kst = make_kalman(
+        kalman,
+        vehicle.wheel_radius,
+        timing.encoder_period,
+        history_s if kal else 0.0,
+        initial_pose,
+        initial_angles,
+    )
+    return rcfg, rst, kcfg, kst
+
+
 class Controller:
     """Deployable controller: call :meth:`tick` once per servo period.
 
     ``tick(wheel_angles, wheel_rates, r, r_dot, fix=None)`` with angles (4,) rad from the
     encoders, rates (4,) rad/s from the drives, the reference pose and rate (world), and an
     optional fix ``(capture_time_s, (x, y, theta))``; returns the torques (4,) N·m.
+    ``estimator`` is ``"rectified"`` (odometry with the given rectification; all off = plain
+    odometry) or ``"kalman"``. The same compiled tick runs inside the simulator.
     """
 
     def __init__(
@@ -168,18 +218,28 @@ class Controller:
         servo: ServoParams | None = None,
         position: PositionParams | None = None,
         rectification: RectificationParams | None = None,
+        estimator: str = "rectified",
+        kalman: KalmanParams | None = None,
         history_s: float = 2.0,
         initial_pose: object = (0.0, 0.0, 0.0),
         initial_angles: object = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
+        if estimator not in ("rectified", "kalman"):
+            raise MecanumError(f"estimator: expected 'rectified' or 'kalman', got {estimator!r}")
         timing = timing or TimingParams()
-        rect = rectification or RectificationParams()
+        kind = EST_KALMAN if estimator == "kalman" else EST_ENCODER
         self.cfg, self.state, self.gains = make_controller(
-            vehicle, timing, servo or ServoParams(), position or PositionParams(), EST_ENCODER
+            vehicle, timing, servo or ServoParams(), position or PositionParams(), kind
         )
-        self.rect_cfg: RectifierConfig = make_config(rect, timing.encoder_period)
-        self.rect_state: RectifierState = make_state(
-            rect, timing.encoder_period, history_s, initial_pose, initial_angles
+        self.rect_cfg, self.rect_state, self.kalman_cfg, self.kalman_state = make_estimators(
+            kind,
+            vehicle,
+            timing,
+            rectification or RectificationParams(),
+            kalman or KalmanParams(),
+            history_s,
+            initial_pose,
+            initial_angles,
         )
         self._tick = 0
         self._nofix = np.zeros(3)
@@ -197,6 +257,8 @@ class Controller:
     @property
     def kappa(self) -> np.ndarray:
         """Effective-radius factors (4,) in use."""
+        if self.cfg.est_kind == EST_KALMAN:
+            return self.kalman_state.x[3:].copy()
         return self.rect_state.kappa.copy()
 
     def tick(self, wheel_angles, wheel_rates, r, r_dot, fix=None) -> np.ndarray:
@@ -213,14 +275,18 @@ class Controller:
         if fix is None:
             has, tc, fp = False, 0.0, self._nofix
         else:
-            tc = _checks.finite("fix capture time", fix[0])
-            fp = _checks.array("fix pose", fix[1], (3,))
+            tc = float(fix[0])
+            fp = np.asarray(fix[1], dtype=np.float64)
+            if fp.shape != (3,) or not (np.all(np.isfinite(fp)) and np.isfinite(tc)):
+                raise MecanumError(f"fix: expected (finite time, finite pose (3,)), got {fix!r}")
             has = True
         controller_tick(
             self.cfg,
             self.state,
             self.rect_cfg,
             self.rect_state,
+            self.kalman_cfg,
+            self.kalman_state,
             self._tick,
             theta,
             rate,
