@@ -1,0 +1,194 @@
+"""Comparator: WPILib's ``MecanumDrivePoseEstimator`` (robotpy-wpimath) in our closed loop.
+
+Install with ``pip install mecanum[wpilib]``. The adapter feeds WPILib exactly what a robot
+would: at every encoder sample ``updateWithTime(t, heading, wheel_positions)`` on *simulated*
+time (never the wall-clock ``update``), wheel positions in metres (R_w·theta) in its order
+front-left, front-right, rear-left, rear-right (ours); the heading from our encoder odometry
+(kappa = 1: the paper's vehicle has no gyro; ``ideal_gyro=True`` hands it the true heading
+instead); each arriving fix through ``addVisionMeasurement(pose, capture_time)``.
+
+What it cannot do, by design: its gain is fixed by the standard deviations (no adaptation),
+it has no slip or scale state (it never learns kappa, so the wheel commands are never
+corrected and the drift restarts after every fix), and it keeps a 1.5 s pose history: a fix
+older than that is ignored by WPILib without a word (this adapter counts such fixes as late).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _checks
+from ..errors import MecanumError
+from ..geometry import wrap_angle
+from ..params import VehicleParams
+from .odometry import Odometry
+
+WPILIB_HISTORY_S = 1.5
+
+
+@dataclass(frozen=True)
+class WpilibParams:
+    """Standard deviations handed to WPILib (x m, y m, heading rad).
+
+    The defaults are the best setting of the sweep in ``mecanum compare --sweep-wpilib``
+    over the published comparison scenarios (see docs/comparators.md).
+    """
+
+    state_std: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    vision_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    ideal_gyro: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("state_std", "vision_std"):
+            v = getattr(self, name)
+            if len(v) != 3:
+                raise MecanumError(f"wpilib.{name}: expected 3 values (x, y, heading), got {v!r}")
+            for i, s in enumerate(v):
+                _checks.positive(f"wpilib.{name}[{i}]", s)
+        if not isinstance(self.ideal_gyro, bool):
+            raise MecanumError(
+                f"wpilib.ideal_gyro: expected true or false, got {self.ideal_gyro!r}"
+            )
+
+
+def _wpimath():
+    try:
+        from wpimath import estimator, geometry, kinematics
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise MecanumError(
+            "estimator.kind: 'wpilib' needs robotpy-wpimath: pip install 'mecanum[wpilib]'"
+        ) from exc
+    return estimator, geometry, kinematics
+
+
+class WpilibEstimator:
+    """Adapter with the estimator interface: ``encoder(t, angles)``, ``fix(t_k, pose)``,
+    ``estimate`` (x m, y m, theta rad continuous) and ``kappa`` (always ones)."""
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        params: WpilibParams | None = None,
+        sample_period_s: float = 1e-3,
+        initial_pose: object = (0.0, 0.0, 0.0),
+    ) -> None:
+        est_mod, geo, kin = _wpimath()
+        self._geo = geo
+        self._kin_mod = kin
+        self.params = params or WpilibParams()
+        L, l = vehicle.half_wheelbase, vehicle.half_track
+        self._kinematics = kin.MecanumDriveKinematics(
+            geo.Translation2d(L, l),
+            geo.Translation2d(L, -l),
+            geo.Translation2d(-L, l),
+            geo.Translation2d(-L, -l),
+        )
+        pose0 = _checks.array("initial_pose", initial_pose, (3,))
+        self._radius = vehicle.wheel_radius
+        self._odo = Odometry(
+            vehicle, initial_pose=pose0, sample_period_s=sample_period_s, history_s=0.05
+        )
+        self._est = est_mod.MecanumDrivePoseEstimator(
+            self._kinematics,
+            geo.Rotation2d(float(pose0[2])),
+            kin.MecanumDriveWheelPositions(),
+            geo.Pose2d(float(pose0[0]), float(pose0[1]), geo.Rotation2d(float(pose0[2]))),
+            tuple(float(s) for s in self.params.state_std),
+            tuple(float(s) for s in self.params.vision_std),
+        )
+        self._heading = float(pose0[2])
+        self._t = 0.0
+        self.late_fixes = 0
+        self.fixes = 0
+
+    def encoder(self, t: float, wheel_angles: np.ndarray, true_heading: float | None = None):
+        """One encoder sample at simulated time t (s): angles (4,) rad."""
+        odo_heading = self._odo.update(t, wheel_angles)[2]
+        heading = (
+            true_heading if self.params.ideal_gyro and true_heading is not None else odo_heading
+        )
+        wp = self._kin_mod.MecanumDriveWheelPositions()
+        r = self._radius
+        wp.frontLeft = r * float(wheel_angles[0])
+        wp.frontRight = r * float(wheel_angles[1])
+        wp.rearLeft = r * float(wheel_angles[2])
+        wp.rearRight = r * float(wheel_angles[3])
+        self._est.updateWithTime(float(t), self._geo.Rotation2d(float(heading)), wp)
+        self._t = float(t)
+
+    def fix(self, capture_time: float | None, pose: object = None) -> bool:
+        """Hand a fix to WPILib; None means no measurement. Returns False for a fix WPILib
+        will ignore (older than its 1.5 s history)."""
+        if capture_time is None:
+            return False
+        p = _checks.array("pose", pose, (3,))
+        if self._t - capture_time > WPILIB_HISTORY_S:
+            self.late_fixes += 1
+            return False
+        self._est.addVisionMeasurement(
+            self._geo.Pose2d(float(p[0]), float(p[1]), self._geo.Rotation2d(float(p[2]))),
+            float(capture_time),
+        )
+        self.fixes += 1
+        return True
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """WPILib's pose, heading unwrapped to stay continuous with the previous estimate."""
+        p = self._est.getEstimatedPosition()
+        th = self._heading + float(wrap_angle(p.rotation().radians() - self._heading))
+        self._heading = th
+        return np.array([p.X(), p.Y(), th])
+
+    @property
+    def kappa(self) -> np.ndarray:
+        """WPILib has no scale state: always ones."""
+        return np.ones(4)
+
+
+def simulate_wpilib(scenario):
+    """Run a scenario whose estimator is ``wpilib``: the compiled sense/act kernels per tick
+    with WPILib's estimate handed to the controller (a Python-level loop: ~20x slower than
+    the compiled one, still faster than real time)."""
+    from ..sim import act, prepare, sense
+
+    p = prepare(scenario)
+    sc = scenario
+    est = WpilibEstimator(
+        sc.vehicle, sc.wpilib if hasattr(sc, "wpilib") else None, sc.timing.encoder_period
+    )
+    n_enc = p.cc.n_enc
+    ts = p.cc.servo_period
+    outside = np.zeros(3)
+    for i in range(p.n_ticks + 1):
+        sense(i, p.cc, p.ls, p.plant, p.plan, p.out)
+        if i > 0 and i % n_enc == 0:
+            est.encoder(i * ts, p.ls.theta_meas, float(p.plant.pose[2]))
+        if p.ls.fix[0] > 0.5:
+            est.fix(float(p.ls.fix[1]), p.ls.fix[2:])
+        outside[:] = est.estimate
+        act(
+            i,
+            p.n_ticks,
+            p.n_log,
+            p.cc,
+            p.cs,
+            p.rcfg,
+            p.rst,
+            p.kcfg,
+            p.kst,
+            p.ls,
+            p.plant,
+            p.slip,
+            p.ref_r,
+            p.ref_rdot,
+            outside,
+            p.out,
+        )
+    res = p.result()
+    res.counters["fixes_used"] = est.fixes
+    res.counters["late_fixes"] = est.late_fixes
+    res.counters["kappa_updates"] = 0
+    return res
