@@ -6,8 +6,21 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+import os
+import re
+import tomllib
+import types
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Union, get_args, get_origin, get_type_hints
 
+import numpy as np
+
+from . import _checks
+from . import slip as slip_module
+from . import trajectory as trajectory_module
 from .errors import MecanumError
 from .params import (
     EncoderParams,
@@ -20,7 +33,7 @@ from .params import (
 )
 from .slip import SlipProfile
 from .slip import none as no_slip
-from .trajectory import Trajectory
+from .trajectory import DEFAULT_LIMITS, Limits, Trajectory
 
 ESTIMATORS = (
     "oracle",
@@ -88,3 +101,628 @@ class Scenario:
             sym, prev = presets[self.estimator]
             return replace(r, symptomatic=sym, preventive=prev)
         return r
+
+
+# --------------------------------------------------------------------------- scenario files
+
+
+class ScenarioError(MecanumError):
+    """A scenario that cannot be loaded: ``problems`` holds one line per problem found.
+
+    ``str(error)`` is the problems joined by newlines; ``source`` names where the data came
+    from (a file path, or ``"<dict>"``) when the problems are about its contents.
+    """
+
+    def __init__(self, problems: Sequence[str], source: str | None = None) -> None:
+        self.problems = [str(p) for p in problems]
+        self.source = source
+        super().__init__("\n".join(self.problems))
+
+    def __reduce__(self):  # keep problems intact through pickling (multiprocessing)
+        return (type(self), (self.problems, self.source))
+
+
+_Checker = Callable[[str, Any], Any]
+"""A key's type check: (where, raw value) -> value as the constructor wants it, or raise."""
+
+
+class _TypeProblem(Exception):
+    """A value of the wrong type (internal: collected as a problem line)."""
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number(where: str, value: object) -> float:
+    if not _is_number(value):
+        raise _TypeProblem(f"{where}: expected a number, got {value!r}")
+    return float(value)
+
+
+def _optional_number(where: str, value: object) -> float | None:
+    return None if value is None else _number(where, value)
+
+
+def _integer(where: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _TypeProblem(f"{where}: expected an integer, got {value!r}")
+    return int(value)
+
+
+def _boolean(where: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise _TypeProblem(f"{where}: expected true or false, got {value!r}")
+    return value
+
+
+def _string(where: str, value: object) -> str:
+    if not isinstance(value, str):
+        raise _TypeProblem(f"{where}: expected a string, got {value!r}")
+    return value
+
+
+def _number_list(where: str, value: object) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise _TypeProblem(f"{where}: expected a list of numbers, got {value!r}")
+    return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
+
+
+def _number_rows(where: str, value: object) -> tuple[tuple[float, ...], ...]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise _TypeProblem(f"{where}: expected a list of rows of numbers, got {value!r}")
+    return tuple(_number_list(f"{where}[{i}]", row) for i, row in enumerate(value))
+
+
+def _table_list(where: str, value: object) -> list[dict[str, Any]]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise _TypeProblem(f"{where}: expected a list of tables, got {value!r}")
+    for i, item in enumerate(value):
+        if not isinstance(item, Mapping):
+            raise _TypeProblem(f"{where}[{i}]: expected a table, got {item!r}")
+    return [dict(item) for item in value]
+
+
+def _checker_for(tp: object) -> _Checker:
+    """The checker of a dataclass field type (float, int, bool, str, tuple, float | None)."""
+    if tp is bool:
+        return _boolean
+    if tp is int:
+        return _integer
+    if tp is float:
+        return _number
+    if tp is str:
+        return _string
+    origin, args = get_origin(tp), get_args(tp)
+    if origin is tuple:
+        return _number_list
+    if origin in (Union, types.UnionType) and set(args) == {float, type(None)}:
+        return _optional_number
+    raise TypeError(f"no scenario-file type check for field type {tp!r}")
+
+
+@dataclass(frozen=True)
+class _Key:
+    """One allowed key of a section: its type check and whether it must be given."""
+
+    check: _Checker
+    required: bool = False
+
+
+def _dataclass_keys(cls: type) -> dict[str, _Key]:
+    """The keys of a section mirroring a parameter dataclass: exactly its init fields."""
+    hints = get_type_hints(cls)
+    return {f.name: _Key(_checker_for(hints[f.name])) for f in fields(cls) if f.init}
+
+
+_PARAM_SECTIONS: dict[str, type] = {
+    "vehicle": VehicleParams,
+    "timing": TimingParams,
+    "servo": ServoParams,
+    "position": PositionParams,
+    "encoder": EncoderParams,
+    "vision": VisionParams,
+    "rectification": RectificationParams,
+}
+"""Sections whose keys are the field names of a parameter dataclass."""
+
+_LIMIT_KEYS = _dataclass_keys(Limits)
+
+TRAJECTORY_KINDS: dict[str, dict[str, _Key]] = {
+    "benchmark": {**_LIMIT_KEYS},
+    "step": {"target": _Key(_number_list, required=True), **_LIMIT_KEYS},
+    "moves": {
+        "moves": _Key(_table_list, required=True),
+        "start": _Key(_number_list),
+        **_LIMIT_KEYS,
+    },
+}
+"""``[trajectory]`` kinds and the keys each accepts besides ``kind``."""
+
+_VEC4 = _Key(_number_list, required=True)
+SLIP_KINDS: dict[str, dict[str, _Key]] = {
+    "none": {},
+    "constant": {"values": _Key(_number_list)},
+    "uneven": {},
+    "varying": {},
+    "table": {"table": _Key(_number_rows, required=True)},
+    "sine": {
+        "offset": _VEC4,
+        "amplitude": _VEC4,
+        "period": _VEC4,
+        "phase": _Key(_number_list),
+    },
+    "step": {"time": _Key(_number, required=True), "before": _VEC4, "after": _VEC4},
+    "random": {
+        "mean": _VEC4,
+        "sigma": _VEC4,
+        "time_constant": _Key(_number, required=True),
+        "seed": _Key(_integer),
+        "low": _Key(_number),
+        "high": _Key(_number),
+        "sample_period": _Key(_number),
+    },
+}
+"""``[slip]`` kinds and the keys each accepts besides ``kind``."""
+
+ESTIMATOR_KEYS: dict[str, _Key] = {"kind": _Key(_string)}
+"""``[estimator]`` keys. Options of individual estimators go here (one line each)."""
+
+OUTPUT_KEYS: dict[str, _Key] = {"log_period": _Key(_number)}
+"""``[output]`` keys."""
+
+SECTIONS = (
+    "name",
+    "vehicle",
+    "timing",
+    "servo",
+    "position",
+    "trajectory",
+    "slip",
+    "encoder",
+    "vision",
+    "estimator",
+    "rectification",
+    "output",
+)
+"""Top-level keys of a scenario file: ``name`` and the sections, in the documented order."""
+
+
+class _Collector:
+    """Problems found so far, one line each."""
+
+    def __init__(self) -> None:
+        self.problems: list[str] = []
+
+    def add(self, message: str) -> None:
+        for line in str(message).splitlines() or [""]:
+            self.problems.append(line)
+
+
+def _read_keys(
+    where: str,
+    table: Mapping[str, Any],
+    keys: Mapping[str, _Key],
+    out: _Collector,
+    *,
+    skip: Iterable[str] = (),
+    kind: str | None = None,
+) -> tuple[dict[str, Any], dict[str, Any], set[str]]:
+    """Check ``table`` against ``keys``: (raw values, checked values, keys that failed).
+
+    Unknown keys, wrong types and missing required keys are reported to ``out`` (the failed
+    set holds the unknown, mistyped and missing keys); keys in ``skip`` (e.g. ``kind``, read
+    by the caller) are neither checked nor returned.
+    """
+    skip = set(skip)
+    raw: dict[str, Any] = {}
+    value: dict[str, Any] = {}
+    failed: set[str] = set()
+    expected = ", ".join([*sorted(skip), *keys])
+    for key, v in table.items():
+        if key in skip:
+            continue
+        spec = keys.get(key)
+        if spec is None:
+            out.add(f"{where}.{key}: unknown key (expected one of: {expected})")
+            failed.add(str(key))
+            continue
+        try:
+            value[key] = spec.check(f"{where}.{key}", v)
+        except _TypeProblem as exc:
+            out.add(str(exc))
+            failed.add(key)
+            continue
+        raw[key] = v
+    for key, spec in keys.items():
+        if spec.required and key not in table:
+            when = f" (required when kind = {kind!r})" if kind is not None else ""
+            out.add(f"{where}.{key}: missing key{when}")
+            failed.add(key)
+    return raw, value, failed
+
+
+def _named_keys(section: str, message: str) -> set[str]:
+    """Field names a constructor's message starts with: ``section.a/b[i]: ...`` -> {a, b}."""
+    head, sep, _ = message.partition(":")
+    if not sep or not head.startswith(section + "."):
+        return set()
+    return {re.sub(r"\[.*$", "", part) for part in head[len(section) + 1 :].split("/")}
+
+
+def _construct(
+    section: str,
+    build: Callable[..., Any],
+    raw: dict[str, Any],
+    value: dict[str, Any],
+    out: _Collector,
+    rename: Callable[[str], str] = lambda m: m,
+    failed: Iterable[str] = (),
+) -> Any | None:
+    """``build(**value)``, or None after reporting every problem its validation finds.
+
+    The constructor stops at its first problem; the key its message names is then left out
+    (its default takes over) and the rest tried again, so independent problems are all
+    reported. A message that mentions a key already left out (or one in ``failed``: keys
+    whose type was wrong) is a consequence of the default taking over and is not reported;
+    its key is left out too.
+    """
+    trial = dict(raw)  # raw values: messages quote what the file says (-1, not -1.0)
+    dropped = set(failed)
+    bad = bool(dropped)
+    while True:
+        try:
+            build(**trial)
+        except MecanumError as exc:
+            message = rename(str(exc))
+            names = _named_keys(section, message) & trial.keys()
+            if not any(re.search(rf"\b{re.escape(k)}\b", message) for k in dropped):
+                out.add(message)
+            bad = True
+            if not names:
+                return None
+            for name in names:
+                trial.pop(name)
+            dropped |= names
+            continue
+        break
+    return None if bad else build(**value)
+
+
+def _section_table(name: str, data: Mapping[str, Any], out: _Collector) -> Mapping[str, Any]:
+    table = data.get(name, {})
+    if not isinstance(table, Mapping):
+        out.add(f"{name}: expected a table ([{name}]), got {table!r}")
+        return {}
+    return table
+
+
+def _kind(
+    where: str,
+    table: Mapping[str, Any],
+    kinds: Iterable[str],
+    out: _Collector,
+    default: str | None = None,
+) -> str | None:
+    kinds = list(kinds)
+    kind = table.get("kind", default)
+    if kind is None:
+        out.add(f"{where}.kind: missing key (expected one of: {', '.join(kinds)})")
+        return None
+    if kind not in kinds:
+        out.add(f"{where}.kind: expected one of {', '.join(kinds)}, got {kind!r}")
+        return None
+    return kind
+
+
+def _trajectory_message(message: str) -> str:
+    for prefix in ("Limits.", "Trajectory."):
+        if message.startswith(prefix):
+            return "trajectory." + message[len(prefix) :]
+    if message.startswith("trajectory"):
+        return message
+    return "trajectory." + message
+
+
+def _read_trajectory(data: Mapping[str, Any], out: _Collector) -> Trajectory | None:
+    if "trajectory" not in data:
+        out.add(
+            "trajectory: missing section (expected [trajectory] with kind = "
+            f"{' | '.join(repr(k) for k in TRAJECTORY_KINDS)})"
+        )
+        return None
+    table = _section_table("trajectory", data, out)
+    if not isinstance(data["trajectory"], Mapping):
+        return None
+    kind = _kind("trajectory", table, TRAJECTORY_KINDS, out)
+    if kind is None:
+        return None
+    raw, value, failed = _read_keys(
+        "trajectory", table, TRAJECTORY_KINDS[kind], out, skip=("kind",), kind=kind
+    )
+    lim_raw = {k: raw[k] for k in _LIMIT_KEYS if k in raw}
+    lim_val = {k: value[k] for k in _LIMIT_KEYS if k in value}
+    limits = _construct(
+        "trajectory",
+        Limits,
+        lim_raw,
+        lim_val,
+        out,
+        _trajectory_message,
+        failed & _LIMIT_KEYS.keys(),
+    )
+    if failed & {"target", "moves", "start"}:
+        return None
+    try:  # with the default limits when the given ones are bad: report the moves' problems
+        use = limits if limits is not None else DEFAULT_LIMITS
+        if kind == "benchmark":
+            traj = trajectory_module.benchmark(use)
+        elif kind == "step":
+            traj = trajectory_module.step(value["target"], use)
+        else:
+            start = value.get("start", (0.0, 0.0, 0.0))
+            traj = trajectory_module.from_moves(value["moves"], use, start=start)
+    except MecanumError as exc:
+        out.add(_trajectory_message(str(exc)))
+        return None
+    return traj if limits is not None else None
+
+
+def _read_slip(
+    data: Mapping[str, Any], duration: float, out: _Collector
+) -> slip_module.SlipProfile | None:
+    table = _section_table("slip", data, out)
+    kind = _kind("slip", table, SLIP_KINDS, out, default="none")
+    if kind is None:
+        return None
+    keys = SLIP_KINDS[kind]
+    raw, v, failed = _read_keys("slip", table, keys, out, skip=("kind",), kind=kind)
+    if failed & keys.keys():
+        return None
+    try:
+        if kind in ("none", "uneven", "varying") or (kind == "constant" and "values" not in v):
+            return slip_module.scenario(kind)
+        if kind == "constant":
+            return slip_module.constant(v["values"])
+        if kind == "table":
+            return slip_module.table(v["table"])
+        if kind == "sine":
+            return slip_module.sine(
+                v["offset"], v["amplitude"], v["period"], v.get("phase", (0.0,) * 4)
+            )
+        if kind == "step":
+            return slip_module.step(raw["time"], v["before"], v["after"])
+        optional = {k: v[k] for k in ("low", "high", "sample_period") if k in v}
+        return slip_module.random_ou(
+            v["mean"],
+            v["sigma"],
+            raw["time_constant"],
+            duration,
+            v.get("seed", 0),
+            **optional,
+        )
+    except MecanumError as exc:
+        out.add(str(exc))
+        return None
+
+
+def _check_period(name: str, period: float, base: float, base_name: str, out: _Collector) -> bool:
+    try:
+        _checks.multiple_of(name, period, base, base_name)
+    except MecanumError as exc:
+        out.add(str(exc))
+        return False
+    return True
+
+
+def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
+    """Validate scenario data (as parsed from TOML) and build the :class:`Scenario`.
+
+    Every problem is collected (unknown sections and keys, wrong types, out-of-range values,
+    inconsistent periods) and raised together as one :class:`ScenarioError`, one line each,
+    naming the field (``section.key``). ``source`` names the data in the error.
+    """
+    out = _Collector()
+    if not isinstance(data, Mapping):
+        raise ScenarioError([f"expected a table of sections, got {data!r}"], source)
+    for key in data:
+        if key not in SECTIONS:
+            out.add(f"{key}: unknown section (expected one of: {', '.join(SECTIONS)})")
+
+    name = "scenario"
+    if "name" in data:
+        try:
+            name = _string("name", data["name"])
+        except _TypeProblem as exc:
+            out.add(str(exc))
+
+    params: dict[str, Any] = {}
+    for section, cls in _PARAM_SECTIONS.items():
+        table = _section_table(section, data, out)
+        keys = _dataclass_keys(cls)
+        raw, value, failed = _read_keys(section, table, keys, out)
+        params[section] = _construct(section, cls, raw, value, out, failed=failed & keys.keys())
+
+    traj = _read_trajectory(data, out)
+
+    timing: TimingParams | None = params["timing"]
+    if timing is not None and timing.duration is not None:
+        duration = timing.duration
+    elif traj is not None:
+        duration = traj.duration + 5.0
+    else:
+        duration = 1.0  # unknown: only the slip's own checks matter, the scenario fails anyway
+    slip = _read_slip(data, duration, out)
+
+    est_table = _section_table("estimator", data, out)
+    _, est, _ = _read_keys("estimator", est_table, ESTIMATOR_KEYS, out)
+    estimator = est.get("kind", "odometry")
+    if "kind" in est and estimator not in ESTIMATORS:
+        out.add(f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+
+    out_table = _section_table("output", data, out)
+    raw_out, out_value, _ = _read_keys("output", out_table, OUTPUT_KEYS, out)
+    log_period = out_value.get("log_period", 0.01)
+    if "log_period" in raw_out:
+        try:
+            _checks.nonnegative("output.log_period", raw_out["log_period"])
+        except MecanumError as exc:
+            out.add(str(exc))
+            log_period = None
+
+    if timing is not None:  # periods the simulator schedules on whole servo ticks
+        ts = timing.servo_period
+        vision: VisionParams | None = params["vision"]
+        if vision is not None:
+            _check_period("vision.period", vision.period, ts, "timing.servo_period", out)
+            if vision.latency > 0.0:
+                _check_period("vision.latency", vision.latency, ts, "timing.servo_period", out)
+        if log_period:
+            _check_period(
+                "output.log_period",
+                log_period,
+                timing.position_period,
+                "timing.position_period",
+                out,
+            )
+
+    if out.problems:
+        raise ScenarioError(out.problems, source)
+    try:
+        return Scenario(
+            trajectory=traj,
+            name=name,
+            slip=slip,
+            estimator=estimator,
+            log_period=log_period,
+            **params,
+        )
+    except MecanumError as exc:  # pragma: no cover - every check above comes first
+        raise ScenarioError(str(exc).splitlines(), source) from exc
+
+
+def loads(text: str, source: str = "<string>") -> Scenario:
+    """Parse TOML text and build the scenario (:func:`from_dict`)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"{source}: invalid TOML: {exc}"]) from exc
+    return from_dict(data, source)
+
+
+def read(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The parsed TOML of a scenario file, unvalidated (ScenarioError if unreadable)."""
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError as exc:
+        raise ScenarioError([f"{p}: no such scenario file"]) from exc
+    except OSError as exc:
+        raise ScenarioError([f"{p}: cannot read: {exc.strerror or exc}"]) from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})"]) from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"{p}: invalid TOML: {exc}"]) from exc
+
+
+def load(path: str | os.PathLike[str]) -> Scenario:
+    """Read, validate and build a TOML scenario file (schema in ``docs/scenario.md``).
+
+    A file without ``name`` is named after the file (its stem). Raises :class:`ScenarioError`:
+    one line naming the file when it cannot be read or is not TOML, else one line per problem.
+    """
+    data = read(path)
+    if "name" not in data:
+        data = {"name": Path(path).stem, **data}
+    return from_dict(data, str(path))
+
+
+# --------------------------------------------------------------------------- TOML writer
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f"}
+_ESCAPES["\r"] = "\\r"
+
+
+def _toml_string(s: str) -> str:
+    parts = []
+    for ch in s:
+        if ch in _ESCAPES:
+            parts.append(_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            parts.append(f"\\u{ord(ch):04x}")
+        else:
+            parts.append(ch)
+    return '"' + "".join(parts) + '"'
+
+
+def _toml_key(key: object) -> str:
+    if not isinstance(key, str):
+        raise TypeError(f"TOML keys are strings, got {key!r}")
+    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, np.ndarray):
+        return _toml_value(value.tolist())
+    if isinstance(value, Mapping):
+        items = ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())
+        return "{" + items + "}" if items else "{}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} {value!r} as TOML")
+
+
+def _is_table_list(value: object) -> bool:
+    return (
+        isinstance(value, (list, tuple))
+        and len(value) > 0
+        and all(isinstance(v, Mapping) for v in value)
+    )
+
+
+def _write_table(lines: list[str], path: tuple[str, ...], table: Mapping[str, Any]) -> None:
+    tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
+    table_lists = [(k, v) for k, v in table.items() if _is_table_list(v)]
+    for k, v in table.items():
+        if not isinstance(v, Mapping) and not _is_table_list(v):
+            lines.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    for k, v in tables:
+        header = ".".join(_toml_key(p) for p in (*path, k))
+        lines.extend(["", f"[{header}]"])
+        _write_table(lines, (*path, k), v)
+    for k, items in table_lists:
+        header = ".".join(_toml_key(p) for p in (*path, k))
+        for item in items:
+            lines.extend(["", f"[[{header}]]"])
+            _write_table(lines, (*path, k), item)
+
+
+def dumps(data: Mapping[str, Any]) -> str:
+    """TOML text of a scenario dict: ``tomllib.loads(dumps(d)) == d``.
+
+    Top-level scalars first, then one ``[section]`` per table and ``[[a.b]]`` per element of
+    a list of tables (``trajectory.moves``); other lists inline; floats by ``repr`` (exact
+    round trip). Tuples and numpy arrays are written as arrays (they read back as lists).
+    """
+    if not isinstance(data, Mapping):
+        raise TypeError(f"expected a dict of sections, got {data!r}")
+    lines: list[str] = []
+    _write_table(lines, (), data)
+    while lines and lines[0] == "":
+        lines.pop(0)
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,271 @@
+"""The ``mecanum`` command line: parses arguments and calls library functions.
+
+Commands: ``simulate`` (one scenario file), ``model`` (the default vehicle's matrices and servo
+gains), ``reproduce`` (the paper's figures and tables), ``compare`` (estimator comparison).
+
+Exit codes: 0 success; 2 bad input (each problem on its own stderr line, prefixed
+``mecanum: error:``; no output file written) or a command not available in this
+installation; 1 an output that cannot be written; 130 interrupted (Ctrl-C; files are written
+atomically, so no partial file is left behind).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import MecanumError
+
+EXIT_OK = 0
+EXIT_IO = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+_PREFIX = "mecanum: error: "
+
+
+class _CommandUnavailable(Exception):
+    """A command whose implementing module is missing from this installation."""
+
+
+def _err(line: str) -> None:
+    print(f"{_PREFIX}{line}", file=sys.stderr)
+
+
+def _progress(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------- simulate
+
+
+def _summary(result, paths: dict[str, Path]) -> str:
+    sc = result.scenario
+    m = result.metrics
+    mm = 1000.0
+    est = sc.estimator
+    rect = sc.effective_rectification()
+    if est not in ("oracle", "odometry", "kalman", "wpilib"):
+        parts = []
+        if rect.symptomatic:
+            parts.append(f"symptomatic T_f {rect.lowpass_time_constant:g} s")
+        if rect.preventive != "off":
+            parts.append(f"preventive {rect.preventive}")
+        est = f"{est} ({', '.join(parts) or 'no rectification'})"
+    kappa = " ".join(f"{k:.4f}" for k in np.asarray(result.kappa).ravel())
+    heading_deg = round(math.degrees(m["tracking_heading_final_rad"]), 3) + 0.0  # no "-0.000"
+    lines = [
+        f"scenario    {sc.name}",
+        f"estimator   {est}",
+        f"duration    {m['duration_s']:g} s ({m['servo_steps']} servo steps)",
+        f"tracking    position error RMS {m['tracking_position_rms_m'] * mm:.2f} mm, "
+        f"max {m['tracking_position_max_m'] * mm:.2f} mm, "
+        f"final {m['tracking_position_final_m'] * mm:.2f} mm",
+        f"estimation  position error RMS {m['estimation_position_rms_m'] * mm:.2f} mm",
+        f"heading     final tracking error {heading_deg:.3f} deg",
+        f"kappa       {kappa}",
+        "wrote       " + ", ".join(str(p) for p in paths.values()),
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .scenario import load
+
+    scenario = load(args.scenario)  # before importing the simulator: bad files fail fast
+
+    from .output import write_run
+    from .sim import simulate
+
+    out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
+    try:
+        result = simulate(scenario)
+    except ImportError as exc:
+        raise _CommandUnavailable(
+            f"estimator {scenario.estimator!r} is not available in this installation ({exc})"
+        ) from exc
+    paths = write_run(result, out_dir)
+    print(_summary(result, paths))
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- model
+
+
+def _num(x: float) -> str:
+    return f"{x:>12.6g}"
+
+
+def _cplx(z: complex) -> str:
+    if z.imag == 0.0:
+        return _num(z.real)
+    return f"{z.real:.6g}{z.imag:+.6g}j"
+
+
+_FORMAT = {"float_kind": _num, "complex_kind": _cplx}
+
+
+def _block(title: str, a: np.ndarray) -> str:
+    text = np.array2string(np.asarray(a), formatter=_FORMAT, max_line_width=120)
+    return f"{title}\n{text}\n"
+
+
+def _poles(title: str, poles: np.ndarray) -> str:
+    p = np.asarray(poles)
+    p = p[np.argsort(-np.abs(p), kind="stable")]
+    return f"{title} (largest |pole| {np.max(np.abs(p)):.6f})\n{_block('', p).lstrip()}"
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    from . import _checks
+    from .control.servo import design
+    from .dynamics import discretize, mass_matrix
+    from .kinematics import jacobian, jacobian_pinv
+    from .params import ServoParams, VehicleParams
+
+    period = _checks.positive("--period", args.period)
+    vehicle, servo = VehicleParams(), ServoParams()
+    model = discretize(vehicle, period)
+    out = [
+        f"default vehicle: {vehicle}",
+        f"default servo: {servo}",
+        f"sample period T_s = {period:g} s",
+        "",
+        _block("J (4x3): wheel surface speeds [m/s] = J @ [v_x, v_y, omega_z]", jacobian(vehicle)),
+        _block("J+ (3x4) = (J^T J)^-1 J^T", jacobian_pinv(vehicle)),
+        _block("M (4x4, kg m^2): tau = M theta_ddot + D_theta theta_dot", mass_matrix(vehicle)),
+        _block("A_d (8x8): x = [theta; theta_dot], zero-order hold", model.A),
+        _block("B_d (8x4)", model.B),
+    ]
+    print("\n".join(out), flush=True)  # the model even when the servo design fails below
+    gains = design(vehicle, servo, period)
+    out = [
+        _block("h (4x8): u = -h x + k z (zeros on theta)", gains.h),
+        _block("k (4x4)", gains.k),
+        _poles("closed-loop poles, wheels locked to the chassis (M)", gains.poles_locked),
+        _poles("closed-loop poles, free wheels (diag(J_w))", gains.poles_free),
+    ]
+    print("\n".join(out).rstrip("\n"))
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- reproduce / compare
+
+
+def _lazy(module: str, command: str) -> Callable[..., Path]:
+    """``mecanum.<module>.run``, imported only when the command runs."""
+    try:
+        mod = importlib.import_module(f"mecanum.{module}")
+    except ImportError as exc:
+        if isinstance(exc, ModuleNotFoundError) and exc.name == f"mecanum.{module}":
+            why = f"mecanum.{module} is not part of this installation"
+        else:
+            why = f"importing mecanum.{module} failed: {exc}"
+        raise _CommandUnavailable(f"the {command!r} command is not available ({why})") from exc
+    return mod.run
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    run = _lazy("reproduce", "reproduce")
+    report = run(args.out, quick=args.quick, progress=_progress)
+    print(f"report: {report}")
+    return EXIT_OK
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    run = _lazy("compare", "compare")
+    report = run(args.out, progress=_progress)
+    print(f"report: {report}")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``mecanum`` command."""
+    parser = argparse.ArgumentParser(
+        prog="mecanum",
+        description="Model, control and simulate Mecanum-wheeled vehicles with position "
+        "rectification.",
+    )
+    parser.add_argument("--version", action="version", version=f"mecanum {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser(
+        "simulate",
+        help="run one TOML scenario, write log.csv and metrics.json",
+        description="Run one scenario file (schema: docs/scenario.md) and write log.csv and "
+        "metrics.json into the output directory.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: out/<scenario name>)")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser(
+        "model",
+        help="print the default vehicle's model matrices and servo gains",
+        description="Print J, J+, M, the discretised A_d, B_d, the default servo gains h, k "
+        "and the closed-loop poles on the locked and free-wheel models.",
+    )
+    p.add_argument(
+        "--period", type=float, default=1e-3, metavar="S", help="servo period T_s, s (0.001)"
+    )
+    p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's figures and tables",
+        description="Run the paper's scenarios and write figures, tables and a report.",
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--quick", action="store_true", help="shorter runs, for a smoke test")
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser(
+        "compare",
+        help="compare the estimators on the benchmark",
+        description="Compare the estimators (rectification, Kalman, WPILib) and write a report.",
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.set_defaults(func=_cmd_compare)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (see the module docstring)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        with np.printoptions(precision=6, suppress=True, linewidth=110):
+            return int(args.func(args))
+    except KeyboardInterrupt:
+        print("mecanum: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except MecanumError as exc:
+        source = getattr(exc, "source", None)
+        lead = f"{source}: " if source else ""
+        for line in str(exc).splitlines() or [type(exc).__name__]:
+            _err(lead + line)
+        return EXIT_USAGE
+    except _CommandUnavailable as exc:
+        _err(str(exc))
+        return EXIT_USAGE
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        _err(f"{where}{exc.strerror or exc}")
+        return EXIT_IO
+
+
+if __name__ == "__main__":
+    sys.exit(main())
