@@ -100,12 +100,6 @@ def test_update_returns_copy_and_rejects_bad_input() -> None:
         Odometry(P, history_s=0.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: Odometry.update accepts a first sample at t < 0 (before the history's t=0 "
-    "entry); the guard `t <= self._t and self._hi[1] > 1` skips the check while only the "
-    "initial entry is stored, so the history stops being increasing in time",
-)
 def test_first_update_before_history_start_is_rejected() -> None:
     odo = Odometry(P)
     with pytest.raises(MecanumError, match=r"^t:"):

@@ -126,23 +126,12 @@ def test_plant_rejects_other_dt() -> None:
     assert plant.time == 1e-3
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: KinematicSlipPlant.step accepts dt=nan: the check "
-    "`abs(dt - self.period_s) > 1e-12 * self.period_s` is False for nan, so the step runs",
-)
 def test_plant_rejects_nan_dt() -> None:
     plant = KinematicSlipPlant(P, slip.none(), 1e-3)
     with pytest.raises(MecanumError, match=r"^dt:"):
         plant.step(np.zeros(4), math.nan)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="BUG: KinematicSlipPlant.step(tau, dt) with a non-number dt (None, str) raises a "
-    "bare TypeError from `dt - self.period_s` instead of MecanumError naming dt",
-)
 @pytest.mark.parametrize("dt", [None, "0.001"])
 def test_plant_rejects_non_number_dt(dt: object) -> None:
     plant = KinematicSlipPlant(P, slip.none(), 1e-3)

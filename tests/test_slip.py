@@ -213,11 +213,6 @@ def test_slip_profile_arrays_are_read_only() -> None:
         p.values[0, 0] = 0.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: slip.random_ou accepts a negative sigma (a standard deviation): "
-    "`_four('slip.sigma', sigma)` only checks finiteness",
-)
 def test_random_ou_rejects_negative_sigma() -> None:
     with pytest.raises(MecanumError, match=r"^slip\.sigma:"):
         slip.random_ou((0.0,) * 4, (-0.01, 0.01, 0.01, 0.01), 1.0, 1.0, seed=0)

@@ -37,6 +37,18 @@ def _configure_cache() -> None:
 _configure_cache()
 
 
-def njit(func):
-    """Compile ``func`` in nopython mode with the on-disk cache."""
-    return numba.njit(cache=True)(func)
+def njit(func=None, *, inline: bool = True):
+    """Compile ``func`` in nopython mode with the on-disk cache.
+
+    Kernels are inlined into their compiled callers at numba IR level by default: a call that
+    is not inlined pays a reference-count increment and decrement for every array it passes
+    (about 10 ns each), which for the per-tick blocks of the loop, with dozens of state
+    arrays, cost more than the arithmetic. ``inline=False`` for the rare, large ones (a fix
+    update, the whole loop).
+    """
+    opts = {"cache": True, "error_model": "numpy"}
+    if inline:
+        opts["inline"] = "always"
+    if func is None:
+        return numba.njit(**opts)
+    return numba.njit(**opts)(func)

@@ -27,10 +27,12 @@ def se2_exp(x, y, th, dx_b, dy_b, dth):
     over that step (body frame at the start of the step: x forward, y left). Returns the new
     world pose (x, y, th) with th continuous (not wrapped). Exact for a constant twist.
     """
-    # sin(d)/d and (1 - cos d)/d without a branch at d = 0
-    if abs(dth) < 1e-9:
-        s = 1.0 - dth * dth / 6.0
-        c = 0.5 * dth
+    # sin(d)/d and (1 - cos d)/d; a servo step turns by well under 0.01 rad, where the
+    # series (truncation error below 1e-17) is both exact to double precision and cheaper
+    d2 = dth * dth
+    if d2 < 1e-4:
+        s = 1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0))
+        c = dth / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
     else:
         s = math.sin(dth) / dth
         c = (1.0 - math.cos(dth)) / dth

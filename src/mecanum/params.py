@@ -13,8 +13,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+import numpy as np
+
 from . import _checks
 from .errors import MecanumError
+
+
+def _check_seed(name: str, seed: object) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise MecanumError(f"{name}: expected a non-negative integer seed, got {seed!r}")
 
 
 @dataclass(frozen=True)
@@ -172,15 +179,19 @@ class EncoderParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if isinstance(self.counts_per_rev, bool) or not isinstance(self.counts_per_rev, int):
+        if isinstance(self.counts_per_rev, bool) or not isinstance(
+            self.counts_per_rev, (int, np.integer)
+        ):
             raise MecanumError(
                 f"encoder.counts_per_rev: expected an integer, got {self.counts_per_rev!r}"
             )
+        object.__setattr__(self, "counts_per_rev", int(self.counts_per_rev))
         if self.counts_per_rev < 0:
             raise MecanumError(
                 f"encoder.counts_per_rev: expected >= 0, got {self.counts_per_rev!r}"
             )
         _checks.nonnegative("encoder.noise_rad", self.noise_rad)
+        _check_seed("encoder.seed", self.seed)
 
 
 @dataclass(frozen=True)
@@ -206,6 +217,9 @@ class VisionParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise MecanumError(f"vision.enabled: expected true or false, got {self.enabled!r}")
+        _check_seed("vision.seed", self.seed)
         _checks.positive("vision.period", self.period)
         _checks.nonnegative("vision.latency", self.latency)
         if self.latency >= self.period:

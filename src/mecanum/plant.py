@@ -42,6 +42,16 @@ class Plant(Protocol):
 
 
 @njit
+def _row(ad, bd, q, tau, r):
+    acc = 0.0
+    for c in range(8):
+        acc += ad[r, c] * q[c]
+    for c in range(4):
+        acc += bd[r, c] * tau[c]
+    return acc
+
+
+@njit
 def plant_step(ad, bd, jp_r, q, pose, tau, slip):
     """Advance the kinematic-slip plant one servo period in place.
 
@@ -49,25 +59,24 @@ def plant_step(ad, bd, jp_r, q, pose, tau, slip):
     q (8,) = [theta (rad); theta_dot (rad/s)]; pose (3,) world (x m, y m, theta rad);
     tau (4,) N·m held over the period; slip (4,) slip rates over the period.
     """
-    qn = np.empty(8)
-    for r in range(8):
-        acc = 0.0
-        for c in range(8):
-            acc += ad[r, c] * q[c]
-        for c in range(4):
-            acc += bd[r, c] * tau[c]
-        qn[r] = acc
-    dx = 0.0
-    dy = 0.0
-    dth = 0.0
-    for c in range(4):
-        d = (1.0 - slip[c]) * (qn[c] - q[c])
-        dx += jp_r[0, c] * d
-        dy += jp_r[1, c] * d
-        dth += jp_r[2, c] * d
+    n0 = _row(ad, bd, q, tau, 0)
+    n1 = _row(ad, bd, q, tau, 1)
+    n2 = _row(ad, bd, q, tau, 2)
+    n3 = _row(ad, bd, q, tau, 3)
+    n4 = _row(ad, bd, q, tau, 4)
+    n5 = _row(ad, bd, q, tau, 5)
+    n6 = _row(ad, bd, q, tau, 6)
+    n7 = _row(ad, bd, q, tau, 7)
+    d0 = (1.0 - slip[0]) * (n0 - q[0])
+    d1 = (1.0 - slip[1]) * (n1 - q[1])
+    d2 = (1.0 - slip[2]) * (n2 - q[2])
+    d3 = (1.0 - slip[3]) * (n3 - q[3])
+    dx = jp_r[0, 0] * d0 + jp_r[0, 1] * d1 + jp_r[0, 2] * d2 + jp_r[0, 3] * d3
+    dy = jp_r[1, 0] * d0 + jp_r[1, 1] * d1 + jp_r[1, 2] * d2 + jp_r[1, 3] * d3
+    dth = jp_r[2, 0] * d0 + jp_r[2, 1] * d1 + jp_r[2, 2] * d2 + jp_r[2, 3] * d3
     pose[0], pose[1], pose[2] = se2_exp(pose[0], pose[1], pose[2], dx, dy, dth)
-    for r in range(8):
-        q[r] = qn[r]
+    q[0], q[1], q[2], q[3] = n0, n1, n2, n3
+    q[4], q[5], q[6], q[7] = n4, n5, n6, n7
 
 
 class KinematicSlipPlant:
@@ -123,6 +132,7 @@ class KinematicSlipPlant:
 
     def step(self, torques: object, dt: float) -> None:
         """Hold ``torques`` (4,) N·m for ``dt`` s (must equal the plant's period)."""
+        dt = _checks.positive("dt", dt)
         if abs(dt - self.period_s) > 1e-12 * self.period_s:
             raise MecanumError(f"dt: expected the plant period {self.period_s} s, got {dt} s")
         tau = _checks.array("torques", torques, (4,))

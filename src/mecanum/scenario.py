@@ -22,6 +22,8 @@ from . import _checks
 from . import slip as slip_module
 from . import trajectory as trajectory_module
 from .errors import MecanumError
+from .estimation.kalman import KalmanParams
+from .estimation.wpilib import WpilibParams
 from .params import (
     EncoderParams,
     PositionParams,
@@ -66,6 +68,10 @@ class Scenario:
     vision: VisionParams = field(default_factory=VisionParams)
     estimator: str = "odometry"
     rectification: RectificationParams = field(default_factory=RectificationParams)
+    kalman: KalmanParams = field(default_factory=KalmanParams)
+    """Tuning of the ``kalman`` estimator."""
+    wpilib: WpilibParams = field(default_factory=WpilibParams)
+    """Tuning of the ``wpilib`` comparator."""
     log_period: float = 0.01
     """Log sample period, s (a multiple of the position period); 0 turns logging off."""
 
@@ -96,6 +102,8 @@ class Scenario:
             "preventive-paper": (False, "paper"),
             "preventive-per-wheel": (False, "per-wheel"),
             "both": (True, "per-wheel"),
+            "kalman": (False, "off"),
+            "wpilib": (False, "off"),
         }
         if self.estimator in presets:
             sym, prev = presets[self.estimator]
@@ -223,6 +231,8 @@ _PARAM_SECTIONS: dict[str, type] = {
     "encoder": EncoderParams,
     "vision": VisionParams,
     "rectification": RectificationParams,
+    "kalman": KalmanParams,
+    "wpilib": WpilibParams,
 }
 """Sections whose keys are the field names of a parameter dataclass."""
 
@@ -283,6 +293,8 @@ SECTIONS = (
     "vision",
     "estimator",
     "rectification",
+    "kalman",
+    "wpilib",
     "output",
 )
 """Top-level keys of a scenario file: ``name`` and the sections, in the documented order."""

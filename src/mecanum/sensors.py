@@ -12,6 +12,7 @@ import numpy as np
 
 from . import _checks
 from ._jit import njit
+from .errors import MecanumError
 from .params import EncoderParams, VisionParams
 
 
@@ -99,6 +100,9 @@ class Vision:
 
     def capture(self, k: int, true_pose: object) -> None:
         """Record fix k (0-based, captured at plan.capture_times[k]) of the true pose."""
+        n = self.plan.capture_times.shape[0]
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < n:
+            raise MecanumError(f"k: expected a fix index in [0, {n}), got {k!r}")
         if not self.plan.arrives[k]:
             return
         pose = _checks.array("true_pose", true_pose, (3,)) + self.plan.offset[k]

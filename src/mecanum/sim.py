@@ -34,7 +34,7 @@ from .control.controller import (
 from .control.servo import ServoGains
 from .dynamics import discretize
 from .errors import MecanumError
-from .estimation.kalman import KalmanConfig, KalmanParams, KalmanState
+from .estimation.kalman import KalmanConfig, KalmanState
 from .estimation.rectification import RectifierConfig, RectifierState
 from .geometry import wrap_angle
 from .kinematics import jacobian_pinv
@@ -228,7 +228,10 @@ def act(
     if n_log > 0 and i % n_log == 0 and row < out.log.shape[0]:
         log = out.log
         log[row, 0] = t
-        kappa = kst.x[3:] if cc.est_kind == EST_KALMAN else rst.kappa
+        if kst is None:
+            kappa = rst.kappa
+        else:
+            kappa = kst.x[3:]
         for j in range(3):
             log[row, 1 + j] = ref_r[ip, j]
             log[row, 4 + j] = pose[j]
@@ -245,7 +248,7 @@ def act(
         plant_step(plant.ad, plant.bd, plant.jp_r, plant.q, pose, cs.tau, ls.slip)
 
 
-@njit
+@njit(inline=False)
 def run_loop(
     n_ticks,
     n_log,
@@ -330,8 +333,8 @@ class Prepared:
     gains: ServoGains
     rcfg: RectifierConfig
     rst: RectifierState
-    kcfg: KalmanConfig
-    kst: KalmanState
+    kcfg: KalmanConfig | None
+    kst: KalmanState | None
     ls: LoopState
     plant: PlantArrays
     slip: SlipArrays
@@ -342,7 +345,7 @@ class Prepared:
 
     def result(self) -> SimResult:
         """The SimResult of the (finished) run."""
-        kal = self.cc.est_kind == EST_KALMAN
+        kal = self.kst is not None
         counters = {
             "fixes_used": int(self.kst.counters[0] if kal else self.rst.counters[0]),
             "fixes_rejected": int(self.kst.counters[1]) if kal else 0,
@@ -402,7 +405,7 @@ def prepare(scenario: Scenario) -> Prepared:
         sc.vehicle,
         timing,
         sc.effective_rectification(),
-        getattr(sc, "kalman", None) or KalmanParams(),
+        sc.kalman,
         vis.latency + 0.5,
     )
     fixes = plan_fixes(vis, duration)

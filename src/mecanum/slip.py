@@ -173,6 +173,8 @@ def random_ou(
     ``duration`` s and interpolated linearly in between.
     """
     mu, sd = _four("slip.mean", mean), _four("slip.sigma", sigma)
+    if np.any(sd < 0.0):
+        raise MecanumError(f"slip.sigma: expected standard deviations >= 0, got {sd.tolist()}")
     tau = _checks.positive("slip.time_constant", time_constant)
     dur = _checks.positive("slip.duration", duration)
     dt = _checks.positive("slip.sample_period", sample_period)

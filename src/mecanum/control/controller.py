@@ -133,29 +133,30 @@ def controller_tick(
     drives' wheel rates; fix_pose (3,) captured at t_capture s (used when has_fix); r, r_dot
     (3,): reference pose and rate (used on position ticks); outside_pose (3,): the estimate
     for the oracle / external estimators. (rcfg, rst) is the rectifier, (kcfg, kst) the
-    Kalman filter; only the one ``cc.est_kind`` names is advanced. Torques land in cs.tau.
+    Kalman filter (kcfg = kst = None when the estimator is not the Kalman filter: numba then
+    compiles a specialisation without it). Torques land in cs.tau.
     """
     t = tick * cc.servo_period
-    kalman = cc.est_kind == EST_KALMAN
-    if tick > 0 and tick % cc.n_enc == 0:
-        if kalman:
-            kalman_encoder(kcfg, cc.jp_r, kst, t, theta_meas)
-        else:
+    encoder_tick = tick > 0 and tick % cc.n_enc == 0
+    if kst is None:  # resolved at compile time: one specialisation per estimator family
+        if encoder_tick:
             rectifier_encoder(rcfg, cc.jp_r, rst, t, theta_meas)
-    if has_fix:
-        if kalman:
-            kalman_fix(kcfg, cc.jp_r, kst, t_capture, fix_pose)
-        else:
+        if has_fix:
             rectifier_fix(rcfg, rst, t_capture, fix_pose)
-    if cc.est_kind == EST_ENCODER:
-        rectifier_estimate(rst, cs.est)
-    elif kalman:
-        kalman_estimate(kst, cs.est)
+        if cc.est_kind == EST_ENCODER:
+            rectifier_estimate(rst, cs.est)
+        else:
+            for j in range(3):
+                cs.est[j] = outside_pose[j]
+        kappa = rst.kappa
     else:
-        for j in range(3):
-            cs.est[j] = outside_pose[j]
+        if encoder_tick:
+            kalman_encoder(kcfg, cc.jp_r, kst, t, theta_meas)
+        if has_fix:
+            kalman_fix(kcfg, cc.jp_r, kst, t_capture, fix_pose)
+        kalman_estimate(kst, cs.est)
+        kappa = kst.x[3:]
     if tick % cc.n_pos == 0:
-        kappa = kst.x[3:] if kalman else rst.kappa
         position_step(
             cc.kp,
             cc.speed_limit,
@@ -181,22 +182,18 @@ def make_estimators(
     initial_pose: object = (0.0, 0.0, 0.0),
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
 ):
-    """(rcfg, rst, kcfg, kst): the rectifier and the Kalman filter the tick kernel takes.
-
-    The one not selected by ``est_kind`` gets a minimal history (it is never advanced).
-    """
+    """(rcfg, rst, kcfg, kst): the rectifier and, for ``EST_KALMAN`` only, the Kalman filter
+    (otherwise kcfg = kst = None). The rectifier also carries kappa = 1 for the oracle and
+    external estimators."""
     kal = est_kind == EST_KALMAN
     rcfg = make_config(rect, timing.encoder_period)
     rst = make_state(
         rect, timing.encoder_period, 0.0 if kal else history_s, initial_pose, initial_angles
     )
+    if not kal:
+        return rcfg, rst, None, None
     kcfg, kst = make_kalman(
-        kalman,
-        vehicle.wheel_radius,
-        timing.encoder_period,
-        history_s if kal else 0.0,
-        initial_pose,
-        initial_angles,
+        kalman, vehicle.wheel_radius, timing.encoder_period, history_s, initial_pose, initial_angles
     )
     return rcfg, rst, kcfg, kst
 

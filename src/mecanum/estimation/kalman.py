@@ -244,7 +244,7 @@ def kalman_encoder(cfg, jp_r, st, t, theta):
     _push(st, t, d)
 
 
-@njit
+@njit(inline=False)
 def kalman_fix(cfg, jp_r, st, t_capture, z):
     """A fix z (3,) of the pose captured at t_capture s. Returns 0 used, 1 rejected by the
     gate, 2 older than the history."""

@@ -134,7 +134,7 @@ class Odometry:
     def update(self, t: float, wheel_angles: object) -> np.ndarray:
         """Take the encoder sample at time t (s, increasing); return the new pose."""
         t = _checks.finite("t", t)
-        if t <= self._t and self._hi[1] > 1:
+        if t <= self._t:
             raise MecanumError(f"t: expected a time after {self._t} s, got {t} s")
         theta = _checks.array("wheel_angles", wheel_angles, (4,))
         odometry_increment(self._jp_r, self.kappa, theta - self._prev, self._pose)

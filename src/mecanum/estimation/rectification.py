@@ -99,6 +99,7 @@ class RectifierState(NamedTuple):
     acc: np.ndarray  # (16,) running [pose, phi, skids]
     prev_fix: np.ndarray  # (19,) [vision pose (3), acc row (16) at the previous fix]
     P: np.ndarray  # (4, 4) RLS covariance
+    dtheta: np.ndarray  # (4,) the last encoder increment, rad
     hist_t: np.ndarray  # (H,) sample times, s
     hist_v: np.ndarray  # (H, 16) rows
     hist_i: np.ndarray  # int64 (2,) ring [next, count]
@@ -145,6 +146,7 @@ def make_state(
         acc=np.zeros(ROW_WIDTH),
         prev_fix=np.zeros(3 + ROW_WIDTH),
         P=np.eye(4) * rect.initial_covariance,
+        dtheta=np.zeros(4),
         hist_t=np.zeros(cap),
         hist_v=np.zeros((cap, ROW_WIDTH)),
         hist_i=np.zeros(2, dtype=np.int64),
@@ -160,7 +162,7 @@ def make_state(
 @njit
 def rectifier_encoder(cfg, jp_r, st, t, theta):
     """One encoder sample at time t (s): angles theta (4,) rad. Updates ``st`` in place."""
-    dtheta = np.empty(4)
+    dtheta = st.dtheta
     mean_abs = 0.0
     resid = 0.0
     for c in range(4):
@@ -219,7 +221,7 @@ def _rls_update(cfg, st, phi, dp):
     st.P[:, :] = p
 
 
-@njit
+@njit(inline=False)
 def rectifier_fix(cfg, st, t_capture, fix):
     """A fix ``fix`` (3,) of the pose at ``t_capture`` s arrives. Updates ``st`` in place.
 

@@ -156,9 +156,7 @@ def simulate_wpilib(scenario):
 
     p = prepare(scenario)
     sc = scenario
-    est = WpilibEstimator(
-        sc.vehicle, sc.wpilib if hasattr(sc, "wpilib") else None, sc.timing.encoder_period
-    )
+    est = WpilibEstimator(sc.vehicle, sc.wpilib, sc.timing.encoder_period)
     n_enc = p.cc.n_enc
     ts = p.cc.servo_period
     outside = np.zeros(3)
