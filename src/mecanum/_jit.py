@@ -37,18 +37,21 @@ def _configure_cache() -> None:
 _configure_cache()
 
 
-def njit(func=None, *, inline: bool = True):
+def njit(func=None, *, inline: bool = True, nogil: bool = False):
     """Compile ``func`` in nopython mode with the on-disk cache.
 
     Kernels are inlined into their compiled callers at numba IR level by default: a call that
     is not inlined pays a reference-count increment and decrement for every array it passes
     (about 10 ns each), which for the per-tick blocks of the loop, with dozens of state
     arrays, cost more than the arithmetic. ``inline=False`` for the rare, large ones (a fix
-    update, the whole loop).
+    update, the whole loop). ``nogil=True`` releases the GIL while the function runs, so
+    threads run loops in parallel (the batch runner).
     """
     opts = {"cache": True, "error_model": "numpy"}
     if inline:
         opts["inline"] = "always"
+    if nogil:
+        opts["nogil"] = True
     if func is None:
         return numba.njit(**opts)
     return numba.njit(**opts)(func)

@@ -18,7 +18,8 @@ from .params import EncoderParams, VisionParams
 
 @njit
 def quantise(theta, counts_per_rev, out):
-    """Encoder reading of angles theta (4,) rad: floor to whole counts (0 = ideal)."""
+    """Encoder reading of the angles theta[0:4] rad into out (4,): floor to whole counts
+    (0 = ideal). theta may be longer (the plant state [theta; theta_dot])."""
     if counts_per_rev <= 0:
         for i in range(4):
             out[i] = theta[i]

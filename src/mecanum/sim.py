@@ -71,11 +71,11 @@ N_METRICS = 13
 
 
 @njit
-def _metrics_sample(acc, r, pose, est):
-    ex = pose[0] - r[0]
-    ey = pose[1] - r[1]
+def _metrics_sample(acc, r, ir, pose, est):
+    ex = pose[0] - r[ir, 0]
+    ey = pose[1] - r[ir, 1]
     e = math.sqrt(ex * ex + ey * ey)
-    eth = wrap_angle(pose[2] - r[2])
+    eth = wrap_angle(pose[2] - r[ir, 2])
     acc[M_TRK_POS_SQ] += e * e
     acc[M_TRK_POS_MAX] = max(acc[M_TRK_POS_MAX], e)
     acc[M_TRK_POS_FINAL] = e
@@ -148,7 +148,7 @@ class Outputs(NamedTuple):
 @njit
 def sense(i, cc, ls, plant, plan, out):
     """Sensors at tick i: encoders, the drives' rates, fix capture and arrival."""
-    quantise(plant.q[:4], plan.counts_per_rev, ls.theta_meas)
+    quantise(plant.q, plan.counts_per_rev, ls.theta_meas)
     if plan.enc_noise > 0.0:
         for c in range(4):
             ls.theta_meas[c] += plan.enc_noise * np.random.normal()  # noqa: NPY002
@@ -204,11 +204,10 @@ def act(
         i,
         ls.theta_meas,
         ls.rate,
-        ls.fix[0] > 0.5,
-        ls.fix[1],
-        ls.fix[2:],
-        ref_r[ip],
-        ref_rdot[ip],
+        ls.fix,
+        ref_r,
+        ref_rdot,
+        ip,
         outside_pose,
     )
     pose = plant.pose
@@ -223,15 +222,15 @@ def act(
     t = i * cc.servo_period
     slip_at(slip.times, slip.values, slip.amplitude, slip.period, slip.phase, t, ls.slip)
     if i % cc.n_pos == 0:
-        _metrics_sample(acc, ref_r[ip], pose, cs.est)
+        _metrics_sample(acc, ref_r, ip, pose, cs.est)
     row = ls.idx[2]
     if n_log > 0 and i % n_log == 0 and row < out.log.shape[0]:
         log = out.log
         log[row, 0] = t
         if kst is None:
-            kappa = rst.kappa
+            kappa, k0 = rst.kappa, 0
         else:
-            kappa = kst.x[3:]
+            kappa, k0 = kst.x, 3
         for j in range(3):
             log[row, 1 + j] = ref_r[ip, j]
             log[row, 4 + j] = pose[j]
@@ -242,13 +241,13 @@ def act(
             log[row, b + 1] = cs.wheel_ref[c]
             log[row, b + 2] = cs.tau[c]
             log[row, b + 3] = ls.slip[c]
-            log[row, b + 4] = kappa[c]
+            log[row, b + 4] = kappa[k0 + c]
         ls.idx[2] += 1
     if i < n_ticks:
         plant_step(plant.ad, plant.bd, plant.jp_r, plant.q, pose, cs.tau, ls.slip)
 
 
-@njit(inline=False)
+@njit(inline=False, nogil=True)
 def run_loop(
     n_ticks,
     n_log,
@@ -475,6 +474,12 @@ def simulate(scenario: Scenario) -> SimResult:
 
         return simulate_wpilib(scenario)
     p = prepare(scenario)
+    run_prepared(p)
+    return p.result()
+
+
+def run_prepared(p: Prepared) -> None:
+    """Run a prepared scenario's loop in place (releases the GIL: threads run in parallel)."""
     run_loop(
         p.n_ticks,
         p.n_log,
@@ -493,7 +498,6 @@ def simulate(scenario: Scenario) -> SimResult:
         p.ref_rdot,
         p.out,
     )
-    return p.result()
 
 
 def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, float]:

@@ -111,51 +111,39 @@ def make_controller(
 
 @njit
 def controller_tick(
-    cc,
-    cs,
-    rcfg,
-    rst,
-    kcfg,
-    kst,
-    tick,
-    theta_meas,
-    rate_meas,
-    has_fix,
-    t_capture,
-    fix_pose,
-    r,
-    r_dot,
-    outside_pose,
+    cc, cs, rcfg, rst, kcfg, kst, tick, theta_meas, rate_meas, fix, r, r_dot, ir, outside_pose
 ):
     """One servo tick of the controller (see the module docstring for the schedule).
 
     theta_meas (4,) rad: encoder reading (used on encoder ticks); rate_meas (4,) rad/s: the
-    drives' wheel rates; fix_pose (3,) captured at t_capture s (used when has_fix); r, r_dot
-    (3,): reference pose and rate (used on position ticks); outside_pose (3,): the estimate
-    for the oracle / external estimators. (rcfg, rst) is the rectifier, (kcfg, kst) the
-    Kalman filter (kcfg = kst = None when the estimator is not the Kalman filter: numba then
-    compiles a specialisation without it). Torques land in cs.tau.
+    drives' wheel rates; fix (5,): the fix record [arrived this tick (1/0), capture time s,
+    x m, y m, theta rad]; r, r_dot (N, 3): reference poses and rates, row ``ir`` used on
+    position ticks; outside_pose (3,): the estimate for the oracle / external estimators.
+    (rcfg, rst) is the rectifier, (kcfg, kst) the Kalman filter (kcfg = kst = None when the
+    estimator is not the Kalman filter: numba then compiles a specialisation without it).
+    Torques land in cs.tau.
     """
     t = tick * cc.servo_period
     encoder_tick = tick > 0 and tick % cc.n_enc == 0
+    has_fix = fix[0] > 0.5
     if kst is None:  # resolved at compile time: one specialisation per estimator family
         if encoder_tick:
             rectifier_encoder(rcfg, cc.jp_r, rst, t, theta_meas)
         if has_fix:
-            rectifier_fix(rcfg, rst, t_capture, fix_pose)
+            rectifier_fix(rcfg, rst, fix)
         if cc.est_kind == EST_ENCODER:
             rectifier_estimate(rst, cs.est)
         else:
             for j in range(3):
                 cs.est[j] = outside_pose[j]
-        kappa = rst.kappa
+        kappa, k0 = rst.kappa, 0
     else:
         if encoder_tick:
             kalman_encoder(kcfg, cc.jp_r, kst, t, theta_meas)
         if has_fix:
-            kalman_fix(kcfg, cc.jp_r, kst, t_capture, fix_pose)
+            kalman_fix(kcfg, cc.jp_r, kst, fix)
         kalman_estimate(kst, cs.est)
-        kappa = kst.x[3:]
+        kappa, k0 = kst.x, 3
     if tick % cc.n_pos == 0:
         position_step(
             cc.kp,
@@ -164,8 +152,10 @@ def controller_tick(
             cc.j_over_r,
             cc.wheel_limit,
             kappa,
+            k0,
             r,
             r_dot,
+            ir,
             cs.est,
             cs.wheel_ref,
         )
@@ -240,6 +230,8 @@ class Controller:
         )
         self._tick = 0
         self._nofix = np.zeros(3)
+        self._fix = np.zeros(5)  # the fix record [arrived, capture time, x, y, theta]
+        self._ref = np.zeros((2, 3))  # rows: r, r_dot
 
     @property
     def time(self) -> float:
@@ -262,21 +254,27 @@ class Controller:
         """Run one servo period; see the class docstring. Returns torques (4,) N·m."""
         theta = np.asarray(wheel_angles, dtype=np.float64)
         rate = np.asarray(wheel_rates, dtype=np.float64)
-        rr = np.asarray(r, dtype=np.float64)
-        rd = np.asarray(r_dot, dtype=np.float64)
-        if theta.shape != (4,) or rate.shape != (4,) or rr.shape != (3,) or rd.shape != (3,):
+        if (
+            theta.shape != (4,)
+            or rate.shape != (4,)
+            or np.shape(r) != (3,)
+            or np.shape(r_dot) != (3,)
+        ):
             raise MecanumError(
                 "tick: expected wheel_angles (4,), wheel_rates (4,), r (3,), r_dot (3,), got "
-                f"{theta.shape}, {rate.shape}, {rr.shape}, {rd.shape}"
+                f"{theta.shape}, {rate.shape}, {np.shape(r)}, {np.shape(r_dot)}"
             )
-        if fix is None:
-            has, tc, fp = False, 0.0, self._nofix
-        else:
+        self._ref[0] = r
+        self._ref[1] = r_dot
+        rec = self._fix
+        rec[0] = 0.0
+        if fix is not None:
             tc = float(fix[0])
             fp = np.asarray(fix[1], dtype=np.float64)
             if fp.shape != (3,) or not (np.all(np.isfinite(fp)) and np.isfinite(tc)):
                 raise MecanumError(f"fix: expected (finite time, finite pose (3,)), got {fix!r}")
-            has = True
+            rec[0], rec[1] = 1.0, tc
+            rec[2:] = fp
         controller_tick(
             self.cfg,
             self.state,
@@ -287,11 +285,10 @@ class Controller:
             self._tick,
             theta,
             rate,
-            has,
-            tc,
-            fp,
-            rr,
-            rd,
+            rec,
+            self._ref[0:1],
+            self._ref[1:2],
+            0,
             self._nofix,
         )
         self._tick += 1

@@ -22,13 +22,18 @@ from ..params import PositionParams, VehicleParams
 
 @njit
 def position_step(
-    kp, speed_limit, yaw_rate_limit, j_over_r, wheel_limit, kappa, r, r_dot, est, ref
+    kp, speed_limit, yaw_rate_limit, j_over_r, wheel_limit, kappa, k0, r, r_dot, ir, est, ref
 ):
-    """Wheel-rate references ``ref`` (4,) rad/s from the reference pose ``r`` (3,), its rate
-    ``r_dot`` (3,) and the estimate ``est`` (3,), world frame. j_over_r = J / R_w (4, 3)."""
-    vx = r_dot[0] + kp[0] * (r[0] - est[0])
-    vy = r_dot[1] + kp[1] * (r[1] - est[1])
-    w = r_dot[2] + kp[2] * wrap_angle(r[2] - est[2])
+    """Wheel-rate references ``ref`` (4,) rad/s from row ``ir`` of the reference poses ``r``
+    (N, 3) and rates ``r_dot`` (N, 3), and the estimate ``est`` (3,), world frame.
+    j_over_r = J / R_w (4, 3); the factors are kappa[k0 : k0 + 4].
+
+    (Rows and offsets instead of slices: a slice in the compiled tick costs more than the
+    arithmetic.)
+    """
+    vx = r_dot[ir, 0] + kp[0] * (r[ir, 0] - est[0])
+    vy = r_dot[ir, 1] + kp[1] * (r[ir, 1] - est[1])
+    w = r_dot[ir, 2] + kp[2] * wrap_angle(r[ir, 2] - est[2])
     sp = math.sqrt(vx * vx + vy * vy)
     if sp > speed_limit:
         vx *= speed_limit / sp
@@ -36,7 +41,7 @@ def position_step(
     w = min(max(w, -yaw_rate_limit), yaw_rate_limit)
     bx, by = rotate(-est[2], vx, vy)
     for i in range(4):
-        ref[i] = (j_over_r[i, 0] * bx + j_over_r[i, 1] * by + j_over_r[i, 2] * w) / kappa[i]
+        ref[i] = (j_over_r[i, 0] * bx + j_over_r[i, 1] * by + j_over_r[i, 2] * w) / kappa[k0 + i]
     desaturate_inplace(ref, wheel_limit)
 
 
@@ -61,8 +66,10 @@ class PositionController:
             self._j_over_r,
             self.vehicle.wheel_speed_limit,
             _checks.array("kappa", kappa, (4,)),
-            _checks.array("r", r, (3,)),
-            _checks.array("r_dot", r_dot, (3,)),
+            0,
+            _checks.array("r", r, (3,))[None, :],
+            _checks.array("r_dot", r_dot, (3,))[None, :],
+            0,
             _checks.array("estimate", estimate, (3,)),
             ref,
         )

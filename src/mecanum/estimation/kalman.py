@@ -33,6 +33,7 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
+from .._linalg import inv3, matmul, matmul_bt, symmetrize
 from ..errors import MecanumError
 from ..geometry import se2_exp, wrap_angle
 from .odometry import history_capacity
@@ -120,6 +121,10 @@ class KalmanState(NamedTuple):
     hist_i: np.ndarray  # int64 [next, count]
     skid: np.ndarray  # (2,) [running skid count, count at the last used fix]
     counters: np.ndarray  # int64 (4,)
+    d: np.ndarray  # (4,) scratch: the last encoder increment
+    f: np.ndarray  # (7, 7) scratch: F
+    fp: np.ndarray  # (7, 7) scratch: F·P
+    g: np.ndarray  # (7, 4) scratch: G
 
 
 def make_kalman(
@@ -166,6 +171,10 @@ def make_kalman(
         hist_i=np.zeros(2, dtype=np.int64),
         skid=np.zeros(2),
         counters=np.zeros(N_KCOUNTERS, dtype=np.int64),
+        d=np.zeros(4),
+        f=np.zeros((7, 7)),
+        fp=np.zeros((7, 7)),
+        g=np.zeros((7, 4)),
     )
     _push(st, 0.0, np.zeros(4))
     return cfg, st
@@ -186,8 +195,10 @@ def _push(st, t, d):
 
 
 @njit
-def _predict(cfg, jp_r, x, p, d):
-    """Propagate mean x (7,) and covariance p (7, 7) in place by increments d (4,) rad."""
+def _predict(cfg, jp_r, x, p, d, f, fp, g):
+    """Propagate mean x (7,) and covariance p (7, 7) in place by increments d (4,) rad.
+
+    f, fp (7, 7) and g (7, 4) are scratch arrays."""
     dx = 0.0
     dy = 0.0
     dth = 0.0
@@ -201,10 +212,11 @@ def _predict(cfg, jp_r, x, p, d):
     sm = math.sin(thm)
     wx = cm * dx - sm * dy
     wy = sm * dx + cm * dy
-    f = np.eye(7)
+    f[:, :] = 0.0
+    for i in range(7):
+        f[i, i] = 1.0
     f[0, 2] = -wy
     f[1, 2] = wx
-    g = np.zeros((7, 4))
     for c in range(4):
         bx = cm * jp_r[0, c] - sm * jp_r[1, c]
         by = sm * jp_r[0, c] + cm * jp_r[1, c]
@@ -215,21 +227,21 @@ def _predict(cfg, jp_r, x, p, d):
         g[1, c] = by * x[3 + c]
         g[2, c] = jp_r[2, c] * x[3 + c]
     x[0], x[1], x[2] = se2_exp(x[0], x[1], x[2], dx, dy, dth)
-    q = np.zeros((7, 7))
+    matmul(f, p, fp)
+    matmul_bt(fp, f, p)  # P <- F P Fᵀ
     for c in range(4):
         a = cfg.q_travel * abs(d[c])
         for r in range(3):
             for s in range(3):
-                q[r, s] += g[r, c] * a * g[s, c]
-        q[3 + c, 3 + c] += cfg.q_kappa * cfg.wheel_radius * abs(d[c])
-    pn = f @ p @ f.T + q
-    p[:, :] = 0.5 * (pn + pn.T)
+                p[r, s] += g[r, c] * a * g[s, c]
+        p[3 + c, 3 + c] += cfg.q_kappa * cfg.wheel_radius * abs(d[c])
+    symmetrize(p)
 
 
 @njit
 def kalman_encoder(cfg, jp_r, st, t, theta):
     """One encoder sample at t (s), angles theta (4,) rad: predict, record, decay output."""
-    d = np.empty(4)
+    d = st.d
     mean_abs = 0.0
     for c in range(4):
         d[c] = theta[c] - st.prev_theta[c]
@@ -238,16 +250,18 @@ def kalman_encoder(cfg, jp_r, st, t, theta):
     resid = 0.5 * (d[0] + d[1] - d[2] - d[3])
     if abs(resid) > cfg.skid_threshold * mean_abs + cfg.skid_floor_step:
         st.skid[0] += 1.0
-    _predict(cfg, jp_r, st.x, st.P, d)
+    _predict(cfg, jp_r, st.x, st.P, d, st.f, st.fp, st.g)
     for j in range(3):
         st.out[j] *= cfg.out_decay
     _push(st, t, d)
 
 
 @njit(inline=False)
-def kalman_fix(cfg, jp_r, st, t_capture, z):
-    """A fix z (3,) of the pose captured at t_capture s. Returns 0 used, 1 rejected by the
-    gate, 2 older than the history."""
+def kalman_fix(cfg, jp_r, st, rec):
+    """A fix arrives: ``rec`` (5,) is the fix record [flag, capture time s, x m, y m,
+    theta rad]. Returns 0 used, 1 rejected by the gate, 2 older than the history."""
+    t_capture = rec[1]
+    z = rec[2:5]
     h = st.hist_t.shape[0]
     n = st.hist_i[1]
     first = (st.hist_i[0] - n) % h
@@ -272,13 +286,20 @@ def kalman_fix(cfg, jp_r, st, t_capture, z):
     s[0, 0] += cfg.r_xy
     s[1, 1] += cfg.r_xy
     s[2, 2] += cfg.r_heading
-    sinv = np.linalg.inv(s)
-    d2 = nu @ sinv @ nu
+    sinv = np.empty((3, 3))
+    if inv3(s, sinv) == 0.0:
+        st.counters[K_REJECTED] += 1
+        return 1
+    d2 = 0.0
+    for r in range(3):
+        for c in range(3):
+            d2 += nu[r] * sinv[r, c] * nu[c]
     if d2 > cfg.gate_chi2:
         st.counters[K_REJECTED] += 1
         return 1
     st.counters[K_FIXES] += 1
-    gain = pc[:, :3] @ sinv  # (7, 3)
+    gain = np.empty((7, 3))
+    matmul(pc[:, :3].copy(), sinv, gain)  # P Hᵀ S⁻¹
     skidded = st.hist_skid[k0] - st.skid[1] > 0.5
     if skidded:
         st.counters[K_SKID_SKIPS] += 1
@@ -286,23 +307,27 @@ def kalman_fix(cfg, jp_r, st, t_capture, z):
             for c in range(3):
                 gain[r, c] = 0.0
     st.skid[1] = st.hist_skid[k0]
-    xc += gain @ nu
+    for r in range(7):
+        for c in range(3):
+            xc[r] += gain[r, c] * nu[c]
     for c in range(4):
         xc[3 + c] = min(max(xc[3 + c], cfg.kappa_min), cfg.kappa_max)
+    # Joseph form: P = (I - K H) P (I - K H)ᵀ + K R Kᵀ
     ikh = np.eye(7)
     ikh[:, :3] -= gain
-    rm = np.zeros((3, 3))
-    rm[0, 0] = cfg.r_xy
-    rm[1, 1] = cfg.r_xy
-    rm[2, 2] = cfg.r_heading
-    pn = ikh @ pc @ ikh.T + gain @ rm @ gain.T
-    pc = 0.5 * (pn + pn.T)
+    matmul(ikh, pc, st.fp)
+    matmul_bt(st.fp, ikh, pc)
+    for r in range(7):
+        for c in range(7):
+            pc[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
+            pc[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
+    symmetrize(pc)
     st.hist_x[k0, :] = xc
     st.hist_P[k0, :, :] = pc
     # replay the stored increments up to now
     for m in range(j + 1, n):
         k = (first + m) % h
-        _predict(cfg, jp_r, xc, pc, st.hist_d[k])
+        _predict(cfg, jp_r, xc, pc, st.hist_d[k], st.f, st.fp, st.g)
         st.hist_x[k, :] = xc
         st.hist_P[k, :, :] = pc
     for i in range(3):

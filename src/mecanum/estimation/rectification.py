@@ -49,6 +49,7 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
+from .._linalg import inv3, matmul, matmul_bt, symmetrize
 from ..errors import MecanumError
 from ..geometry import wrap_angle
 from ..kinematics import NULL_DIRECTION, jacobian_pinv
@@ -162,16 +163,17 @@ def make_state(
 @njit
 def rectifier_encoder(cfg, jp_r, st, t, theta):
     """One encoder sample at time t (s): angles theta (4,) rad. Updates ``st`` in place."""
-    dtheta = st.dtheta
+    # each field is read once: a state-tuple access inside a loop costs a reference-count
+    # round trip per iteration in compiled code
+    dtheta, prev, pose, corr, acc = st.dtheta, st.prev_theta, st.pose, st.corr, st.acc
     mean_abs = 0.0
-    resid = 0.0
     for c in range(4):
-        dtheta[c] = theta[c] - st.prev_theta[c]
-        st.prev_theta[c] = theta[c]
+        dtheta[c] = theta[c] - prev[c]
+        prev[c] = theta[c]
         mean_abs += 0.25 * abs(dtheta[c])
     resid = 0.5 * (dtheta[0] + dtheta[1] - dtheta[2] - dtheta[3])
-    th0 = st.pose[2] + st.corr[2]
-    _, _, dth = odometry_increment(jp_r, st.kappa, dtheta, st.pose)
+    th0 = pose[2] + corr[2]
+    _, _, dth = odometry_increment(jp_r, st.kappa, dtheta, pose)
     # regressor at the midpoint heading estimate
     thm = th0 + 0.5 * dth
     cm = math.cos(thm)
@@ -179,17 +181,18 @@ def rectifier_encoder(cfg, jp_r, st, t, theta):
     for c in range(4):
         px = jp_r[0, c] * dtheta[c]
         py = jp_r[1, c] * dtheta[c]
-        st.acc[ROW_PHI + c] += cm * px - sm * py
-        st.acc[ROW_PHI + 4 + c] += sm * px + cm * py
-        st.acc[ROW_PHI + 8 + c] += jp_r[2, c] * dtheta[c]
+        acc[ROW_PHI + c] += cm * px - sm * py
+        acc[ROW_PHI + 4 + c] += sm * px + cm * py
+        acc[ROW_PHI + 8 + c] += jp_r[2, c] * dtheta[c]
     if abs(resid) > cfg.skid_threshold * mean_abs + cfg.skid_floor_step:
-        st.acc[ROW_SKID] += 1.0
+        acc[ROW_SKID] += 1.0
     for j in range(3):
-        st.acc[ROW_POSE + j] = st.pose[j]
+        acc[ROW_POSE + j] = pose[j]
     if cfg.symptomatic:
+        held = st.held
         for j in range(3):
-            st.corr[j] += cfg.alpha * (st.held[j] - st.corr[j])
-    history_push(st.hist_t, st.hist_v, st.hist_i, t, st.acc)
+            corr[j] += cfg.alpha * (held[j] - corr[j])
+    history_push(st.hist_t, st.hist_v, st.hist_i, t, acc)
 
 
 @njit
@@ -198,7 +201,7 @@ def _clip_kappa(cfg, kappa):
         kappa[c] = min(max(kappa[c], cfg.kappa_min), cfg.kappa_max)
 
 
-@njit
+@njit(inline=False)
 def _rls_update(cfg, st, phi, dp):
     """RLS with forgetting on dp (3,) ≈ phi (3, 4)·kappa, heading row weighted."""
     h = phi.copy()
@@ -206,28 +209,48 @@ def _rls_update(cfg, st, phi, dp):
     for c in range(4):
         h[2, c] *= cfg.heading_weight
     y[2] *= cfg.heading_weight
-    ph = st.P @ h.T  # (4, 3)
-    s = h @ ph
+    ph = np.empty((4, 3))
+    matmul_bt(st.P, h, ph)  # P·Hᵀ
+    s = np.empty((3, 3))
+    matmul(h, ph, s)  # H·P·Hᵀ
     for j in range(3):
         s[j, j] += cfg.forgetting * cfg.measurement_var
-    gain = ph @ np.linalg.inv(s)  # (4, 3)
-    innov = y - h @ st.kappa
-    st.kappa[:] = st.kappa + gain @ innov
-    p = (st.P - gain @ ph.T) / cfg.forgetting
-    p = 0.5 * (p + p.T)
-    tr = p[0, 0] + p[1, 1] + p[2, 2] + p[3, 3]
+    sinv = np.empty((3, 3))
+    if inv3(s, sinv) == 0.0:
+        return
+    gain = np.empty((4, 3))
+    matmul(ph, sinv, gain)
+    for j in range(3):
+        pred = 0.0
+        for c in range(4):
+            pred += h[j, c] * st.kappa[c]
+        y[j] -= pred  # innovation
+    for r in range(4):
+        for j in range(3):
+            st.kappa[r] += gain[r, j] * y[j]
+    kp = np.empty((4, 4))
+    matmul_bt(gain, ph, kp)  # K·(P·Hᵀ)ᵀ = K·H·P
+    tr = 0.0
+    for r in range(4):
+        for c in range(4):
+            st.P[r, c] = (st.P[r, c] - kp[r, c]) / cfg.forgetting
+    symmetrize(st.P)
+    for r in range(4):
+        tr += st.P[r, r]
     if tr > 4.0 * cfg.covariance_limit:
-        p *= 4.0 * cfg.covariance_limit / tr
-    st.P[:, :] = p
+        st.P[:, :] *= 4.0 * cfg.covariance_limit / tr
 
 
 @njit(inline=False)
-def rectifier_fix(cfg, st, t_capture, fix):
-    """A fix ``fix`` (3,) of the pose at ``t_capture`` s arrives. Updates ``st`` in place.
+def rectifier_fix(cfg, st, rec):
+    """A fix arrives: ``rec`` (5,) is the fix record [flag, capture time t_k s, x m, y m,
+    theta rad] (the flag is not read). Updates ``st`` in place.
 
     Returns 0 when used, 1 when the capture time is older than the history (the fix is then
     dropped and counted: the history span is too short for the latency).
     """
+    t_capture = rec[1]
+    fix = rec[2:5]
     row = np.empty(ROW_WIDTH)
     code = history_lookup(st.hist_t, st.hist_v, st.hist_i, t_capture, row)
     if code < 0:
@@ -278,8 +301,9 @@ def rectifier_fix(cfg, st, t_capture, fix):
 @njit
 def rectifier_estimate(st, out):
     """p_hat = p_odo + c into ``out`` (3,), world (m, m, rad continuous)."""
+    pose, corr = st.pose, st.corr
     for j in range(3):
-        out[j] = st.pose[j] + st.corr[j]
+        out[j] = pose[j] + corr[j]
 
 
 class RectifiedOdometry:
@@ -320,11 +344,11 @@ class RectifiedOdometry:
         """
         if capture_time is None:
             return False
-        p = _checks.array("pose", pose, (3,))
-        return (
-            rectifier_fix(self.cfg, self.state, _checks.finite("capture_time", capture_time), p)
-            == 0
-        )
+        rec = np.empty(5)
+        rec[0] = 1.0
+        rec[1] = _checks.finite("capture_time", capture_time)
+        rec[2:] = _checks.array("pose", pose, (3,))
+        return rectifier_fix(self.cfg, self.state, rec) == 0
 
     @property
     def estimate(self) -> np.ndarray:

@@ -1,0 +1,70 @@
+"""Small dense linear algebra for the compiled kernels, without BLAS.
+
+numba's ``@`` calls BLAS, whose per-call overhead dwarfs a 4x4 or 7x7 product and whose
+OpenBLAS worker threads spin after each call, taking a core from the simulation. These
+loops are what the estimators use instead. Shapes are checked by the callers.
+"""
+
+from __future__ import annotations
+
+from ._jit import njit
+
+
+@njit
+def matmul(a, b, out):
+    """out = a @ b (out must not alias a or b)."""
+    n, k = a.shape
+    m = b.shape[1]
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(k):
+                acc += a[i, r] * b[r, j]
+            out[i, j] = acc
+
+
+@njit
+def matmul_bt(a, b, out):
+    """out = a @ b.T (out must not alias a or b)."""
+    n, k = a.shape
+    m = b.shape[0]
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(k):
+                acc += a[i, r] * b[j, r]
+            out[i, j] = acc
+
+
+@njit
+def inv3(s, out):
+    """out = inverse of the 3x3 matrix s (adjugate over determinant). Returns the
+    determinant; out is left untouched when it is zero."""
+    c00 = s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1]
+    c01 = s[1, 2] * s[2, 0] - s[1, 0] * s[2, 2]
+    c02 = s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]
+    det = s[0, 0] * c00 + s[0, 1] * c01 + s[0, 2] * c02
+    if det == 0.0:
+        return det
+    inv = 1.0 / det
+    out[0, 0] = c00 * inv
+    out[1, 0] = c01 * inv
+    out[2, 0] = c02 * inv
+    out[0, 1] = (s[0, 2] * s[2, 1] - s[0, 1] * s[2, 2]) * inv
+    out[1, 1] = (s[0, 0] * s[2, 2] - s[0, 2] * s[2, 0]) * inv
+    out[2, 1] = (s[0, 1] * s[2, 0] - s[0, 0] * s[2, 1]) * inv
+    out[0, 2] = (s[0, 1] * s[1, 2] - s[0, 2] * s[1, 1]) * inv
+    out[1, 2] = (s[0, 2] * s[1, 0] - s[0, 0] * s[1, 2]) * inv
+    out[2, 2] = (s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]) * inv
+    return det
+
+
+@njit
+def symmetrize(p):
+    """p = (p + p.T) / 2 in place."""
+    n = p.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (p[i, j] + p[j, i])
+            p[i, j] = v
+            p[j, i] = v

@@ -1,0 +1,112 @@
+"""Many scenarios through the same compiled loop: a laptop's cores, or a cluster's nodes.
+
+:func:`simulate_many` prepares each scenario (Python: trajectory sampling, servo design,
+fix plans), then runs the compiled loops on a pool of threads; the loop releases the GIL, so
+``workers`` threads use ``workers`` cores. Every run is exactly what :func:`mecanum.sim.simulate`
+would compute (same kernels, same seeds), whatever the number of workers or the order.
+
+For a cluster, split the list: :func:`shard` gives node ``index`` of ``count`` its share
+(a round-robin slice, stable for a given list), and every node runs :func:`simulate_many`
+on it; the results are independent and can be merged by scenario name.
+
+:func:`variants` builds the scenario list of a sweep: the cartesian product of replacements
+of named parameters, e.g. slip profiles x seeds x gains.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+
+from .errors import MecanumError
+from .scenario import Scenario
+from .sim import SimResult, prepare, run_prepared, simulate
+
+
+def simulate_many(
+    scenarios: Sequence[Scenario],
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[SimResult]:
+    """Run every scenario; results in the input order.
+
+    ``workers`` threads (default: the machine's cores). Scenarios whose estimator runs in
+    Python (``wpilib``) run in the calling thread. ``progress(done, total)`` is called after
+    each run.
+    """
+    n = len(scenarios)
+    w = (os.cpu_count() or 1) if workers is None else int(workers)
+    if w < 1:
+        raise MecanumError(f"workers: expected >= 1, got {workers!r}")
+    results: list[SimResult | None] = [None] * n
+    compiled = [i for i, s in enumerate(scenarios) if s.estimator != "wpilib"]
+    done = 0
+
+    def one(i: int) -> tuple[int, SimResult]:
+        p = prepare(scenarios[i])
+        run_prepared(p)
+        return i, p.result()
+
+    with ThreadPoolExecutor(max_workers=w) as pool:
+        for i, res in pool.map(one, compiled):
+            results[i] = res
+            done += 1
+            if progress is not None:
+                progress(done, n)
+    for i, s in enumerate(scenarios):
+        if results[i] is None:
+            results[i] = simulate(s)
+            done += 1
+            if progress is not None:
+                progress(done, n)
+    return [r for r in results if r is not None]
+
+
+def shard(items: Sequence[Scenario], index: int, count: int) -> list[Scenario]:
+    """The share of node ``index`` (0-based) of ``count`` nodes: items[index::count]."""
+    if count < 1 or not 0 <= index < count:
+        raise MecanumError(f"shard: expected 0 <= index < count, got {index} of {count}")
+    return list(items[index::count])
+
+
+def variants(base: Scenario, **axes: Iterable[object]) -> list[Scenario]:
+    """Every combination of the given field replacements of ``base``.
+
+    Keys are :class:`~mecanum.scenario.Scenario` field names (``slip``, ``vision``,
+    ``position``, ...) or ``section__field`` for one field of a parameter section
+    (``vision__seed=range(10)``, ``rectification__lowpass_time_constant=[2, 4, 8]``).
+    Names are suffixed with the index of the variant.
+    """
+    names = list(axes)
+    out: list[Scenario] = []
+    for k, combo in enumerate(itertools.product(*(list(axes[n]) for n in names))):
+        sc = base
+        for name, value in zip(names, combo, strict=True):
+            sc = _replace(sc, name, value)
+        out.append(replace(sc, name=f"{base.name}-{k}"))
+    return out
+
+
+def _replace(sc: Scenario, name: str, value: object) -> Scenario:
+    if "__" in name:
+        section, key = name.split("__", 1)
+        if not hasattr(sc, section):
+            raise MecanumError(f"variants: unknown section {section!r} in {name!r}")
+        params = getattr(sc, section)
+        if not hasattr(params, key):
+            raise MecanumError(f"variants: {section} has no field {key!r}")
+        return replace(sc, **{section: replace(params, **{key: value})})
+    if not hasattr(sc, name):
+        raise MecanumError(f"variants: unknown scenario field {name!r}")
+    return replace(sc, **{name: value})
+
+
+def metrics_table(results: Iterable[SimResult]) -> list[Mapping[str, object]]:
+    """One flat row per result: name, estimator, and every metric."""
+    return [
+        {"scenario": r.scenario.name, "estimator": r.scenario.estimator, **r.metrics}
+        for r in results
+    ]
