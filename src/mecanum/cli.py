@@ -81,17 +81,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     scenario = load(args.scenario)  # before importing the simulator: bad files fail fast
 
-    from .output import write_run
-    from .sim import simulate
+    from .output import simulate_to_dir
 
     out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
     try:
-        result = simulate(scenario)
+        result, paths = simulate_to_dir(scenario, out_dir)
     except ImportError as exc:
         raise _CommandUnavailable(
             f"estimator {scenario.estimator!r} is not available in this installation ({exc})"
         ) from exc
-    paths = write_run(result, out_dir)
     print(_summary(result, paths))
     return EXIT_OK
 
@@ -181,7 +179,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     run = _lazy("compare", "compare")
-    report = run(args.out, progress=_progress)
+    extra = {"sweep_wpilib": True} if args.sweep_wpilib else {}
+    report = run(args.out, progress=_progress, **extra)
     print(f"report: {report}")
     return EXIT_OK
 
@@ -235,6 +234,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Compare the estimators (rectification, Kalman, WPILib) and write a report.",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument(
+        "--sweep-wpilib",
+        action="store_true",
+        help="also sweep WPILib's standard deviations (wpilib_sweep.csv/.md; minutes)",
+    )
     p.set_defaults(func=_cmd_compare)
     return parser
 

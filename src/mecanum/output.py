@@ -7,6 +7,7 @@ either the old file, the complete new one, or none.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -100,3 +101,38 @@ def write_run(result: SimResult, out_dir: str | os.PathLike[str]) -> dict[str, P
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return {name: atomic_write_text(out / name, text) for name, text in files.items()}
+
+
+def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResult, dict[str, Path]]:
+    """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` into ``out_dir``, streaming
+    the log to disk chunk by chunk (memory independent of the run's length).
+
+    The log goes to a temporary file next to its target and both files are published with
+    :func:`os.replace` only after the run succeeded: an error or Ctrl-C leaves neither.
+    """
+    from .sim import LOG_COLUMNS, simulate
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / LOG_NAME
+    fd, tmp = tempfile.mkstemp(prefix=f".{LOG_NAME}.", suffix=".tmp", dir=out)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(",".join(LOG_COLUMNS) + "\n")
+
+            def sink(rows: np.ndarray) -> None:
+                np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
+
+            if scenario.estimator == "wpilib":  # Python-level loop: log kept in memory
+                result = simulate(scenario)
+                sink(result.log)
+            else:
+                result = simulate(scenario, log_sink=sink)
+        metrics = metrics_json(result)
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return result, {LOG_NAME: target, METRICS_NAME: atomic_write_text(out / METRICS_NAME, metrics)}

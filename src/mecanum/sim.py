@@ -13,6 +13,7 @@ estimate jump (|Δp_hat - Δp_true| between consecutive servo samples) at every 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -128,7 +129,7 @@ class SensorPlan(NamedTuple):
 class LoopState(NamedTuple):
     """What the loop carries from tick to tick, and the latest sensor readings."""
 
-    idx: np.ndarray  # int64 [next capture, next arrival, next log row]
+    idx: np.ndarray  # int64 [next capture, next arrival, next log row, first row of the chunk]
     theta_meas: np.ndarray  # (4,) encoder reading, rad
     rate: np.ndarray  # (4,) wheel rates, rad/s
     slip: np.ndarray  # (4,) slip over the coming step
@@ -189,11 +190,15 @@ def act(
     slip,
     ref_r,
     ref_rdot,
+    ip0,
     outside_pose,
     out,
 ):
-    """Controller, scoring, logging and the plant step of tick i."""
-    ip = i // cc.n_pos
+    """Controller, scoring, logging and the plant step of tick i.
+
+    ref_r, ref_rdot hold the reference from position sample ip0 on; out.log the log rows from
+    row ls.idx[3] on (the chunk being run)."""
+    ip = i // cc.n_pos - ip0
     controller_tick(
         cc,
         cs,
@@ -223,7 +228,7 @@ def act(
     slip_at(slip.times, slip.values, slip.amplitude, slip.period, slip.phase, t, ls.slip)
     if i % cc.n_pos == 0:
         _metrics_sample(acc, ref_r, ip, pose, cs.est)
-    row = ls.idx[2]
+    row = ls.idx[2] - ls.idx[3]
     if n_log > 0 and i % n_log == 0 and row < out.log.shape[0]:
         log = out.log
         log[row, 0] = t
@@ -249,6 +254,8 @@ def act(
 
 @njit(inline=False, nogil=True)
 def run_loop(
+    i0,
+    i1,
     n_ticks,
     n_log,
     enc_seed,
@@ -264,12 +271,15 @@ def run_loop(
     plan,
     ref_r,
     ref_rdot,
+    ip0,
     out,
 ):
-    """The closed loop over ticks 0..n_ticks (the last only senses, logs and scores)."""
-    if plan.enc_noise > 0.0:
+    """The closed loop over ticks i0..i1-1 of 0..n_ticks (the last only senses, logs and
+    scores). Runs in chunks: all state lives in the arrays, so consecutive calls continue
+    the run; ref_r/ref_rdot start at position sample ip0, out.log at log row ls.idx[3]."""
+    if i0 == 0 and plan.enc_noise > 0.0:
         np.random.seed(enc_seed)  # noqa: NPY002 (numba's in-kernel generator, seeded)
-    for i in range(n_ticks + 1):
+    for i in range(i0, i1):
         sense(i, cc, ls, plant, plan, out)
         act(
             i,
@@ -286,6 +296,7 @@ def run_loop(
             slip,
             ref_r,
             ref_rdot,
+            ip0,
             plant.pose,
             out,
         )
@@ -338,9 +349,13 @@ class Prepared:
     plant: PlantArrays
     slip: SlipArrays
     plan: SensorPlan
-    ref_r: np.ndarray
-    ref_rdot: np.ndarray
     out: Outputs
+
+    def reference(self, ip0: int, ip1: int) -> tuple[np.ndarray, np.ndarray]:
+        """r and r_dot (each (ip1 - ip0, 3)) at position samples ip0..ip1-1."""
+        t = np.arange(ip0, ip1) * self.scenario.timing.position_period
+        r, rd = self.scenario.trajectory.sample(t)
+        return np.ascontiguousarray(r, dtype=float), np.ascontiguousarray(rd, dtype=float)
 
     def result(self) -> SimResult:
         """The SimResult of the (finished) run."""
@@ -378,8 +393,11 @@ ESTIMATOR_KINDS = {
 }
 
 
-def prepare(scenario: Scenario) -> Prepared:
-    """Validate the scenario's timing and build every array of the run."""
+def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
+    """Validate the scenario's timing and build every array of the run.
+
+    ``keep_log=False``: no in-memory log (the rows go to a sink, see :func:`run_prepared`).
+    """
     sc = scenario
     timing = sc.timing
     ts = timing.servo_period
@@ -419,8 +437,6 @@ def prepare(scenario: Scenario) -> Prepared:
         fix_ok=fixes.arrives[keep].copy(),
         fix_offset=np.ascontiguousarray(fixes.offset[keep]),
     )
-    t_ref = np.arange(n_ticks // n_pos + 1) * timing.position_period
-    ref_r, ref_rdot = sc.trajectory.sample(t_ref)
     model = discretize(sc.vehicle, ts)
     plant = PlantArrays(
         np.ascontiguousarray(model.A),
@@ -431,13 +447,15 @@ def prepare(scenario: Scenario) -> Prepared:
     )
     sp = sc.slip
     n_rows = (n_ticks // n_log + 1) if n_log else 0
+    if not keep_log:
+        n_rows = 0
     out = Outputs(
         np.zeros((n_rows, len(LOG_COLUMNS))),
         np.zeros(N_METRICS),
         np.zeros((plan.fix_capture.shape[0], 4)),
     )
     ls = LoopState(
-        np.zeros(3, dtype=np.int64),
+        np.zeros(4, dtype=np.int64),
         np.zeros(4),
         np.zeros(4),
         np.zeros(4),
@@ -461,43 +479,76 @@ def prepare(scenario: Scenario) -> Prepared:
         plant=plant,
         slip=SlipArrays(sp.times, sp.values, sp.amplitude, sp.period, sp.phase),
         plan=plan,
-        ref_r=np.ascontiguousarray(ref_r, dtype=float),
-        ref_rdot=np.ascontiguousarray(ref_rdot, dtype=float),
         out=out,
     )
 
 
-def simulate(scenario: Scenario) -> SimResult:
-    """Run one scenario through the compiled closed loop."""
+def simulate(scenario: Scenario, log_sink: Callable[[np.ndarray], None] | None = None) -> SimResult:
+    """Run one scenario through the compiled closed loop.
+
+    With ``log_sink``, log rows are handed over chunk by chunk instead of kept (the result's
+    log is then empty): constant memory for runs of any length.
+    """
     if scenario.estimator == "wpilib":
         from .estimation.wpilib import simulate_wpilib
 
         return simulate_wpilib(scenario)
-    p = prepare(scenario)
-    run_prepared(p)
+    p = prepare(scenario, keep_log=log_sink is None)
+    run_prepared(p, log_sink)
     return p.result()
 
 
-def run_prepared(p: Prepared) -> None:
-    """Run a prepared scenario's loop in place (releases the GIL: threads run in parallel)."""
-    run_loop(
-        p.n_ticks,
-        p.n_log,
-        p.scenario.encoder.seed,
-        p.cc,
-        p.cs,
-        p.rcfg,
-        p.rst,
-        p.kcfg,
-        p.kst,
-        p.ls,
-        p.plant,
-        p.slip,
-        p.plan,
-        p.ref_r,
-        p.ref_rdot,
-        p.out,
-    )
+CHUNK_S = 60.0
+"""Simulated seconds per chunk of the loop: the reference is sampled a chunk at a time, so a
+run's memory does not grow with its duration (except for the log it keeps)."""
+
+
+def run_prepared(p: Prepared, log_sink: Callable[[np.ndarray], None] | None = None) -> None:
+    """Run a prepared scenario's loop in place, chunk by chunk (the loop releases the GIL:
+    threads run scenarios in parallel).
+
+    ``log_sink(rows)`` receives each chunk's log rows (k, len(LOG_COLUMNS)) as they are
+    produced (then prepare with ``keep_log=False``); otherwise they fill ``p.out.log``.
+    """
+    n_pos = p.cc.n_pos
+    chunk = n_pos * max(1, round(CHUNK_S / p.scenario.timing.position_period))
+    out = p.out
+    i0 = 0
+    while i0 <= p.n_ticks:
+        i1 = min(i0 + chunk, p.n_ticks + 1)
+        ip0, ip1 = i0 // n_pos, (i1 - 1) // n_pos + 1
+        ref_r, ref_rdot = p.reference(ip0, ip1)
+        row0 = int(p.ls.idx[2])
+        p.ls.idx[3] = row0
+        if p.n_log and log_sink is not None:
+            rows = (i1 - 1) // p.n_log - (i0 - 1) // p.n_log  # multiples of n_log in [i0, i1)
+            buf = Outputs(np.zeros((rows, len(LOG_COLUMNS))), out.acc, out.fix_log)
+        else:
+            buf = Outputs(out.log[row0:], out.acc, out.fix_log)
+        run_loop(
+            i0,
+            i1,
+            p.n_ticks,
+            p.n_log,
+            p.scenario.encoder.seed,
+            p.cc,
+            p.cs,
+            p.rcfg,
+            p.rst,
+            p.kcfg,
+            p.kst,
+            p.ls,
+            p.plant,
+            p.slip,
+            p.plan,
+            ref_r,
+            ref_rdot,
+            ip0,
+            buf,
+        )
+        if p.n_log and log_sink is not None:
+            log_sink(buf.log)
+        i0 = i1
 
 
 def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, float]:

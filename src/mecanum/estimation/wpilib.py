@@ -33,11 +33,17 @@ class WpilibParams:
     """Standard deviations handed to WPILib (x m, y m, heading rad).
 
     The defaults are the best setting of the sweep in ``mecanum compare --sweep-wpilib``
-    over the published comparison scenarios (see docs/comparators.md).
+    (state_std s in {0.01, 0.03, 0.1, 0.3} x vision_std v in {0.003, 0.01, 0.03, 0.1, 0.3,
+    0.9}, the same for x, y and heading) over the four comparison scenarios: the lowest mean
+    tracking-RMS ratio to the oracle, 5.69 at s = 0.3, v = 0.003 (see docs/comparators.md).
+    WPILib's vision gain per axis is s²/(s² + sqrt(s²·v²)) = s/(s + v), so only the ratio
+    s/v matters: the best setting is the largest ratio of the grid (gain 0.99, a fix is
+    taken almost whole), a corner of the grid; ``ideal_gyro`` stays off (no gyro on the
+    paper's vehicle).
     """
 
-    state_std: tuple[float, float, float] = (0.1, 0.1, 0.1)
-    vision_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    state_std: tuple[float, float, float] = (0.3, 0.3, 0.3)
+    vision_std: tuple[float, float, float] = (0.003, 0.003, 0.003)
     ideal_gyro: bool = False
 
     def __post_init__(self) -> None:
@@ -159,6 +165,7 @@ def simulate_wpilib(scenario):
     est = WpilibEstimator(sc.vehicle, sc.wpilib, sc.timing.encoder_period)
     n_enc = p.cc.n_enc
     ts = p.cc.servo_period
+    ref_r, ref_rdot = p.reference(0, p.n_ticks // p.cc.n_pos + 1)
     outside = np.zeros(3)
     for i in range(p.n_ticks + 1):
         sense(i, p.cc, p.ls, p.plant, p.plan, p.out)
@@ -180,8 +187,9 @@ def simulate_wpilib(scenario):
             p.ls,
             p.plant,
             p.slip,
-            p.ref_r,
-            p.ref_rdot,
+            ref_r,
+            ref_rdot,
+            0,
             outside,
             p.out,
         )

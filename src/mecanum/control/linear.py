@@ -1,0 +1,58 @@
+"""The closed loop as one linear time-invariant system, where it is linear.
+
+With no slip, no saturation (torque, wheel-speed and position-loop limits out of reach), the
+oracle estimator and the heading held at 0 (so the world-to-body rotation is the identity),
+the servo and the position loop are linear. The loop is multi-rate (servo every T_s, the
+position loop every n·T_s holding its wheel references), so it is LTI when lifted to the
+position period: with X = [theta; theta_dot; z] at the position samples,
+
+    one servo tick, reference w held:  X⁺ = A1·X + B1·w
+        A1 = [[A_d[:, :4], A_d[:, 4:] - B_d·h, B_d·k], [0, -I, I]],  B1 = [0; I]
+    position loop:                    w_k = G·(r - C_p·theta_k),  G = (J/R_w)·diag(kp)
+    lifted over n ticks:              X[k+1] = (A1^n - S·B1·G·C_p·E)·X[k] + S·B1·G·r
+        S = Σ_{j<n} A1^j,  E selects theta,  output p = C_p·theta,  C_p = R_w·J^+.
+
+:func:`lifted_closed_loop` returns it as a python-control discrete system (period T_p): what a
+control engineer would simulate with ``control.forced_response``; the test suite checks that
+the nonlinear multi-rate simulator reproduces it.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from ..dynamics import discretize
+from ..kinematics import jacobian, jacobian_pinv
+from ..params import PositionParams, ServoParams, TimingParams, VehicleParams
+from .servo import design
+
+
+def lifted_closed_loop(
+    vehicle: VehicleParams,
+    timing: TimingParams,
+    servo: ServoParams,
+    position: PositionParams,
+) -> control.StateSpace:
+    """The closed loop (reference pose r (3,) in, true pose p (3,) out) lifted to T_p."""
+    ts = timing.servo_period
+    n = timing.position_ticks
+    d = discretize(vehicle, ts)
+    g = design(vehicle, servo, ts)
+    z4, i4 = np.zeros((4, 4)), np.eye(4)
+    top = np.hstack([d.A[:, :4], d.A[:, 4:] - d.B @ g.h_rate, d.B @ g.k])
+    bottom = np.hstack([z4, -i4, i4])
+    a1 = np.vstack([top, bottom])
+    b1 = np.vstack([np.zeros((8, 4)), i4])
+    s = np.zeros((12, 12))
+    p = np.eye(12)
+    for _ in range(n):
+        s += p
+        p = a1 @ p
+    c_p = vehicle.wheel_radius * jacobian_pinv(vehicle)  # (3, 4): pose from wheel angles
+    gain = jacobian(vehicle) / vehicle.wheel_radius @ np.diag(position.kp)  # (4, 3)
+    e = np.hstack([i4, z4, z4])  # theta from X
+    a_cl = p - s @ b1 @ gain @ c_p @ e
+    b_cl = s @ b1 @ gain
+    c = c_p @ e
+    return control.ss(a_cl, b_cl, c, np.zeros((3, 3)), timing.position_period)
