@@ -210,7 +210,7 @@ def test_interrupt_exits_130_and_writes_nothing(
 ) -> None:
     import mecanum.sim
 
-    def interrupted(scenario):
+    def interrupted(scenario, **kwargs):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(mecanum.sim, "simulate", interrupted)

@@ -7,10 +7,10 @@ either the old file, the complete new one, or none.
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -107,17 +107,19 @@ def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResul
     """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` into ``out_dir``, streaming
     the log to disk chunk by chunk (memory independent of the run's length).
 
-    The log goes to a temporary file next to its target and both files are published with
-    :func:`os.replace` only after the run succeeded: an error or Ctrl-C leaves neither.
+    Both files are written into a temporary directory beside ``out_dir`` and moved into it
+    with :func:`os.replace` only after the run succeeded: an error or Ctrl-C leaves no file
+    and no directory behind.
     """
     from .sim import LOG_COLUMNS, simulate
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    target = out / LOG_NAME
-    fd, tmp = tempfile.mkstemp(prefix=f".{LOG_NAME}.", suffix=".tmp", dir=out)
+    base = out.parent
+    while not base.exists():
+        base = base.parent
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=base))
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+        with open(tmp / LOG_NAME, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(",".join(LOG_COLUMNS) + "\n")
 
             def sink(rows: np.ndarray) -> None:
@@ -128,11 +130,13 @@ def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResul
                 sink(result.log)
             else:
                 result = simulate(scenario, log_sink=sink)
-        metrics = metrics_json(result)
-        os.chmod(tmp, _file_mode())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    return result, {LOG_NAME: target, METRICS_NAME: atomic_write_text(out / METRICS_NAME, metrics)}
+        (tmp / METRICS_NAME).write_text(metrics_json(result), encoding="utf-8")
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for name in (LOG_NAME, METRICS_NAME):
+            os.chmod(tmp / name, _file_mode())
+            os.replace(tmp / name, out / name)
+            paths[name] = out / name
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return result, paths

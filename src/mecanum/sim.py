@@ -351,6 +351,21 @@ class Prepared:
     plan: SensorPlan
     out: Outputs
 
+    @property
+    def state_args(self) -> tuple:
+        """(cc, cs, rcfg, rst, kcfg, kst, ls, plant, slip): the state the kernels take."""
+        return (
+            self.cc,
+            self.cs,
+            self.rcfg,
+            self.rst,
+            self.kcfg,
+            self.kst,
+            self.ls,
+            self.plant,
+            self.slip,
+        )
+
     def reference(self, ip0: int, ip1: int) -> tuple[np.ndarray, np.ndarray]:
         """r and r_dot (each (ip1 - ip0, 3)) at position samples ip0..ip1-1."""
         t = np.arange(ip0, ip1) * self.scenario.timing.position_period
@@ -531,15 +546,7 @@ def run_prepared(p: Prepared, log_sink: Callable[[np.ndarray], None] | None = No
             p.n_ticks,
             p.n_log,
             p.scenario.encoder.seed,
-            p.cc,
-            p.cs,
-            p.rcfg,
-            p.rst,
-            p.kcfg,
-            p.kst,
-            p.ls,
-            p.plant,
-            p.slip,
+            *p.state_args,
             p.plan,
             ref_r,
             ref_rdot,

@@ -174,25 +174,7 @@ def simulate_wpilib(scenario):
         if p.ls.fix[0] > 0.5:
             est.fix(float(p.ls.fix[1]), p.ls.fix[2:])
         outside[:] = est.estimate
-        act(
-            i,
-            p.n_ticks,
-            p.n_log,
-            p.cc,
-            p.cs,
-            p.rcfg,
-            p.rst,
-            p.kcfg,
-            p.kst,
-            p.ls,
-            p.plant,
-            p.slip,
-            ref_r,
-            ref_rdot,
-            0,
-            outside,
-            p.out,
-        )
+        act(i, p.n_ticks, p.n_log, *p.state_args, ref_r, ref_rdot, 0, outside, p.out)
     res = p.result()
     res.counters["fixes_used"] = est.fixes
     res.counters["late_fixes"] = est.late_fixes
