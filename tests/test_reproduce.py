@@ -146,9 +146,11 @@ def test_run_writes_every_figure_and_the_report(tmp_path: Path) -> None:
     lines: list[str] = []
     assert reproduce.run(out, quick=True, progress=lines.append) == out / "report.md"
     exps = reproduce.experiments()
-    assert len(lines) == len(exps)
-    for k, line in enumerate(lines, start=1):
+    assert len(lines) > len(exps)  # one line per experiment, then the comparison's runs
+    for k, line in enumerate(lines[: len(exps)], start=1):
         assert re.fullmatch(rf"\[{k}/{len(exps)}\] .+ \.\.\. \d+\.\d\d s", line), line
+    for line in lines[len(exps) :]:
+        assert re.fullmatch(r"compare \[\d+/\d+\] .+ \.\.\. \d+\.\d\d s", line), line
     for name in FIGURES:
         data = (out / name).read_bytes()
         assert data.startswith(PNG_SIGNATURE), name

@@ -225,7 +225,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the paper's scenarios and write figures, tables and a report.",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
-    p.add_argument("--quick", action="store_true", help="shorter runs, for a smoke test")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="leave out the optional second panels of the figures (every file is still written)",
+    )
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser(

@@ -11,6 +11,7 @@ import io
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -140,3 +141,20 @@ def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResul
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return result, paths
+
+
+def install_tree(tmp: str | os.PathLike[str], out: str | os.PathLike[str]) -> None:
+    """Move every file of the directory ``tmp`` into ``out`` (same relative paths), one
+    :func:`os.replace` each: the last step of commands that build their output in a
+    temporary directory, so a failure before it leaves nothing behind."""
+    tmp, out = Path(tmp), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for src in sorted(p for p in tmp.rglob("*") if p.is_file()):
+        dst = out / src.relative_to(tmp)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(src, dst)
+
+
+def print_progress(line: str) -> None:
+    """Progress line to standard error (the default ``progress`` of long commands)."""
+    print(line, file=sys.stderr, flush=True)

@@ -15,9 +15,7 @@ Command line: ``mecanum reproduce --out OUT_DIR [--quick]``.
 
 from __future__ import annotations
 
-import os
 import shutil
-import sys
 import tempfile
 import time
 import tomllib
@@ -29,6 +27,7 @@ from typing import Any
 from . import __version__
 from . import slip as slip_mod
 from . import trajectory as traj_mod
+from .output import install_tree, print_progress
 from .report import figures, tables
 from .scenario import Scenario, dumps, from_dict
 from .sim import SimResult, simulate
@@ -273,8 +272,10 @@ def render_report(
     plots: Sequence[tuple[str, str]],
     *,
     quick: bool,
+    comparators: str | None = None,
 ) -> str:
-    """The text of report.md: title, command, figures with captions, error tables."""
+    """The text of report.md: title, command, figures with captions, error tables, and the
+    ``comparators`` section (markdown, see :func:`comparators_section`) when given."""
     cmd = "mecanum reproduce --out OUT_DIR" + (" --quick" if quick else "")
     lines = [
         "# Position rectification control: reproduction of the paper's experiments",
@@ -343,6 +344,32 @@ def render_report(
             ]
         )
     lines.append(tables.markdown_table(header2, rows2))
+    if comparators:
+        lines += [comparators]
+    return "\n".join(lines)
+
+
+def comparators_section(rows: Sequence[dict[str, Any]]) -> str:
+    """The "Comparators" section of report.md: the table of :mod:`mecanum.compare` (rows of
+    :func:`mecanum.compare.compare_rows`) and its per-scenario summaries."""
+    from . import compare
+
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    lines = [
+        "## Comparators",
+        "",
+        "Every estimator, the WPILib `MecanumDrivePoseEstimator` and the multi-rate Kalman "
+        "filter against the oracle (true pose) on the benchmark, each with its default "
+        "settings: the table of `mecanum compare` (its full output, with the scenario "
+        "files, is in [compare/compare.md](compare/compare.md)). `*-ideal` rows are the "
+        "benchmark runs above; `varying-realistic` has noisy (10 mm, 0.5 deg), late "
+        "(100 ms), dropped (10 %) and outlying (2 %, 0.5 m) fixes. Ratio = tracking RMS / "
+        "the oracle's on the same scenario.",
+        "",
+        compare.compare_table(rows),
+    ]
+    for scen in scenarios:
+        lines += [compare.scenario_summary(scen, rows), ""]
     return "\n".join(lines)
 
 
@@ -370,33 +397,40 @@ def metrics_csv(results: dict[str, SimResult]) -> str:
 # --------------------------------------------------------------------------- run
 
 
-def _stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
-
-
-def _write_text(path: Path, text: str) -> None:
+def write_text(path: Path, text: str) -> None:
+    """UTF-8 text with \\n newlines (files inside the temporary output directory)."""
     path.write_text(text, encoding="utf-8", newline="\n")
 
 
-def _install(tmp: Path, out: Path) -> None:
-    """Move every file of ``tmp`` into ``out`` (same relative paths), one os.replace each."""
-    out.mkdir(parents=True, exist_ok=True)
-    for src in sorted(p for p in tmp.rglob("*") if p.is_file()):
-        dst = out / src.relative_to(tmp)
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(src, dst)
+def _comparison(
+    results: dict[str, SimResult],
+    exps: Sequence[tuple[str, dict[str, Any]]],
+    directory: Path,
+    progress: Callable[[str], None],
+) -> list[dict[str, Any]]:
+    """Run :mod:`mecanum.compare` reusing the benchmark results already simulated (only the
+    cells not among them run, each reported as "compare [k/n] ..."), write its output into
+    ``directory``; its rows."""
+    from . import compare
+
+    reuse = {compare.scenario_key(d): results[name] for name, d in exps if name in results}
+    cmp_results = compare.run_matrix(reuse=reuse, progress=lambda line: progress(f"compare {line}"))
+    return compare.write_outputs(directory, cmp_results)
 
 
 def run(
     out_dir: str | Path,
     *,
     quick: bool = False,
-    progress: Callable[[str], None] = _stderr,
+    progress: Callable[[str], None] = print_progress,
 ) -> Path:
     """Run every experiment of :func:`experiments` and write the report into ``out_dir``.
 
-    Writes ``report.md``, ``metrics.csv``, ``scenarios/<name>.toml`` per experiment and the
-    figures ``fig06_step_symptomatic_tf4.png`` ... ``fig15_varying_slip_rectified.png``.
+    Writes ``report.md``, ``metrics.csv``, ``scenarios/<name>.toml`` per experiment, the
+    figures ``fig06_step_symptomatic_tf4.png`` ... ``fig15_varying_slip_rectified.png`` and
+    ``compare/`` (the output of :mod:`mecanum.compare`, whose table report.md includes; the
+    comparison reuses the benchmark runs and simulates only its other cells, after the
+    figures and without progress lines).
     Calls ``progress`` once per experiment ("[k/n] <experiment> ... <seconds> s").
     ``quick`` leaves out the optional second panels of the figures (every file is still
     written). Output appears only when everything succeeded: it is rendered into a temporary
@@ -414,7 +448,7 @@ def run(
         results: dict[str, SimResult] = {}
         for k, (name, d) in enumerate(exps, start=1):
             text = scenario_toml(d)
-            _write_text(scen_dir / f"{name}.toml", text)
+            write_text(scen_dir / f"{name}.toml", text)
             sc = scenario_from_toml(text, f"scenarios/{name}.toml")
             t0 = time.perf_counter()
             results[name] = simulate(sc)
@@ -424,9 +458,13 @@ def run(
         for p in _plots():
             figures.save_png(p.render(results, quick), tmp / p.filename)
             captions.append((p.filename, p.text(quick)))
-        _write_text(tmp / "report.md", render_report(results, captions, quick=quick))
-        _write_text(tmp / "metrics.csv", metrics_csv(results))
-        _install(tmp, out)
+        rows = _comparison(results, exps, tmp / "compare", progress)
+        write_text(
+            tmp / "report.md",
+            render_report(results, captions, quick=quick, comparators=comparators_section(rows)),
+        )
+        write_text(tmp / "metrics.csv", metrics_csv(results))
+        install_tree(tmp, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out / "report.md"

@@ -129,7 +129,7 @@ def controller_tick(
     if kst is None:  # resolved at compile time: one specialisation per estimator family
         if encoder_tick:
             rectifier_encoder(rcfg, cc.jp_r, rst, t, theta_meas)
-        if has_fix:
+        if has_fix and (rcfg.symptomatic or rcfg.preventive > 0):  # else fixes are unused
             rectifier_fix(rcfg, rst, fix)
         if cc.est_kind == EST_ENCODER:
             rectifier_estimate(rst, cs.est)

@@ -1,0 +1,48 @@
+"""Smoke test of the benchmark script: it runs and reports every documented figure.
+
+No timing is asserted here (speed is measured by benchmarks/bench_sim.py, not by tests).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = (
+    "realtime_factor_single",
+    "compile_s",
+    "batch_steps_per_s",
+    "tick_median_us",
+    "tick_p99_us",
+    "peak_rss_mb_1h",
+    "speedup_vs_forced_response",
+    "wpilib_update_us",
+    "estimator_update_us",
+)
+
+
+@pytest.mark.slow
+def test_bench_sim_quick_json():
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_sim.py"), "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+        check=True,
+    )
+    data = json.loads(out.stdout)
+    for key in KEYS:
+        assert key in data, key
+        assert isinstance(data[key], float), key
+        assert math.isfinite(data[key]) and data[key] > 0.0, (key, data[key])
+    # the linear closed loop and the simulator agree (an exactness check, not a timing)
+    assert data["max_diff_vs_forced_response_m"] < 1e-6

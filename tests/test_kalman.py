@@ -1,0 +1,290 @@
+"""Unit tests of the multi-rate EKF kernels (mecanum.estimation.kalman) and its consistency.
+
+The kernels are called directly (as the controller does): ``kalman_encoder`` per encoder
+sample, ``kalman_fix`` per arriving fix, ``kalman_estimate`` for the smoothed output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from mecanum.estimation.kalman import (
+    K_FIXES,
+    K_LATE,
+    K_REJECTED,
+    K_SKID_SKIPS,
+    KalmanParams,
+    kalman_encoder,
+    kalman_estimate,
+    kalman_fix,
+    make_kalman,
+)
+from mecanum.estimation.odometry import Odometry
+from mecanum.geometry import wrap_angle
+from mecanum.kinematics import inverse, jacobian, jacobian_pinv
+from mecanum.params import VehicleParams
+
+V = VehicleParams()
+JP_R = V.wheel_radius * jacobian_pinv(V)
+T_ENC = 1e-3
+
+
+def _filter(params: KalmanParams | None = None, period: float = T_ENC, history: float = 0.5):
+    return make_kalman(params or KalmanParams(), V.wheel_radius, period, history)
+
+
+def _fix(cfg, st, t_capture: float, z) -> int:
+    """Hand a fix of pose z (3,) captured at t_capture to the filter; the kernel's code."""
+    rec = np.array([1.0, float(t_capture), *np.asarray(z, dtype=float)])
+    return int(kalman_fix(cfg, JP_R, st, rec))
+
+
+def _estimate(st) -> np.ndarray:
+    out = np.empty(3)
+    kalman_estimate(st, out)
+    return out
+
+
+def _twist(t: float) -> np.ndarray:
+    """A curvy drive (body frame): forward with some sideways and yaw."""
+    return np.array([0.4, 0.1 * math.sin(0.7 * t), 0.5 * math.cos(0.3 * t)])
+
+
+class _Drive:
+    """Encoder samples of a drive: cumulative wheel angles every T_ENC."""
+
+    def __init__(self) -> None:
+        self.theta = np.zeros(4)
+        self.k = 0
+
+    def step(self, twist=None, extra=None) -> tuple[float, np.ndarray]:
+        self.k += 1
+        t = self.k * T_ENC
+        tw = _twist(t) if twist is None else np.asarray(twist, dtype=float)
+        self.theta = self.theta + inverse(V, tw) * T_ENC
+        if extra is not None:
+            self.theta = self.theta + np.asarray(extra, dtype=float)
+        return t, self.theta.copy()
+
+
+def _drive(cfg, st, drive: _Drive, n: int, **kw) -> float:
+    t = 0.0
+    for _ in range(n):
+        t, theta = drive.step(**kw)
+        kalman_encoder(cfg, JP_R, st, t, theta)
+    return t
+
+
+def _snapshot(st) -> dict[str, np.ndarray]:
+    return {name: np.array(getattr(st, name), copy=True) for name in st._fields}
+
+
+# --------------------------------------------------------------------------- prediction
+
+
+def test_prediction_without_fixes_is_the_odometry_pose() -> None:
+    cfg, st = _filter()
+    odo = Odometry(V, sample_period_s=T_ENC)
+    drive = _Drive()
+    trace = []
+    for _ in range(3000):
+        t, theta = drive.step()
+        kalman_encoder(cfg, JP_R, st, t, theta)
+        odo.update(t, theta)
+        trace.append(np.trace(st.P[:3, :3]))
+    np.testing.assert_allclose(st.x[:3], odo.pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_estimate(st), odo.pose, rtol=0, atol=1e-12)  # no offset
+    assert np.array_equal(st.x[3:], np.ones(4))  # nothing teaches kappa without fixes
+    assert np.allclose(st.P, st.P.T, rtol=0, atol=0)
+    assert np.all(np.linalg.eigvalsh(st.P) > -1e-15)
+    assert np.all(np.diff(trace) >= 0.0)  # uncertainty only grows with travel
+    assert st.counters[K_FIXES] == 0
+
+
+# --------------------------------------------------------------------------- update
+
+
+def test_precise_fix_pulls_the_state_onto_it_and_shrinks_the_covariance() -> None:
+    params = KalmanParams(fix_sigma_xy=1e-6, fix_sigma_heading=1e-6)
+    cfg, st = _filter(params)
+    drive = _Drive()
+    t = _drive(cfg, st, drive, 2000)
+    before = st.P[:3, :3].copy()
+    est_before = _estimate(st)
+    # a fix 0.5 sigma away along each principal axis: well inside the gate
+    z = st.x[:3] + np.linalg.cholesky(before) @ np.full(3, 0.5)
+    assert _fix(cfg, st, t, z) == 0
+    np.testing.assert_allclose(st.x[:3], z, rtol=0, atol=1e-9)
+    after = st.P[:3, :3]
+    assert np.trace(after) < 1e-3 * np.trace(before)
+    assert np.all(np.linalg.eigvalsh(before - after) > -1e-18)  # shrinks in every direction
+    # output smoothing: the controller's estimate does not jump, then converges to the fix
+    np.testing.assert_allclose(_estimate(st), est_before, rtol=0, atol=1e-12)
+    _drive(cfg, st, drive, 1000, twist=(0.0, 0.0, 0.0))  # standing still: no motion
+    tau = params.output_time_constant
+    err = np.abs(_estimate(st) - z)
+    assert np.all(err <= math.exp(-1.0 / tau) * np.abs(z - est_before) + 1e-9)
+
+
+def test_late_fix_is_applied_at_its_capture_time_and_replayed() -> None:
+    cfg_a, st_a = _filter()
+    cfg_b, st_b = _filter()
+    drive_a, drive_b = _Drive(), _Drive()
+    t_k = _drive(cfg_a, st_a, drive_a, 1500)
+    _drive(cfg_b, st_b, drive_b, 1500)
+    z = st_a.x[:3] + np.array([0.01, -0.005, 0.004])
+    # B: the fix arrives at once, then 100 ms of driving
+    assert _fix(cfg_b, st_b, t_k, z) == 0
+    _drive(cfg_b, st_b, drive_b, 100)
+    # A: 100 ms of driving first, then the fix captured 100 ms ago arrives
+    _drive(cfg_a, st_a, drive_a, 100)
+    assert _fix(cfg_a, st_a, t_k, z) == 0
+    np.testing.assert_allclose(st_a.x, st_b.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(st_a.P, st_b.P, rtol=0, atol=1e-12)
+    assert st_a.counters[K_FIXES] == st_b.counters[K_FIXES] == 1
+    # and later samples continue from the same state
+    _drive(cfg_a, st_a, drive_a, 10)
+    _drive(cfg_b, st_b, drive_b, 10)
+    np.testing.assert_allclose(st_a.x, st_b.x, rtol=0, atol=1e-12)
+
+
+def test_fix_older_than_the_history_is_counted_late() -> None:
+    cfg, st = _filter(history=0.1)
+    _drive(cfg, st, _Drive(), 500)
+    before = _snapshot(st)
+    assert _fix(cfg, st, 0.05, st.x[:3]) == 2
+    assert st.counters[K_LATE] == 1
+    np.testing.assert_array_equal(st.x, before["x"])
+
+
+def test_gate_rejects_a_1_m_outlier_and_leaves_the_state_unchanged() -> None:
+    cfg, st = _filter()
+    t = _drive(cfg, st, _Drive(), 2000)
+    before = _snapshot(st)
+    assert _fix(cfg, st, t, st.x[:3] + np.array([1.0, 0.0, 0.0])) == 1
+    assert st.counters[K_REJECTED] == 1 and st.counters[K_FIXES] == 0
+    for name, value in before.items():
+        if name != "counters":
+            np.testing.assert_array_equal(getattr(st, name), value, err_msg=name)
+    # a fix near the prediction passes the same gate
+    assert _fix(cfg, st, t, st.x[:3] + np.array([0.002, 0.0, 0.0])) == 0
+
+
+@pytest.mark.parametrize("target_x, bound", [(1.5, "kappa_max"), (0.05, "kappa_min")])
+def test_kappa_is_clipped_to_its_bounds(target_x: float, bound: str) -> None:
+    params = KalmanParams(kappa_initial_std=1.0, gate_chi2=1e12, fix_sigma_xy=1e-3)
+    cfg, st = _filter(params)
+    t = _drive(cfg, st, _Drive(), 1000, twist=(0.5, 0.0, 0.0))  # 0.5 m straight ahead
+    assert st.x[0] == pytest.approx(0.5)
+    assert _fix(cfg, st, t, (target_x, 0.0, 0.0)) == 0  # implies kappa ~ 3 or ~ 0.1
+    kappa = st.x[3:]
+    assert np.all(kappa >= params.kappa_min) and np.all(kappa <= params.kappa_max)
+    assert np.any(kappa == getattr(params, bound))
+
+
+def _skid_run(skid: bool):
+    params = KalmanParams(gate_chi2=1e12)
+    cfg, st = _filter(params)
+    drive = _Drive()
+    t = _drive(cfg, st, drive, 1000, twist=(0.4, 0.0, 0.0))
+    # 100 ms in which the front wheels spin 10 rad/s more than the motion needs: the
+    # redundancy residual (d1 + d2 - d3 - d4)/2 is far above the skid threshold
+    extra = (0.01, 0.01, 0.0, 0.0) if skid else None
+    t = _drive(cfg, st, drive, 100, twist=(0.4, 0.0, 0.0), extra=extra)
+    t = _drive(cfg, st, drive, 100, twist=(0.4, 0.0, 0.0))
+    kappa_before = st.x[3:].copy()
+    pose_before = st.x[:3].copy()
+    z = pose_before + np.array([-0.03, 0.01, 0.0])
+    assert _fix(cfg, st, t, z) == 0
+    return st, kappa_before, pose_before
+
+
+def test_skid_freezes_kappa_but_not_the_pose() -> None:
+    st, kappa_before, pose_before = _skid_run(skid=True)
+    assert st.counters[K_SKID_SKIPS] == 1
+    np.testing.assert_array_equal(st.x[3:], kappa_before)
+    assert np.linalg.norm(st.x[:2] - pose_before[:2]) > 0.01
+    # without the skid the same fix teaches kappa (the test above has teeth)
+    st2, kappa2, _ = _skid_run(skid=False)
+    assert st2.counters[K_SKID_SKIPS] == 0
+    assert np.max(np.abs(st2.x[3:] - kappa2)) > 1e-3
+
+
+# --------------------------------------------------------------------------- consistency
+
+
+def _truth(rng: np.random.Generator, params: KalmanParams, n: int, dt: float):
+    """An open-loop run that follows the filter's own model.
+
+    Returns (measured increments (n, 4) rad, true poses (n + 1, 3)). True kappa: drawn
+    from the filter's prior, then a random walk with variance kappa_walk²·R_w·|Δθ_i| per
+    sample; each measured increment is the true one plus noise of variance
+    travel_noise²·|Δθ_i|; the pose advances by the SE(2) exponential of
+    J^+·R_w·diag(kappa)·Δθ_true (exact for a constant twist over the sample).
+    """
+    t = dt * np.arange(n)
+    twist = np.stack(
+        [0.4 + 0.1 * np.sin(0.2 * t), 0.05 * np.sin(0.3 * t), 0.2 * np.sin(0.1 * t)], axis=1
+    )
+    d_true = twist @ jacobian(V).T / V.wheel_radius * dt  # (n, 4) rad
+    a = np.abs(d_true)
+    walk = rng.standard_normal((n, 4)) * np.sqrt(params.kappa_walk**2 * V.wheel_radius * a)
+    kappa0 = 1.0 + params.kappa_initial_std * rng.standard_normal(4)
+    kappa = kappa0 + np.cumsum(walk, axis=0) - walk  # kappa during sample k
+    d_meas = d_true + rng.standard_normal((n, 4)) * np.sqrt(params.travel_noise**2 * a)
+    body = (kappa * d_true) @ JP_R.T  # (n, 3) body displacement of each sample
+    dth = body[:, 2]
+    th = np.concatenate([[0.0], np.cumsum(dth)])
+    small = dth * dth < 1e-4
+    safe = np.where(small, 1.0, dth)
+    s = np.where(small, 1.0 - dth**2 / 6.0, np.sin(safe) / safe)
+    c = np.where(small, dth / 2.0, (1.0 - np.cos(safe)) / safe)
+    ux = s * body[:, 0] - c * body[:, 1]
+    uy = c * body[:, 0] + s * body[:, 1]
+    ct, st_ = np.cos(th[:-1]), np.sin(th[:-1])
+    x = np.concatenate([[0.0], np.cumsum(ct * ux - st_ * uy)])
+    y = np.concatenate([[0.0], np.cumsum(st_ * ux + ct * uy)])
+    return d_meas, np.stack([x, y, th], axis=1)
+
+
+def test_pose_nees_is_consistent_with_the_filters_model() -> None:
+    """Normalised estimation error squared of the pose, just before each update: averaged
+    over N fixes it must lie in the two-sided 99 % chi-square band of 3N dof over N.
+
+    The truth follows the filter's documented model (see :func:`_truth`), including its
+    bounds on kappa: over long runs the true walk (standard deviation 0.04·sqrt(travel in
+    m) on top of the 0.05 prior) leaves [kappa_min, kappa_max] = [0.5, 1.2], where the
+    filter clips its estimate and becomes overconfident (measured: mean NEES 4.6 with 60 s
+    runs; 3.07 with the same runs and the bounds widened to [0.01, 5]). Runs of 10 s
+    (4 m) keep the truth inside the model; many seeds give the statistics. Over 12
+    independent sets of 48 such seeds the mean NEES measured 3.03 +- 0.12; seeds 0-63
+    below give 2.86 (band 2.76-3.26).
+    """
+    params = KalmanParams()
+    dt = 0.01  # the model is per unit travel: 10 ms samples keep the test fast
+    fix_every = 100  # samples: a fix every 1 s
+    n = 1000  # 10 s
+    sig = np.array([params.fix_sigma_xy, params.fix_sigma_xy, params.fix_sigma_heading])
+    nees = []
+    for seed in range(64):
+        rng = np.random.default_rng(seed)
+        d_meas, truth = _truth(rng, params, n, dt)
+        cfg, st = _filter(params, period=dt, history=0.5)
+        theta = np.zeros(4)
+        for k in range(1, n + 1):
+            theta = theta + d_meas[k - 1]
+            kalman_encoder(cfg, JP_R, st, k * dt, theta)
+            if k % fix_every == 0:
+                e = truth[k] - st.x[:3]
+                e[2] = wrap_angle(e[2])
+                nees.append(float(e @ np.linalg.solve(st.P[:3, :3], e)))
+                z = truth[k] + sig * rng.standard_normal(3)
+                _fix(cfg, st, k * dt, z)
+    m = len(nees)
+    mean = float(np.mean(nees))
+    lo, hi = chi2.ppf([0.005, 0.995], 3 * m) / m
+    assert lo <= mean <= hi, (mean, lo, hi, m)
