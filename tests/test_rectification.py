@@ -187,3 +187,45 @@ def test_step_response_with_both_settles_faster_than_symptomatic():
     late = t > 9.0
     assert np.all(e_both[late] <= e_sym[late] + 1e-9)
     assert e_both[-1] < 1e-3
+
+
+def test_skid_detector_ignores_rigid_motion_and_flags_a_spinning_wheel():
+    from mecanum.kinematics import skid_detected
+
+    v = VehicleParams()
+    for twist in ((0.4, 0.0, 0.0), (0.0, 0.3, 0.0), (0.2, -0.1, 0.5), (0.0, 0.0, -0.5)):
+        d = inverse(v, twist) * 1e-3
+        assert not skid_detected(d, 0.2, 0.5e-3)
+    d = inverse(v, (0.4, 0.0, 0.0)) * 1e-3
+    d[0] *= 3.0  # front-left spins on the floor
+    assert skid_detected(d, 0.2, 0.5e-3)
+
+
+@pytest.mark.parametrize("mode", ["paper", "per-wheel"])
+def test_a_skid_teaches_nothing(mode):
+    """Wheel 1 spins (its encoder runs 3x) while the vehicle moves rigidly forward: the guarded
+    learner skips the interval; an unguarded one reads the spin as a smaller radius."""
+    v = VehicleParams()
+    w = inverse(v, (0.3, 0.0, 0.0))
+
+    def run(threshold):
+        rect = RectificationParams(preventive=mode, skid_threshold=threshold)
+        est = RectifiedOdometry(v, rect, 1e-3)
+        theta = np.zeros(4)
+        x = 0.0
+        for i in range(1, 3001):
+            step = w * 1e-3
+            if 1000 <= i < 1500:
+                step = step.copy()
+                step[0] *= 3.0
+            theta += step
+            x += 0.3e-3
+            est.encoder(i * 1e-3, theta)
+        est.fix(3.0, (x, 0.0, 0.0))
+        return est.kappa, est.state.counters
+
+    kappa, counters = run(0.2)
+    assert counters[2] == 1  # one skid skip
+    np.testing.assert_array_equal(kappa, 1.0)
+    kappa_unguarded, _ = run(1e9)
+    assert kappa_unguarded.min() < 0.95  # the spin is read as a radius change

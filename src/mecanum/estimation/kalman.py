@@ -36,6 +36,7 @@ from .._jit import njit
 from .._linalg import inv3, matmul, matmul_bt, symmetrize
 from ..errors import MecanumError
 from ..geometry import se2_exp, wrap_angle
+from ..kinematics import skid_detected
 from .odometry import history_capacity
 
 K_FIXES = 0
@@ -242,13 +243,10 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g):
 def kalman_encoder(cfg, jp_r, st, t, theta):
     """One encoder sample at t (s), angles theta (4,) rad: predict, record, decay output."""
     d = st.d
-    mean_abs = 0.0
     for c in range(4):
         d[c] = theta[c] - st.prev_theta[c]
         st.prev_theta[c] = theta[c]
-        mean_abs += 0.25 * abs(d[c])
-    resid = 0.5 * (d[0] + d[1] - d[2] - d[3])
-    if abs(resid) > cfg.skid_threshold * mean_abs + cfg.skid_floor_step:
+    if skid_detected(d, cfg.skid_threshold, cfg.skid_floor_step):
         st.skid[0] += 1.0
     _predict(cfg, jp_r, st.x, st.P, d, st.f, st.fp, st.g)
     for j in range(3):

@@ -52,7 +52,7 @@ from .._jit import njit
 from .._linalg import inv3, matmul, matmul_bt, symmetrize
 from ..errors import MecanumError
 from ..geometry import wrap_angle
-from ..kinematics import NULL_DIRECTION, jacobian_pinv
+from ..kinematics import jacobian_pinv, skid_detected
 from ..params import RectificationParams, VehicleParams
 from .odometry import history_capacity, history_lookup, history_push, odometry_increment
 
@@ -166,12 +166,9 @@ def rectifier_encoder(cfg, jp_r, st, t, theta):
     # each field is read once: a state-tuple access inside a loop costs a reference-count
     # round trip per iteration in compiled code
     dtheta, prev, pose, corr, acc = st.dtheta, st.prev_theta, st.pose, st.corr, st.acc
-    mean_abs = 0.0
     for c in range(4):
         dtheta[c] = theta[c] - prev[c]
         prev[c] = theta[c]
-        mean_abs += 0.25 * abs(dtheta[c])
-    resid = 0.5 * (dtheta[0] + dtheta[1] - dtheta[2] - dtheta[3])
     th0 = pose[2] + corr[2]
     _, _, dth = odometry_increment(jp_r, st.kappa, dtheta, pose)
     # regressor at the midpoint heading estimate
@@ -184,7 +181,7 @@ def rectifier_encoder(cfg, jp_r, st, t, theta):
         acc[ROW_PHI + c] += cm * px - sm * py
         acc[ROW_PHI + 4 + c] += sm * px + cm * py
         acc[ROW_PHI + 8 + c] += jp_r[2, c] * dtheta[c]
-    if abs(resid) > cfg.skid_threshold * mean_abs + cfg.skid_floor_step:
+    if skid_detected(dtheta, cfg.skid_threshold, cfg.skid_floor_step):
         acc[ROW_SKID] += 1.0
     for j in range(3):
         acc[ROW_POSE + j] = pose[j]
@@ -366,6 +363,3 @@ class RectifiedOdometry:
     def odometry_pose(self) -> np.ndarray:
         """The odometry pose without the symptomatic correction."""
         return self.state.pose.copy()
-
-
-_ = NULL_DIRECTION  # the skid residual above is NULL_DIRECTION·Δtheta written out
