@@ -148,38 +148,17 @@ def peak_rss(duration: float, log_period: float) -> float:
 def forced_response_comparison() -> tuple[float, float]:
     import control
 
-    from mecanum import (
-        PositionParams,
-        ServoParams,
-        TimingParams,
-        VehicleParams,
-        VisionParams,
-        trajectory,
-    )
-    from mecanum.control.linear import lifted_closed_loop
-    from mecanum.scenario import Scenario
+    from mecanum.control.linear import lifted_closed_loop, linear_step_scenario
     from mecanum.sim import simulate
 
-    big = 1e9
-    vehicle = VehicleParams(torque_limit=big, wheel_speed_limit=big)
-    timing = TimingParams(duration=30.0)
-    position = PositionParams(speed_limit=big, yaw_rate_limit=big)
     target = np.array([1.0, 0.0, 0.0])
-    sc = Scenario(
-        trajectory=trajectory.step(tuple(target)),
-        vehicle=vehicle,
-        timing=timing,
-        position=position,
-        estimator="oracle",
-        vision=VisionParams(enabled=False),
-        log_period=timing.position_period,
-    )
+    sc = linear_step_scenario(target, duration=30.0)
     simulate(sc)
     ours = min(_timed(lambda: simulate(sc)) for _ in range(5))
     res = simulate(sc)
-    sys_ = lifted_closed_loop(vehicle, timing, ServoParams(), position)
+    sys_ = lifted_closed_loop(sc.vehicle, sc.timing, sc.servo, sc.position)
     n = res.log.shape[0]
-    t = np.arange(n) * timing.position_period
+    t = np.arange(n) * sc.timing.position_period
     u = np.repeat(target[:, None], n, axis=1)
     theirs = min(_timed(lambda: control.forced_response(sys_, T=t, U=u)) for _ in range(5))
     y = np.asarray(control.forced_response(sys_, T=t, U=u).outputs)

@@ -32,20 +32,12 @@ from typing import Any
 from . import __version__
 from .output import install_tree, print_progress
 from .report import tables
+from .reproduce import ESTIMATORS as REPRODUCE_ESTIMATORS
 from .reproduce import IDEAL_VISION, write_text
 from .scenario import dumps, from_dict
 from .sim import SimResult, simulate
 
-ESTIMATORS = (
-    "oracle",
-    "odometry",
-    "symptomatic",
-    "preventive-paper",
-    "preventive-per-wheel",
-    "both",
-    "wpilib",
-    "kalman",
-)
+ESTIMATORS = (*REPRODUCE_ESTIMATORS, "wpilib", "kalman")
 """Estimators of the comparison, in table order (``oracle`` first: the ratios' reference)."""
 
 NO_FIX_ESTIMATORS = ("oracle", "odometry")

@@ -56,3 +56,26 @@ def lifted_closed_loop(
     b_cl = s @ b1 @ gain
     c = c_p @ e
     return control.ss(a_cl, b_cl, c, np.zeros((3, 3)), timing.position_period)
+
+
+def linear_step_scenario(target=(1.0, 0.0, 0.0), duration: float = 30.0):
+    """A scenario on which the closed loop is linear: a step to ``target`` (heading 0), no
+    slip, oracle estimator, no fixes, every limit out of reach (1e9), logged every position
+    period. Simulate it and compare with ``control.forced_response`` of
+    :func:`lifted_closed_loop` on its parameters."""
+    from .. import trajectory
+    from ..params import VisionParams
+    from ..scenario import Scenario
+
+    big = 1e9
+    timing = TimingParams(duration=duration)
+    return Scenario(
+        trajectory=trajectory.step(tuple(target)),
+        vehicle=VehicleParams(torque_limit=big, wheel_speed_limit=big),
+        timing=timing,
+        position=PositionParams(speed_limit=big, yaw_rate_limit=big),
+        servo=ServoParams(),
+        estimator="oracle",
+        vision=VisionParams(enabled=False),
+        log_period=timing.position_period,
+    )
