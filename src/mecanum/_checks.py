@@ -91,3 +91,13 @@ def multiple_of(name: str, period_s: float, base_s: float, base_name: str) -> in
             f"{name}: expected an integer multiple of {base_name} ({base_s} s), got {period_s} s"
         )
     return int(n)
+
+
+def kappa_bounds(section: str, kappa_min: object, kappa_max: object) -> None:
+    """The range an effective-radius factor is kept in: 0 < kappa_min < 1 < kappa_max."""
+    lo = positive(f"{section}.kappa_min", kappa_min)
+    hi = positive(f"{section}.kappa_max", kappa_max)
+    if not lo < 1.0 < hi:
+        raise MecanumError(
+            f"{section}.kappa_min/kappa_max: expected kappa_min < 1 < kappa_max, got {lo}, {hi}"
+        )

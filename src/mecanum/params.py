@@ -297,13 +297,7 @@ class RectificationParams:
         _checks.positive("rectification.covariance_limit", self.covariance_limit)
         _checks.positive("rectification.heading_weight", self.heading_weight)
         _checks.positive("rectification.measurement_sigma", self.measurement_sigma)
-        _checks.positive("rectification.kappa_min", self.kappa_min)
-        _checks.positive("rectification.kappa_max", self.kappa_max)
-        if not self.kappa_min < 1.0 < self.kappa_max:
-            raise MecanumError(
-                "rectification.kappa_min/kappa_max: expected kappa_min < 1 < kappa_max, got "
-                f"{self.kappa_min}, {self.kappa_max}"
-            )
+        _checks.kappa_bounds("rectification", self.kappa_min, self.kappa_max)
         _checks.positive("rectification.skid_threshold", self.skid_threshold)
         _checks.nonnegative("rectification.skid_floor", self.skid_floor)
 

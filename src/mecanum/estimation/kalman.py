@@ -34,7 +34,6 @@ import numpy as np
 from .. import _checks
 from .._jit import njit
 from .._linalg import inv3, matmul, matmul_bt, symmetrize
-from ..errors import MecanumError
 from ..geometry import se2_exp, wrap_angle
 from ..kinematics import skid_detected
 from .odometry import history_capacity
@@ -77,18 +76,12 @@ class KalmanParams:
             "fix_sigma_xy",
             "fix_sigma_heading",
             "gate_chi2",
-            "kappa_min",
-            "kappa_max",
             "skid_threshold",
         ):
             _checks.positive(f"kalman.{name}", getattr(self, name))
         _checks.nonnegative("kalman.output_time_constant", self.output_time_constant)
         _checks.nonnegative("kalman.skid_floor", self.skid_floor)
-        if not self.kappa_min < 1.0 < self.kappa_max:
-            raise MecanumError(
-                "kalman.kappa_min/kappa_max: expected kappa_min < 1 < kappa_max, got "
-                f"{self.kappa_min}, {self.kappa_max}"
-            )
+        _checks.kappa_bounds("kalman", self.kappa_min, self.kappa_max)
 
 
 class KalmanConfig(NamedTuple):
