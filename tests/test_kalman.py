@@ -17,6 +17,7 @@ from mecanum.estimation.kalman import (
     K_LATE,
     K_REJECTED,
     K_SKID_SKIPS,
+    SCRATCH_FIELDS,
     KalmanParams,
     kalman_encoder,
     kalman_estimate,
@@ -168,7 +169,7 @@ def test_gate_rejects_a_1_m_outlier_and_leaves_the_state_unchanged() -> None:
     assert _fix(cfg, st, t, st.x[:3] + np.array([1.0, 0.0, 0.0])) == 1
     assert st.counters[K_REJECTED] == 1 and st.counters[K_FIXES] == 0
     for name, value in before.items():
-        if name != "counters":
+        if name != "counters" and name not in SCRATCH_FIELDS:
             np.testing.assert_array_equal(getattr(st, name), value, err_msg=name)
     # a fix near the prediction passes the same gate
     assert _fix(cfg, st, t, st.x[:3] + np.array([0.002, 0.0, 0.0])) == 0

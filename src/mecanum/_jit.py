@@ -37,7 +37,7 @@ def _configure_cache() -> None:
 _configure_cache()
 
 
-def njit(func=None, *, inline: bool = True, nogil: bool = False):
+def njit(func=None, *, inline: bool = True, nogil: bool = False, nrt: bool = True):
     """Compile ``func`` in nopython mode with the on-disk cache.
 
     Kernels are inlined into their compiled callers at numba IR level by default: a call that
@@ -45,13 +45,18 @@ def njit(func=None, *, inline: bool = True, nogil: bool = False):
     (about 10 ns each), which for the per-tick blocks of the loop, with dozens of state
     arrays, cost more than the arithmetic. ``inline=False`` for the rare, large ones (a fix
     update, the whole loop). ``nogil=True`` releases the GIL while the function runs, so
-    threads run loops in parallel (the batch runner).
+    threads run loops in parallel (the batch runner). ``nrt=False`` compiles without numba's
+    reference counting: for a function that allocates nothing, whose callees are inlined,
+    this removes the atomic reference-count traffic on every state array access, which
+    otherwise costs more than the arithmetic of a tick (the simulation loop).
     """
     opts = {"cache": True, "error_model": "numpy"}
     if inline:
         opts["inline"] = "always"
     if nogil:
         opts["nogil"] = True
+    if not nrt:
+        opts["_nrt"] = False
     if func is None:
         return numba.njit(**opts)
     return numba.njit(**opts)(func)

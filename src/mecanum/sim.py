@@ -252,7 +252,7 @@ def act(
         plant_step(plant.ad, plant.bd, plant.jp_r, plant.q, pose, cs.tau, ls.slip)
 
 
-@njit(inline=False, nogil=True)
+@njit(inline=False, nogil=True, nrt=False)
 def run_loop(
     i0,
     i1,

@@ -33,7 +33,18 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
-from .._linalg import inv3, matmul, matmul_bt, symmetrize
+from .._linalg import (
+    copy_mat,
+    copy_vec,
+    inv3,
+    matmul,
+    matmul_bt,
+    put_mat,
+    put_row,
+    symmetrize,
+    take_mat,
+    take_row,
+)
 from ..geometry import se2_exp, wrap_angle
 from ..kinematics import skid_detected
 from .odometry import history_capacity
@@ -100,6 +111,10 @@ class KalmanConfig(NamedTuple):
     skid_floor_step: float
 
 
+SCRATCH_FIELDS = ("d", "f", "fp", "g", "xc", "pc", "nu", "s3", "sinv", "ph", "gain", "ikh")
+"""Fields of :class:`KalmanState` that are work space, not state."""
+
+
 class KalmanState(NamedTuple):
     """Mutable arrays of the filter."""
 
@@ -119,6 +134,15 @@ class KalmanState(NamedTuple):
     f: np.ndarray  # (7, 7) scratch: F
     fp: np.ndarray  # (7, 7) scratch: F·P
     g: np.ndarray  # (7, 4) scratch: G
+    # scratch of the fix update (the compiled loop allocates nothing)
+    xc: np.ndarray  # (7,)
+    pc: np.ndarray  # (7, 7)
+    nu: np.ndarray  # (3,)
+    s3: np.ndarray  # (3, 3)
+    sinv: np.ndarray  # (3, 3)
+    ph: np.ndarray  # (7, 3) P Hᵀ
+    gain: np.ndarray  # (7, 3)
+    ikh: np.ndarray  # (7, 7)
 
 
 def make_kalman(
@@ -169,6 +193,14 @@ def make_kalman(
         f=np.zeros((7, 7)),
         fp=np.zeros((7, 7)),
         g=np.zeros((7, 4)),
+        xc=np.zeros(7),
+        pc=np.zeros((7, 7)),
+        nu=np.zeros(3),
+        s3=np.zeros((3, 3)),
+        sinv=np.zeros((3, 3)),
+        ph=np.zeros((7, 3)),
+        gain=np.zeros((7, 3)),
+        ikh=np.zeros((7, 7)),
     )
     _push(st, 0.0, np.zeros(4))
     return cfg, st
@@ -179,9 +211,9 @@ def _push(st, t, d):
     h = st.hist_t.shape[0]
     k = st.hist_i[0]
     st.hist_t[k] = t
-    st.hist_x[k, :] = st.x
-    st.hist_P[k, :, :] = st.P
-    st.hist_d[k, :] = d
+    put_row(st.hist_x, k, st.x)
+    put_mat(st.hist_P, k, st.P)
+    put_row(st.hist_d, k, d)
     st.hist_skid[k] = st.skid[0]
     st.hist_i[0] = (k + 1) % h
     if st.hist_i[1] < h:
@@ -206,9 +238,9 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g):
     sm = math.sin(thm)
     wx = cm * dx - sm * dy
     wy = sm * dx + cm * dy
-    f[:, :] = 0.0
     for i in range(7):
-        f[i, i] = 1.0
+        for j in range(7):
+            f[i, j] = 1.0 if i == j else 0.0
     f[0, 2] = -wy
     f[1, 2] = wx
     for c in range(4):
@@ -267,17 +299,18 @@ def kalman_fix(cfg, jp_r, st, rec):
         st.counters[K_LATE] += 1
         return 2
     k0 = (first + j) % h
-    xc = st.hist_x[k0].copy()
-    pc = st.hist_P[k0].copy()
-    nu = np.empty(3)
+    xc, pc, nu, s, sinv, ph, gain, ikh = st.xc, st.pc, st.nu, st.s3, st.sinv, st.ph, st.gain, st.ikh
+    take_row(st.hist_x, k0, xc)
+    take_mat(st.hist_P, k0, pc)
     nu[0] = z[0] - xc[0]
     nu[1] = z[1] - xc[1]
     nu[2] = wrap_angle(z[2] - xc[2])
-    s = pc[:3, :3].copy()
+    for r in range(3):
+        for c in range(3):
+            s[r, c] = pc[r, c]
     s[0, 0] += cfg.r_xy
     s[1, 1] += cfg.r_xy
     s[2, 2] += cfg.r_heading
-    sinv = np.empty((3, 3))
     if inv3(s, sinv) == 0.0:
         st.counters[K_REJECTED] += 1
         return 1
@@ -289,8 +322,10 @@ def kalman_fix(cfg, jp_r, st, rec):
         st.counters[K_REJECTED] += 1
         return 1
     st.counters[K_FIXES] += 1
-    gain = np.empty((7, 3))
-    matmul(pc[:, :3].copy(), sinv, gain)  # P Hᵀ S⁻¹
+    for r in range(7):
+        for c in range(3):
+            ph[r, c] = pc[r, c]  # P Hᵀ with H = [I3 0]
+    matmul(ph, sinv, gain)  # P Hᵀ S⁻¹
     skidded = st.hist_skid[k0] - st.skid[1] > 0.5
     if skidded:
         st.counters[K_SKID_SKIPS] += 1
@@ -304,8 +339,9 @@ def kalman_fix(cfg, jp_r, st, rec):
     for c in range(4):
         xc[3 + c] = min(max(xc[3 + c], cfg.kappa_min), cfg.kappa_max)
     # Joseph form: P = (I - K H) P (I - K H)ᵀ + K R Kᵀ
-    ikh = np.eye(7)
-    ikh[:, :3] -= gain
+    for r in range(7):
+        for c in range(7):
+            ikh[r, c] = (1.0 if r == c else 0.0) - (gain[r, c] if c < 3 else 0.0)
     matmul(ikh, pc, st.fp)
     matmul_bt(st.fp, ikh, pc)
     for r in range(7):
@@ -313,18 +349,18 @@ def kalman_fix(cfg, jp_r, st, rec):
             pc[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
             pc[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
     symmetrize(pc)
-    st.hist_x[k0, :] = xc
-    st.hist_P[k0, :, :] = pc
+    put_row(st.hist_x, k0, xc)
+    put_mat(st.hist_P, k0, pc)
     # replay the stored increments up to now
     for m in range(j + 1, n):
         k = (first + m) % h
         _predict(cfg, jp_r, xc, pc, st.hist_d[k], st.f, st.fp, st.g)
-        st.hist_x[k, :] = xc
-        st.hist_P[k, :, :] = pc
+        put_row(st.hist_x, k, xc)
+        put_mat(st.hist_P, k, pc)
     for i in range(3):
         st.out[i] += st.x[i] - xc[i]
-    st.x[:] = xc
-    st.P[:, :] = pc
+    copy_vec(xc, st.x)
+    copy_mat(pc, st.P)
     return 0
 
 

@@ -49,7 +49,7 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
-from .._linalg import inv3, matmul, matmul_bt, symmetrize
+from .._linalg import inv3, matmul, matmul_bt, scale, symmetrize
 from ..errors import MecanumError
 from ..geometry import wrap_angle
 from ..kinematics import jacobian_pinv, skid_detected
@@ -105,6 +105,17 @@ class RectifierState(NamedTuple):
     hist_v: np.ndarray  # (H, 16) rows
     hist_i: np.ndarray  # int64 (2,) ring [next, count]
     counters: np.ndarray  # int64 (5,)
+    # scratch of the fix update (the compiled loop allocates nothing)
+    row: np.ndarray  # (16,)
+    phi: np.ndarray  # (3, 4)
+    h: np.ndarray  # (3, 4)
+    dp: np.ndarray  # (3,)
+    y: np.ndarray  # (3,)
+    ph: np.ndarray  # (4, 3)
+    s3: np.ndarray  # (3, 3)
+    sinv: np.ndarray  # (3, 3)
+    gain: np.ndarray  # (4, 3)
+    kp: np.ndarray  # (4, 4)
 
 
 def make_config(rect: RectificationParams, encoder_period_s: float) -> RectifierConfig:
@@ -152,6 +163,16 @@ def make_state(
         hist_v=np.zeros((cap, ROW_WIDTH)),
         hist_i=np.zeros(2, dtype=np.int64),
         counters=np.zeros(N_COUNTERS, dtype=np.int64),
+        row=np.zeros(ROW_WIDTH),
+        phi=np.zeros((3, 4)),
+        h=np.zeros((3, 4)),
+        dp=np.zeros(3),
+        y=np.zeros(3),
+        ph=np.zeros((4, 3)),
+        s3=np.zeros((3, 3)),
+        sinv=np.zeros((3, 3)),
+        gain=np.zeros((4, 3)),
+        kp=np.zeros((4, 4)),
     )
     st.acc[ROW_POSE : ROW_POSE + 3] = pose
     st.prev_fix[:3] = pose  # the known start pose is fix 0
@@ -201,21 +222,20 @@ def _clip_kappa(cfg, kappa):
 @njit(inline=False)
 def _rls_update(cfg, st, phi, dp):
     """RLS with forgetting on dp (3,) ≈ phi (3, 4)·kappa, heading row weighted."""
-    h = phi.copy()
-    y = dp.copy()
+    h, y, ph, s, sinv, gain, kp = st.h, st.y, st.ph, st.s3, st.sinv, st.gain, st.kp
+    for r in range(3):
+        for c in range(4):
+            h[r, c] = phi[r, c]
+        y[r] = dp[r]
     for c in range(4):
         h[2, c] *= cfg.heading_weight
     y[2] *= cfg.heading_weight
-    ph = np.empty((4, 3))
     matmul_bt(st.P, h, ph)  # P·Hᵀ
-    s = np.empty((3, 3))
     matmul(h, ph, s)  # H·P·Hᵀ
     for j in range(3):
         s[j, j] += cfg.forgetting * cfg.measurement_var
-    sinv = np.empty((3, 3))
     if inv3(s, sinv) == 0.0:
         return
-    gain = np.empty((4, 3))
     matmul(ph, sinv, gain)
     for j in range(3):
         pred = 0.0
@@ -225,7 +245,6 @@ def _rls_update(cfg, st, phi, dp):
     for r in range(4):
         for j in range(3):
             st.kappa[r] += gain[r, j] * y[j]
-    kp = np.empty((4, 4))
     matmul_bt(gain, ph, kp)  # K·(P·Hᵀ)ᵀ = K·H·P
     tr = 0.0
     for r in range(4):
@@ -235,7 +254,7 @@ def _rls_update(cfg, st, phi, dp):
     for r in range(4):
         tr += st.P[r, r]
     if tr > 4.0 * cfg.covariance_limit:
-        st.P[:, :] *= 4.0 * cfg.covariance_limit / tr
+        scale(st.P, 4.0 * cfg.covariance_limit / tr)
 
 
 @njit(inline=False)
@@ -248,7 +267,7 @@ def rectifier_fix(cfg, st, rec):
     """
     t_capture = rec[1]
     fix = rec[2:5]
-    row = np.empty(ROW_WIDTH)
+    row = st.row
     code = history_lookup(st.hist_t, st.hist_v, st.hist_i, t_capture, row)
     if code < 0:
         st.counters[C_LATE] += 1
@@ -259,11 +278,10 @@ def rectifier_fix(cfg, st, rec):
         st.held[1] = fix[1] - row[ROW_POSE + 1]
         st.held[2] = wrap_angle(fix[2] - row[ROW_POSE + 2])
     if cfg.preventive > 0:
-        phi = np.empty((3, 4))
+        phi, dp = st.phi, st.dp
         for r in range(3):
             for c in range(4):
                 phi[r, c] = row[ROW_PHI + 4 * r + c] - st.prev_fix[3 + ROW_PHI + 4 * r + c]
-        dp = np.empty(3)
         dp[0] = fix[0] - st.prev_fix[0]
         dp[1] = fix[1] - st.prev_fix[1]
         dp[2] = wrap_angle(fix[2] - st.prev_fix[2])
