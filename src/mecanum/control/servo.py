@@ -21,6 +21,7 @@ of its share of M. :func:`design` reports the closed-loop poles on that free-whe
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import control
@@ -75,8 +76,15 @@ def design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoG
     """Design the servo gains by LQ (``control.dlqr``) or pole placement (``control.place``).
 
     Raises MecanumError when the closed loop is not stable (some |pole| >= 1) on the locked
-    model or on the free-wheel model.
+    model or on the free-wheel model. The design is a pure function of its (frozen)
+    arguments: it is cached, and the returned arrays are read-only, so sweeps over many
+    scenarios with the same vehicle and servo design it once.
     """
+    return _design(params, servo, float(period_s))
+
+
+@functools.lru_cache(maxsize=256)
+def _design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoGains:
     a, b = augmented(params, period_s)
     if servo.design == "lq":
         q = np.diag([servo.q_velocity] * 4 + [servo.q_integral] * 4)
@@ -104,6 +112,9 @@ def design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoG
                 f"(largest |pole| = {rho:.6f}, expected < 1); lower the gains"
             )
     h = np.hstack([np.zeros((4, 4)), h_rate])
+    arrays = (h, h_rate, k, locked, free)
+    for a in arrays:
+        a.setflags(write=False)
     return ServoGains(h, h_rate, k, float(period_s), locked, free)
 
 
