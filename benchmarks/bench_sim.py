@@ -214,9 +214,8 @@ def estimator_costs(n: int) -> dict[str, float]:
 
 
 def _compiled_update_ns(n: int) -> float:
-    import numba
-
     from mecanum import RectificationParams, VehicleParams
+    from mecanum._jit import njit
     from mecanum.estimation.rectification import (
         make_config,
         make_state,
@@ -229,16 +228,15 @@ def _compiled_update_ns(n: int) -> float:
     cfg, st = make_config(rect, 1e-3), make_state(rect, 1e-3, 0.5)
     jp = v.wheel_radius * jacobian_pinv(v)
 
-    @numba.njit
-    def loop(cfg, jp, st, n):
-        theta = np.zeros(4)
+    @njit(inline=False, nrt=False)  # compiled as the simulation loop is
+    def loop(cfg, jp, st, n, theta):
         for i in range(1, n + 1):
             for c in range(4):
                 theta[c] += 0.004
             rectifier_encoder(cfg, jp, st, i * 1e-3, theta)
 
-    loop(cfg, jp, st, 10)
-    best = min(_timed(lambda: loop(cfg, jp, st, n)) for _ in range(3))
+    loop(cfg, jp, st, 10, np.zeros(4))
+    best = min(_timed(lambda: loop(cfg, jp, st, n, np.zeros(4))) for _ in range(3))
     return best / n * 1e9
 
 

@@ -40,11 +40,9 @@ _configure_cache()
 def njit(func=None, *, inline: bool = True, nogil: bool = False, nrt: bool = True):
     """Compile ``func`` in nopython mode with the on-disk cache.
 
-    Kernels are inlined into their compiled callers at numba IR level by default: a call that
-    is not inlined pays a reference-count increment and decrement for every array it passes
-    (about 10 ns each), which for the per-tick blocks of the loop, with dozens of state
-    arrays, cost more than the arithmetic. ``inline=False`` for the rare, large ones (a fix
-    update, the whole loop). ``nogil=True`` releases the GIL while the function runs, so
+    Kernels are inlined into their compiled callers at numba IR level by default, so the whole
+    tick becomes one function; ``inline=False`` for the rare, large ones (a fix update, the
+    whole loop). ``nogil=True`` releases the GIL while the function runs, so
     threads run loops in parallel (the batch runner). ``nrt=False`` compiles without numba's
     reference counting: for a function that allocates nothing, whose callees are inlined,
     this removes the atomic reference-count traffic on every state array access, which
