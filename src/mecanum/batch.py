@@ -110,3 +110,52 @@ def metrics_table(results: Iterable[SimResult]) -> list[Mapping[str, object]]:
         {"scenario": r.scenario.name, "estimator": r.scenario.estimator, **r.metrics}
         for r in results
     ]
+
+
+def parse_axis(spec: str) -> tuple[str, list[object]]:
+    """``"section.key=v1,v2,..."`` or ``"section.key=a:b"`` (integers a..b-1) as a sweep axis.
+
+    Values are TOML literals (``2.5``, ``true``, ``"paper"``, ``[0.05, 0.05, 0.05, 0.05]``);
+    a comma inside brackets does not split.
+    """
+    import tomllib
+
+    key, sep, values = spec.partition("=")
+    key = key.strip()
+    if not sep or "." not in key or not values.strip():
+        raise MecanumError(f"--set {spec!r}: expected section.key=v1,v2,... or section.key=a:b")
+    text = values.strip()
+    if ":" in text and not text.startswith(("[", '"')):
+        lo, _, hi = text.partition(":")
+        try:
+            return key, list(range(int(lo), int(hi)))
+        except ValueError as exc:
+            raise MecanumError(f"--set {spec!r}: expected integers around ':'") from exc
+    try:
+        parsed = tomllib.loads(f"v = [{text}]")["v"]
+    except tomllib.TOMLDecodeError as exc:
+        raise MecanumError(f"--set {spec!r}: values are not TOML literals ({exc})") from exc
+    return key, list(parsed)
+
+
+def sweep_data(
+    data: Mapping[str, object], axes: Sequence[tuple[str, Sequence[object]]]
+) -> list[tuple[dict[str, object], dict[str, object]]]:
+    """Every combination of the axes applied to scenario data (as read from TOML): a list of
+    (values by key, scenario data), each named ``<name>-<index>``."""
+    import copy
+
+    keys = [k for k, _ in axes]
+    out = []
+    base_name = str(data.get("name", "scenario"))
+    for k, combo in enumerate(itertools.product(*(list(v) for _, v in axes))):
+        d = copy.deepcopy(dict(data))
+        for key, value in zip(keys, combo, strict=True):
+            section, field = key.split(".", 1)
+            table = d.setdefault(section, {})
+            if not isinstance(table, dict):
+                raise MecanumError(f"--set {key}: {section} is not a section")
+            table[field] = value
+        d["name"] = f"{base_name}-{k}"
+        out.append((dict(zip(keys, combo, strict=True)), d))
+    return out

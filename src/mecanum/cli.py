@@ -1,7 +1,8 @@
 """The ``mecanum`` command line: parses arguments and calls library functions.
 
 Commands: ``simulate`` (one scenario file), ``model`` (the default vehicle's matrices and servo
-gains), ``reproduce`` (the paper's figures and tables), ``compare`` (estimator comparison).
+gains), ``reproduce`` (the paper's figures and tables), ``compare`` (estimator comparison),
+``sweep`` (one scenario over a grid of parameter values, on all cores or one shard).
 
 Exit codes: 0 success; 2 bad input (each problem on its own stderr line, prefixed
 ``mecanum: error:``; no output file written) or a command not available in this
@@ -185,6 +186,57 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import csv
+    import io
+
+    from .batch import parse_axis, shard, simulate_many, sweep_data
+    from .output import atomic_write_text
+    from .scenario import ScenarioError, from_dict, read
+
+    data = read(args.scenario)
+    axes = [parse_axis(spec) for spec in args.set]
+    index, count = _shard(args.shard)
+    cells = shard(sweep_data(data, axes), index, count)
+    problems: list[str] = []
+    scenarios = []
+    for values, d in cells:
+        try:
+            scenarios.append(from_dict(d, f"{args.scenario} {values}"))
+        except ScenarioError as exc:
+            problems.extend(f"{exc.source}: {line}" for line in exc.problems)
+    if problems:
+        raise ScenarioError(sorted(set(problems)))
+    results = simulate_many(
+        scenarios, workers=args.workers, progress=lambda k, n: _progress(f"[{k}/{n}] done")
+    )
+    buf = io.StringIO()
+    keys = [k for k, _ in axes]
+    metric_names = list(results[0].metrics) if results else []
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["scenario", *keys, *metric_names])
+    for (values, _), r in zip(cells, results, strict=True):
+        w.writerow(
+            [r.scenario.name, *(values[k] for k in keys), *(r.metrics[m] for m in metric_names)]
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    name = "sweep.csv" if count == 1 else f"sweep-{index}-of-{count}.csv"
+    path = atomic_write_text(out / name, buf.getvalue())
+    print(f"{len(results)} runs: {path}")
+    return EXIT_OK
+
+
+def _shard(spec: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in spec.split("/"))
+    except ValueError as exc:
+        raise MecanumError(f"--shard {spec!r}: expected INDEX/COUNT, e.g. 0/4") from exc
+    if n < 1 or not 0 <= i < n:
+        raise MecanumError(f"--shard {spec!r}: expected 0 <= INDEX < COUNT")
+    return i, n
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -244,6 +296,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="also sweep WPILib's standard deviations (wpilib_sweep.csv/.md; minutes)",
     )
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser(
+        "sweep",
+        help="run a scenario over a grid of parameter values, on all cores (or one shard)",
+        description="Run SCENARIO.toml for every combination of the --set values and write "
+        "one CSV row of metrics per run. On a cluster, give each node --shard INDEX/COUNT.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="base scenario file")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUES",
+        help="an axis: comma-separated TOML values (2,4,8 or true,false) or an integer "
+        "range a:b; repeat for a grid",
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
+    p.add_argument("--shard", default="0/1", metavar="INDEX/COUNT", help="this node's share")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 
