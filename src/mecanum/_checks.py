@@ -47,11 +47,8 @@ def in_range(name: str, value: object, lo: float, hi: float, *, closed: bool = T
 
 
 def array(name: str, value: object, shape: Sequence[int | None]) -> np.ndarray:
-    """Return ``value`` as a finite float64 array of ``shape`` (None = any length there).
-
-    A leading batch axis is allowed when ``shape`` starts with ``...`` semantics handled by
-    the caller; here the shape must match exactly on the given axes.
-    """
+    """Return ``value`` as a finite float64 array of exactly ``shape`` (None = any length
+    on that axis); :func:`trailing` accepts leading batch axes."""
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:

@@ -13,7 +13,7 @@ constant over the step).
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -79,6 +79,31 @@ def plant_step(ad, bd, jp_r, q, pose, tau, slip):
     q[4], q[5], q[6], q[7] = n4, n5, n6, n7
 
 
+class PlantArrays(NamedTuple):
+    """The kinematic-slip plant as arrays: ZOH matrices, R_w·J^+, state q, true pose."""
+
+    ad: np.ndarray
+    bd: np.ndarray
+    jp_r: np.ndarray
+    q: np.ndarray
+    pose: np.ndarray
+
+
+def plant_arrays(
+    params: VehicleParams, period_s: float, initial_pose: object = (0.0, 0.0, 0.0)
+) -> PlantArrays:
+    """The plant at rest (wheel angles and rates zero) at ``initial_pose``, stepping by
+    ``period_s`` s: what :func:`plant_step` takes."""
+    model = discretize(params, _checks.positive("period_s", period_s))
+    return PlantArrays(
+        np.ascontiguousarray(model.A),
+        np.ascontiguousarray(model.B),
+        params.wheel_radius * jacobian_pinv(params),
+        np.zeros(8),
+        _checks.array("initial_pose", initial_pose, (3,)).copy(),
+    )
+
+
 class KinematicSlipPlant:
     """The paper's plant: rigid wheel dynamics, slip between wheel and floor only.
 
@@ -96,12 +121,9 @@ class KinematicSlipPlant:
         self.params = params
         self.slip_profile = slip
         self.period_s = _checks.positive("period_s", period_s)
-        model = discretize(params, self.period_s)
-        self._ad = np.ascontiguousarray(model.A)
-        self._bd = np.ascontiguousarray(model.B)
-        self._jp_r = params.wheel_radius * jacobian_pinv(params)
-        self._q = np.zeros(8)
-        self._pose = _checks.array("initial_pose", initial_pose, (3,)).copy()
+        self._arrays = plant_arrays(params, self.period_s, initial_pose)
+        self._q = self._arrays.q
+        self._pose = self._arrays.pose
         self._slip = np.zeros(4)
         self._ticks = 0
 
@@ -138,5 +160,6 @@ class KinematicSlipPlant:
         tau = _checks.array("torques", torques, (4,))
         p = self.slip_profile
         slip_at(p.times, p.values, p.amplitude, p.period, p.phase, self.time, self._slip)
-        plant_step(self._ad, self._bd, self._jp_r, self._q, self._pose, tau, self._slip)
+        a = self._arrays
+        plant_step(a.ad, a.bd, a.jp_r, a.q, a.pose, tau, self._slip)
         self._ticks += 1

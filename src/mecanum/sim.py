@@ -33,13 +33,11 @@ from .control.controller import (
     make_estimators,
 )
 from .control.servo import ServoGains
-from .dynamics import discretize
 from .errors import MecanumError
 from .estimation.kalman import KalmanConfig, KalmanState
 from .estimation.rectification import RectifierConfig, RectifierState
 from .geometry import wrap_angle
-from .kinematics import jacobian_pinv
-from .plant import plant_step
+from .plant import PlantArrays, plant_arrays, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes, quantise
 from .slip import slip_at
@@ -95,16 +93,6 @@ def _metrics_sample(acc, r, ir, pose, est):
     acc[M_COUNT] += 1.0
 
 
-class PlantArrays(NamedTuple):
-    """The kinematic-slip plant as arrays: ZOH matrices, R_w·J^+, state q, true pose."""
-
-    ad: np.ndarray
-    bd: np.ndarray
-    jp_r: np.ndarray
-    q: np.ndarray
-    pose: np.ndarray
-
-
 class SlipArrays(NamedTuple):
     """A SlipProfile as arrays (see mecanum.slip.slip_at)."""
 
@@ -139,7 +127,7 @@ class LoopState(NamedTuple):
 
 
 class Outputs(NamedTuple):
-    """Log rows, metric accumulator, and per-fix record [capture t, arrived, used, 0]."""
+    """Log rows, metric accumulator, and per planned fix [capture time s, arrived (0/1)]."""
 
     log: np.ndarray
     acc: np.ndarray
@@ -166,7 +154,6 @@ def sense(i, cc, ls, plant, plan, out):
         out.fix_log[k, 0] = plan.fix_capture[k] * cc.servo_period
         if plan.fix_ok[k]:
             out.fix_log[k, 1] = 1.0
-            out.fix_log[k, 2] = 1.0
             ls.fix[0] = 1.0
             ls.fix[1] = plan.fix_capture[k] * cc.servo_period
             for j in range(3):
@@ -307,8 +294,9 @@ class SimResult:
     """What one run produced.
 
     ``log`` (N, len(LOG_COLUMNS)) sampled every log period (empty when logging is off);
-    ``metrics`` the figures of merit (design reference section 9); ``fixes`` (F, 3):
-    capture time s, arrived, used; ``kappa`` the final effective-radius factors;
+    ``metrics`` the figures of merit (design reference section 9); ``fixes`` (F, 2):
+    capture time s and arrived (0/1; whether the estimator used it is in ``counters``);
+    ``kappa`` the final effective-radius factors;
     ``counters`` of the rectifier; ``gains`` the servo design used.
     """
 
@@ -387,7 +375,7 @@ class Prepared:
             scenario=self.scenario,
             log=self.out.log,
             metrics=metrics_from(self.out.acc, self.duration, self.n_ticks),
-            fixes=self.out.fix_log[:, :3],
+            fixes=self.out.fix_log,
             kappa=(self.kst.x[3:] if kal else self.rst.kappa).copy(),
             counters=counters,
             gains=self.gains,
@@ -452,14 +440,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         fix_ok=fixes.arrives[keep].copy(),
         fix_offset=np.ascontiguousarray(fixes.offset[keep]),
     )
-    model = discretize(sc.vehicle, ts)
-    plant = PlantArrays(
-        np.ascontiguousarray(model.A),
-        np.ascontiguousarray(model.B),
-        sc.vehicle.wheel_radius * jacobian_pinv(sc.vehicle),
-        np.zeros(8),
-        np.zeros(3),
-    )
+    plant = plant_arrays(sc.vehicle, ts)
     sp = sc.slip
     n_rows = (n_ticks // n_log + 1) if n_log else 0
     if not keep_log:
@@ -467,7 +448,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     out = Outputs(
         np.zeros((n_rows, len(LOG_COLUMNS))),
         np.zeros(N_METRICS),
-        np.zeros((plan.fix_capture.shape[0], 4)),
+        np.zeros((plan.fix_capture.shape[0], 2)),
     )
     ls = LoopState(
         np.zeros(4, dtype=np.int64),
