@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 from .errors import MecanumError
+from .estimation import registry
 from .scenario import Scenario
 from .sim import SimResult, prepare, run_prepared, simulate
 
@@ -34,15 +35,15 @@ def simulate_many(
     """Run every scenario; results in the input order.
 
     ``workers`` threads (default: the machine's cores). Scenarios whose estimator runs in
-    Python (``wpilib``) run in the calling thread. ``progress(done, total)`` is called after
-    each run.
+    Python (not ``compiled`` in the registry) run in the calling thread.
+    ``progress(done, total)`` is called after each run.
     """
     n = len(scenarios)
     w = (os.cpu_count() or 1) if workers is None else int(workers)
     if w < 1:
         raise MecanumError(f"workers: expected >= 1, got {workers!r}")
     results: list[SimResult | None] = [None] * n
-    compiled = [i for i, s in enumerate(scenarios) if s.estimator != "wpilib"]
+    compiled = [i for i, s in enumerate(scenarios) if registry.spec(s.estimator).compiled]
     done = 0
 
     def one(i: int) -> tuple[int, SimResult]:

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import _checks
 from ._jit import njit
+from .geometry import se2_exp
 from .params import VehicleParams
 
 NULL_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0]) / 2.0
@@ -106,3 +107,28 @@ def skid_detected(dtheta, threshold, floor_step):
         resid += NULL_DIRECTION[c] * dtheta[c]
         mean_abs += 0.25 * abs(dtheta[c])
     return abs(resid) > threshold * mean_abs + floor_step
+
+
+@njit
+def wheel_step(jp_r, factor, f0, dtheta, pose, p0):
+    """Advance a world pose by one wheel increment: the one integration of the project.
+
+    The body displacement is R_w·J^+·diag(factor[f0 : f0 + 4])·dtheta (dtheta (4,) rad; the
+    factors are the contact-speed ratios: 1 - s for the true plant, kappa for an estimator)
+    and pose[p0 : p0 + 3] (world x m, y m, theta rad) advances by its SE(2) exponential map
+    (exact for a twist held constant over the increment). jp_r (3, 4) = R_w·J^+.
+    Returns the body displacement (dx m, dy m, dth rad).
+    """
+    dx = 0.0
+    dy = 0.0
+    dth = 0.0
+    for c in range(4):
+        d = factor[f0 + c] * dtheta[c]
+        dx += jp_r[0, c] * d
+        dy += jp_r[1, c] * d
+        dth += jp_r[2, c] * d
+    x, y, th = se2_exp(pose[p0], pose[p0 + 1], pose[p0 + 2], dx, dy, dth)
+    pose[p0] = x
+    pose[p0 + 1] = y
+    pose[p0 + 2] = th
+    return dx, dy, dth

@@ -18,6 +18,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .layout import LOG_COLUMNS
+
 if TYPE_CHECKING:
     from .sim import SimResult
 
@@ -62,13 +64,11 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
 
 
 def log_csv(result: SimResult) -> str:
-    """The run's log as CSV: header ``sim.LOG_COLUMNS``, one row per log sample (``%.9g``).
+    """The run's log as CSV: header ``LOG_COLUMNS``, one row per log sample (``%.9g``).
 
-    SI units, world frame (see :data:`mecanum.sim.LOG_COLUMNS`). A run with logging off gives
-    the header only.
+    SI units, world frame (see :data:`mecanum.layout.LOG_COLUMNS`). A run with logging off
+    gives the header only.
     """
-    from .sim import LOG_COLUMNS
-
     log = np.asarray(result.log, dtype=float).reshape(-1, len(LOG_COLUMNS))
     buf = io.StringIO()
     buf.write(",".join(LOG_COLUMNS) + "\n")
@@ -112,7 +112,7 @@ def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResul
     with :func:`os.replace` only after the run succeeded: an error or Ctrl-C leaves no file
     and no directory behind.
     """
-    from .sim import LOG_COLUMNS, simulate
+    from .sim import simulate
 
     out = Path(out_dir)
     base = out.parent
@@ -126,11 +126,7 @@ def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResul
             def sink(rows: np.ndarray) -> None:
                 np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
 
-            if scenario.estimator == "wpilib":  # Python-level loop: log kept in memory
-                result = simulate(scenario)
-                sink(result.log)
-            else:
-                result = simulate(scenario, log_sink=sink)
+            result = simulate(scenario, log_sink=sink)
         (tmp / METRICS_NAME).write_text(metrics_json(result), encoding="utf-8")
         out.mkdir(parents=True, exist_ok=True)
         paths = {}

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import _checks
 from .errors import MecanumError
+from .layout import Preventive
 
 
 def _check_seed(name: str, seed: object) -> None:
@@ -235,7 +236,8 @@ class VisionParams:
         _checks.nonnegative("vision.outlier_heading", self.outlier_heading)
 
 
-PREVENTIVE_MODES = ("off", "paper", "per-wheel")
+PREVENTIVE_MODES = tuple(m.label for m in Preventive)
+"""Names of the preventive modes, in the order of :class:`mecanum.layout.Preventive`."""
 
 
 @dataclass(frozen=True)
@@ -302,6 +304,76 @@ class RectificationParams:
         _checks.nonnegative("rectification.skid_floor", self.skid_floor)
 
     @property
-    def preventive_code(self) -> int:
-        """0 off, 1 paper, 2 per-wheel (the integer the compiled core switches on)."""
-        return PREVENTIVE_MODES.index(self.preventive)
+    def preventive_code(self) -> Preventive:
+        """The mode as the enum the compiled core switches on."""
+        return Preventive.from_label(self.preventive)
+
+
+@dataclass(frozen=True)
+class KalmanParams:
+    """Tuning of the EKF in physical terms (standard deviations)."""
+
+    travel_noise: float = 0.01
+    """Wheel-increment noise, rad per sqrt(rad) of that wheel's travel."""
+    kappa_walk: float = 0.04
+    """Random walk of each kappa, per sqrt(m) of that wheel's surface travel."""
+    kappa_initial_std: float = 0.05
+    """Prior standard deviation of each kappa (prior mean 1)."""
+    fix_sigma_xy: float = 0.005
+    """Standard deviation of a fix's x and y, m."""
+    fix_sigma_heading: float = 0.005
+    """Standard deviation of a fix's heading, rad."""
+    gate_chi2: float = 16.27
+    """Innovation gate on the squared Mahalanobis distance (3 dof; 16.27 = 99.9 %)."""
+    output_time_constant: float = 0.1
+    """Time constant of the output smoothing, s (0: hand over the raw state)."""
+    kappa_min: float = 0.5
+    kappa_max: float = 1.2
+    skid_threshold: float = 0.2
+    skid_floor: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in (
+            "travel_noise",
+            "kappa_walk",
+            "kappa_initial_std",
+            "fix_sigma_xy",
+            "fix_sigma_heading",
+            "gate_chi2",
+            "skid_threshold",
+        ):
+            _checks.positive(f"kalman.{name}", getattr(self, name))
+        _checks.nonnegative("kalman.output_time_constant", self.output_time_constant)
+        _checks.nonnegative("kalman.skid_floor", self.skid_floor)
+        _checks.kappa_bounds("kalman", self.kappa_min, self.kappa_max)
+
+
+@dataclass(frozen=True)
+class WpilibParams:
+    """Standard deviations handed to WPILib (x m, y m, heading rad).
+
+    The defaults are the best setting of the sweep in ``mecanum compare --sweep-wpilib``
+    (state_std s in {0.01, 0.03, 0.1, 0.3} x vision_std v in {0.003, 0.01, 0.03, 0.1, 0.3,
+    0.9}, the same for x, y and heading) over the four comparison scenarios: the lowest mean
+    tracking-RMS ratio to the oracle, 5.69 at s = 0.3, v = 0.003 (see docs/comparators.md).
+    WPILib's vision gain per axis is s²/(s² + sqrt(s²·v²)) = s/(s + v), so only the ratio
+    s/v matters: the best setting is the largest ratio of the grid (gain 0.99, a fix is
+    taken almost whole), a corner of the grid; ``ideal_gyro`` stays off (no gyro on the
+    paper's vehicle).
+    """
+
+    state_std: tuple[float, float, float] = (0.3, 0.3, 0.3)
+    vision_std: tuple[float, float, float] = (0.003, 0.003, 0.003)
+    ideal_gyro: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("state_std", "vision_std"):
+            v = getattr(self, name)
+            if len(v) != 3:
+                raise MecanumError(f"wpilib.{name}: expected 3 values (x, y, heading), got {v!r}")
+            for i, s in enumerate(v):
+                _checks.positive(f"wpilib.{name}[{i}]", s)
+        if not isinstance(self.ideal_gyro, bool):
+            raise MecanumError(
+                f"wpilib.ideal_gyro: expected true or false, got {self.ideal_gyro!r}"
+            )

@@ -21,8 +21,8 @@ from . import _checks
 from ._jit import njit
 from .dynamics import discretize
 from .errors import MecanumError
-from .geometry import se2_exp
-from .kinematics import jacobian_pinv
+from .kinematics import jacobian_pinv, wheel_step
+from .layout import new_record, record_dtype
 from .params import VehicleParams
 from .slip import SlipProfile, slip_at
 
@@ -51,56 +51,79 @@ def _row(ad, bd, q, tau, r):
     return acc
 
 
+PLANT_CONFIG_DTYPE = record_dtype(
+    [
+        ("ad", np.float64, (8, 8)),  # ZOH wheel dynamics for the period
+        ("bd", np.float64, (8, 4)),
+        ("jp_r", np.float64, (3, 4)),  # R_w·J^+
+    ]
+)
+"""Constant numbers of the kinematic-slip plant."""
+
+PLANT_STATE_DTYPE = record_dtype(
+    [
+        ("q", np.float64, (8,)),  # [theta (rad); theta_dot (rad/s)]
+        ("pose", np.float64, (3,)),  # world (x m, y m, theta rad continuous)
+        ("slip", np.float64, (4,)),  # slip rates over the coming step (set by the caller)
+        ("next_q", np.float64, (8,)),  # scratch: q after the step
+        ("dtheta", np.float64, (4,)),  # scratch: wheel increments of the step, rad
+        ("contact", np.float64, (4,)),  # scratch: 1 - slip
+    ]
+)
+"""State of the kinematic-slip plant."""
+
+
+class KinematicPlantRecord(NamedTuple):
+    """The kinematic-slip plant as the compiled core takes it: ``cfg`` and ``state`` records
+    (:data:`PLANT_CONFIG_DTYPE`, :data:`PLANT_STATE_DTYPE`)."""
+
+    cfg: np.ndarray
+    state: np.ndarray
+
+
 @njit
-def plant_step(ad, bd, jp_r, q, pose, tau, slip):
+def plant_step(plant, tau):
     """Advance the kinematic-slip plant one servo period in place.
 
-    ad (8, 8), bd (8, 4): ZOH wheel dynamics for the period; jp_r (3, 4) = R_w·J^+;
-    q (8,) = [theta (rad); theta_dot (rad/s)]; pose (3,) world (x m, y m, theta rad);
-    tau (4,) N·m held over the period; slip (4,) slip rates over the period.
+    x[k+1] = A_d·x[k] + B_d·tau[k] (x = [theta; theta_dot], tau (4,) N·m held over the
+    period); the true pose advances by the wheel increments scaled by the contact-speed
+    ratios 1 - slip (``plant.state[0].slip``, the slip over the period).
     """
-    n0 = _row(ad, bd, q, tau, 0)
-    n1 = _row(ad, bd, q, tau, 1)
-    n2 = _row(ad, bd, q, tau, 2)
-    n3 = _row(ad, bd, q, tau, 3)
-    n4 = _row(ad, bd, q, tau, 4)
-    n5 = _row(ad, bd, q, tau, 5)
-    n6 = _row(ad, bd, q, tau, 6)
-    n7 = _row(ad, bd, q, tau, 7)
-    d0 = (1.0 - slip[0]) * (n0 - q[0])
-    d1 = (1.0 - slip[1]) * (n1 - q[1])
-    d2 = (1.0 - slip[2]) * (n2 - q[2])
-    d3 = (1.0 - slip[3]) * (n3 - q[3])
-    dx = jp_r[0, 0] * d0 + jp_r[0, 1] * d1 + jp_r[0, 2] * d2 + jp_r[0, 3] * d3
-    dy = jp_r[1, 0] * d0 + jp_r[1, 1] * d1 + jp_r[1, 2] * d2 + jp_r[1, 3] * d3
-    dth = jp_r[2, 0] * d0 + jp_r[2, 1] * d1 + jp_r[2, 2] * d2 + jp_r[2, 3] * d3
-    pose[0], pose[1], pose[2] = se2_exp(pose[0], pose[1], pose[2], dx, dy, dth)
-    q[0], q[1], q[2], q[3] = n0, n1, n2, n3
-    q[4], q[5], q[6], q[7] = n4, n5, n6, n7
+    cfg = plant.cfg[0]
+    st = plant.state[0]
+    ad, bd, q, nq = cfg.ad, cfg.bd, st.q, st.next_q
+    for r in range(8):
+        nq[r] = _row(ad, bd, q, tau, r)
+    for c in range(4):
+        st.dtheta[c] = nq[c] - q[c]
+        st.contact[c] = 1.0 - st.slip[c]
+    wheel_step(cfg.jp_r, st.contact, 0, st.dtheta, st.pose, 0)
+    for r in range(8):
+        q[r] = nq[r]
 
 
-class PlantArrays(NamedTuple):
-    """The kinematic-slip plant as arrays: ZOH matrices, R_w·J^+, state q, true pose."""
+def kinematic_plant(
+    ad: np.ndarray, bd: np.ndarray, jp_r: np.ndarray, initial_pose: object = (0.0, 0.0, 0.0)
+) -> KinematicPlantRecord:
+    """The plant record at rest (wheel angles and rates zero) at ``initial_pose`` with the
+    given ZOH matrices ad (8, 8), bd (8, 4) and jp_r (3, 4) = R_w·J^+."""
+    cfg = new_record(PLANT_CONFIG_DTYPE)
+    cfg[0]["ad"] = ad
+    cfg[0]["bd"] = bd
+    cfg[0]["jp_r"] = jp_r
+    st = new_record(PLANT_STATE_DTYPE)
+    st[0]["pose"] = _checks.array("initial_pose", initial_pose, (3,))
+    return KinematicPlantRecord(cfg, st)
 
-    ad: np.ndarray
-    bd: np.ndarray
-    jp_r: np.ndarray
-    q: np.ndarray
-    pose: np.ndarray
 
-
-def plant_arrays(
+def plant_record(
     params: VehicleParams, period_s: float, initial_pose: object = (0.0, 0.0, 0.0)
-) -> PlantArrays:
-    """The plant at rest (wheel angles and rates zero) at ``initial_pose``, stepping by
-    ``period_s`` s: what :func:`plant_step` takes."""
+) -> KinematicPlantRecord:
+    """The plant of ``params`` at rest at ``initial_pose``, stepping by ``period_s`` s: what
+    :func:`plant_step` takes."""
     model = discretize(params, _checks.positive("period_s", period_s))
-    return PlantArrays(
-        np.ascontiguousarray(model.A),
-        np.ascontiguousarray(model.B),
-        params.wheel_radius * jacobian_pinv(params),
-        np.zeros(8),
-        _checks.array("initial_pose", initial_pose, (3,)).copy(),
+    return kinematic_plant(
+        model.A, model.B, params.wheel_radius * jacobian_pinv(params), initial_pose
     )
 
 
@@ -121,10 +144,12 @@ class KinematicSlipPlant:
         self.params = params
         self.slip_profile = slip
         self.period_s = _checks.positive("period_s", period_s)
-        self._arrays = plant_arrays(params, self.period_s, initial_pose)
-        self._q = self._arrays.q
-        self._pose = self._arrays.pose
-        self._slip = np.zeros(4)
+        self._slip_table = slip.table
+        self._plant = plant_record(params, self.period_s, initial_pose)
+        st = self._plant.state[0]
+        self._q = st["q"]
+        self._pose = st["pose"]
+        self._slip = st["slip"]
         self._ticks = 0
 
     @property
@@ -158,8 +183,6 @@ class KinematicSlipPlant:
         if abs(dt - self.period_s) > 1e-12 * self.period_s:
             raise MecanumError(f"dt: expected the plant period {self.period_s} s, got {dt} s")
         tau = _checks.array("torques", torques, (4,))
-        p = self.slip_profile
-        slip_at(p.times, p.values, p.amplitude, p.period, p.phase, self.time, self._slip)
-        a = self._arrays
-        plant_step(a.ad, a.bd, a.jp_r, a.q, a.pose, tau, self._slip)
+        slip_at(self._slip_table, self.time, self._slip)
+        plant_step(self._plant, tau)
         self._ticks += 1

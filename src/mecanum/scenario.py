@@ -22,35 +22,27 @@ from . import _checks
 from . import slip as slip_module
 from . import trajectory as trajectory_module
 from .errors import MecanumError
-from .estimation.kalman import KalmanParams
-from .estimation.wpilib import WpilibParams
+from .estimation import registry
 from .params import (
     EncoderParams,
+    KalmanParams,
     PositionParams,
     RectificationParams,
     ServoParams,
     TimingParams,
     VehicleParams,
     VisionParams,
+    WpilibParams,
 )
 from .slip import SlipProfile
 from .slip import none as no_slip
 from .trajectory import DEFAULT_LIMITS, Limits, Trajectory
 
-ESTIMATORS = (
-    "oracle",
-    "odometry",
-    "rectified",
-    "symptomatic",
-    "preventive-paper",
-    "preventive-per-wheel",
-    "both",
-    "kalman",
-    "wpilib",
-)
-"""Estimator names. ``rectified`` takes the ``[rectification]`` section as written; the named
-presets ``symptomatic``, ``preventive-paper``, ``preventive-per-wheel`` and ``both``
-(symptomatic + per-wheel) override its ``symptomatic``/``preventive`` switches."""
+ESTIMATORS = tuple(registry.ESTIMATORS)
+"""Estimator names (see :mod:`mecanum.estimation.registry`). ``rectified`` takes the
+``[rectification]`` section as written; the named presets (``symptomatic``,
+``preventive-paper``, ``preventive-per-wheel``, ``both``) override its
+``symptomatic``/``preventive`` switches."""
 
 
 @dataclass(frozen=True)
@@ -91,24 +83,8 @@ class Scenario:
         return self.trajectory.duration + 5.0
 
     def effective_rectification(self) -> RectificationParams:
-        """The rectification settings the estimator name implies."""
-        from dataclasses import replace
-
-        r = self.rectification
-        presets = {
-            "oracle": (False, "off"),
-            "odometry": (False, "off"),
-            "symptomatic": (True, "off"),
-            "preventive-paper": (False, "paper"),
-            "preventive-per-wheel": (False, "per-wheel"),
-            "both": (True, "per-wheel"),
-            "kalman": (False, "off"),
-            "wpilib": (False, "off"),
-        }
-        if self.estimator in presets:
-            sym, prev = presets[self.estimator]
-            return replace(r, symptomatic=sym, preventive=prev)
-        return r
+        """The rectification settings the estimator name implies (its registry preset)."""
+        return registry.rectification_for(registry.spec(self.estimator), self.rectification)
 
 
 # --------------------------------------------------------------------------- scenario files

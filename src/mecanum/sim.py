@@ -12,8 +12,9 @@ estimate jump (|Δp_hat - Δp_true| between consecutive servo samples) at every 
 
 from __future__ import annotations
 
+import importlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -21,272 +22,227 @@ import numpy as np
 
 from . import _checks
 from ._jit import njit
-from .control.controller import (
-    EST_ENCODER,
-    EST_EXTERNAL,
-    EST_KALMAN,
-    EST_ORACLE,
-    ControllerConfig,
-    ControllerState,
-    controller_tick,
-    make_controller,
-    make_estimators,
-)
+from .control.controller import ControllerRecord, controller_tick, make_controller
 from .control.servo import ServoGains
 from .errors import MecanumError
-from .estimation.kalman import KalmanConfig, KalmanState
-from .estimation.rectification import RectifierConfig, RectifierState
+from .estimation import registry
+from .estimation.family import estimator_kappa, make_estimator
 from .geometry import wrap_angle
-from .plant import PlantArrays, plant_arrays, plant_step
+from .layout import (
+    FIX_SIZE,
+    LOG_COLUMNS,
+    LOG_WIDTH,
+    METRICS_DTYPE,
+    WHEEL_STRIDE,
+    Fix,
+    Log,
+    Wheel,
+    new_record,
+    record_dict,
+    record_dtype,
+)
+from .plant import KinematicPlantRecord, plant_record, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes, quantise
-from .slip import slip_at
+from .slip import SlipTable, slip_at
 
-LOG_COLUMNS = [
-    "t",
-    "x_ref",
-    "y_ref",
-    "theta_ref",
-    "x_true",
-    "y_true",
-    "theta_true",
-    "x_est",
-    "y_est",
-    "theta_est",
-] + [
-    f"{name}{i}{suffix}"
-    for i in range(1, 5)
-    for name, suffix in (("w", ""), ("w", "_ref"), ("tau", ""), ("slip", ""), ("kappa", ""))
-]
-"""Columns of log.csv: SI units, world frame; w = wheel rate rad/s, tau N·m."""
+__all__ = ["LOG_COLUMNS", "Prepared", "SimResult", "prepare", "run_prepared", "simulate"]
 
-# metric accumulator layout
-M_TRK_POS_SQ, M_TRK_POS_MAX, M_TRK_POS_FINAL = 0, 1, 2
-M_TRK_TH_SQ, M_TRK_TH_FINAL = 3, 4
-M_EST_POS_SQ, M_EST_POS_MAX, M_EST_POS_FINAL = 5, 6, 7
-M_EST_TH_SQ, M_EST_TH_FINAL = 8, 9
-M_COUNT, M_JUMP_MAX, M_TRK_TH_MAX = 10, 11, 12
-N_METRICS = 13
+SENSOR_STATE_DTYPE = record_dtype(
+    [
+        ("next_capture", np.int64),  # index of the next planned fix to capture
+        ("next_arrival", np.int64),  # index of the next planned fix to arrive
+        ("theta_meas", np.float64, (4,)),  # encoder reading, rad
+        ("rate", np.float64, (4,)),  # the drives' wheel rates, rad/s
+        ("fix", np.float64, (FIX_SIZE,)),  # the Fix record of this tick
+        ("pending", np.float64, (3,)),  # captured fix waiting for its arrival
+    ]
+)
+"""State of the simulated sensors."""
+
+LOG_STATE_DTYPE = record_dtype(
+    [
+        ("next_row", np.int64),  # log row of the next sample (whole run)
+        ("first_row", np.int64),  # log row held by rows[0] (the chunk being run)
+    ]
+)
+
+
+class FixPlan(NamedTuple):
+    """The planned fixes: capture and arrival ticks (int64), arrives (bool: not dropped),
+    offset (F, 3) additive error (x m, y m, theta rad)."""
+
+    capture: np.ndarray
+    arrive: np.ndarray
+    ok: np.ndarray
+    offset: np.ndarray
+
+
+class Sensors(NamedTuple):
+    """Encoders and vision: ``noise`` (n, 4) rad holds the encoder noise of this chunk's
+    encoder samples from number ``noise_first`` on (empty: no noise); ``fix_log`` (F, 2)
+    [capture time s, arrived (0/1)] per planned fix."""
+
+    counts_per_rev: int
+    plan: FixPlan
+    noise: np.ndarray
+    noise_first: int
+    state: np.ndarray
+    fix_log: np.ndarray
+
+
+class Reference(NamedTuple):
+    """r and r_dot (N, 3) at position samples ``first``.. (this chunk's), world frame."""
+
+    r: np.ndarray
+    r_dot: np.ndarray
+    first: int
+
+
+class LogBuffer(NamedTuple):
+    """Log rows (R, LOG_WIDTH) of this chunk, one every ``period`` ticks (0: off)."""
+
+    rows: np.ndarray
+    period: int
+    state: np.ndarray
+
+
+class SimRecord(NamedTuple):
+    """Everything the compiled loop carries, block by block."""
+
+    n_ticks: int
+    plant: KinematicPlantRecord
+    slip: SlipTable
+    sensors: Sensors
+    controller: ControllerRecord
+    reference: Reference
+    metrics: np.ndarray
+    log: LogBuffer
 
 
 @njit
-def _metrics_sample(acc, r, ir, pose, est):
-    ex = pose[0] - r[ir, 0]
-    ey = pose[1] - r[ir, 1]
+def _metrics_sample(m, r, pose, est):
+    ex = pose[0] - r[0]
+    ey = pose[1] - r[1]
     e = math.sqrt(ex * ex + ey * ey)
-    eth = wrap_angle(pose[2] - r[ir, 2])
-    acc[M_TRK_POS_SQ] += e * e
-    acc[M_TRK_POS_MAX] = max(acc[M_TRK_POS_MAX], e)
-    acc[M_TRK_POS_FINAL] = e
-    acc[M_TRK_TH_SQ] += eth * eth
-    acc[M_TRK_TH_MAX] = max(acc[M_TRK_TH_MAX], abs(eth))
-    acc[M_TRK_TH_FINAL] = eth
+    eth = wrap_angle(pose[2] - r[2])
+    m.tracking_pos_sq += e * e
+    m.tracking_pos_max = max(m.tracking_pos_max, e)
+    m.tracking_pos_final = e
+    m.tracking_heading_sq += eth * eth
+    m.tracking_heading_max = max(m.tracking_heading_max, abs(eth))
+    m.tracking_heading_final = eth
     dx = est[0] - pose[0]
     dy = est[1] - pose[1]
     d = math.sqrt(dx * dx + dy * dy)
     dth = wrap_angle(est[2] - pose[2])
-    acc[M_EST_POS_SQ] += d * d
-    acc[M_EST_POS_MAX] = max(acc[M_EST_POS_MAX], d)
-    acc[M_EST_POS_FINAL] = d
-    acc[M_EST_TH_SQ] += dth * dth
-    acc[M_EST_TH_FINAL] = dth
-    acc[M_COUNT] += 1.0
-
-
-class SlipArrays(NamedTuple):
-    """A SlipProfile as arrays (see mecanum.slip.slip_at)."""
-
-    times: np.ndarray
-    values: np.ndarray
-    amplitude: np.ndarray
-    period: np.ndarray
-    phase: np.ndarray
-
-
-class SensorPlan(NamedTuple):
-    """Encoder settings and the planned fixes: capture/arrival ticks, arrival flag, error."""
-
-    counts_per_rev: int
-    enc_noise: float
-    fix_capture: np.ndarray
-    fix_arrive: np.ndarray
-    fix_ok: np.ndarray
-    fix_offset: np.ndarray
-
-
-class LoopState(NamedTuple):
-    """What the loop carries from tick to tick, and the latest sensor readings."""
-
-    idx: np.ndarray  # int64 [next capture, next arrival, next log row, first row of the chunk]
-    theta_meas: np.ndarray  # (4,) encoder reading, rad
-    rate: np.ndarray  # (4,) wheel rates, rad/s
-    slip: np.ndarray  # (4,) slip over the coming step
-    fix: np.ndarray  # (5,) [has fix (0/1), capture time s, x, y, theta] arrived this tick
-    pending: np.ndarray  # (3,) captured fix waiting for its arrival
-    prev: np.ndarray  # (6,) previous estimate and true pose (jump metric)
-
-
-class Outputs(NamedTuple):
-    """Log rows, metric accumulator, and per planned fix [capture time s, arrived (0/1)]."""
-
-    log: np.ndarray
-    acc: np.ndarray
-    fix_log: np.ndarray
+    m.estimation_pos_sq += d * d
+    m.estimation_pos_max = max(m.estimation_pos_max, d)
+    m.estimation_pos_final = d
+    m.estimation_heading_sq += dth * dth
+    m.estimation_heading_final = dth
+    m.samples += 1.0
 
 
 @njit
-def sense(i, cc, ls, plant, plan, out):
+def sense(i, sim):
     """Sensors at tick i: encoders, the drives' rates, fix capture and arrival."""
-    quantise(plant.q, plan.counts_per_rev, ls.theta_meas)
-    if plan.enc_noise > 0.0:
+    sen = sim.sensors
+    ss = sen.state[0]
+    q = sim.plant.state[0].q
+    theta = ss.theta_meas
+    quantise(q, sen.counts_per_rev, theta)
+    n_enc = sim.controller.schedule[0].n_enc
+    if sen.noise.shape[0] > 0 and i > 0 and i % n_enc == 0:
+        e = i // n_enc - sen.noise_first
         for c in range(4):
-            ls.theta_meas[c] += plan.enc_noise * np.random.normal()  # noqa: NPY002
+            theta[c] += sen.noise[e, c]
     for c in range(4):
-        ls.rate[c] = plant.q[4 + c]
-    n_fix = plan.fix_capture.shape[0]
-    while ls.idx[0] < n_fix and plan.fix_capture[ls.idx[0]] == i:
+        ss.rate[c] = q[4 + c]
+    plan = sen.plan
+    n_fix = plan.capture.shape[0]
+    pose = sim.plant.state[0].pose
+    while ss.next_capture < n_fix and plan.capture[ss.next_capture] == i:
         for j in range(3):
-            ls.pending[j] = plant.pose[j] + plan.fix_offset[ls.idx[0], j]
-        ls.idx[0] += 1
-    ls.fix[0] = 0.0
-    while ls.idx[1] < n_fix and plan.fix_arrive[ls.idx[1]] == i:
-        k = ls.idx[1]
-        out.fix_log[k, 0] = plan.fix_capture[k] * cc.servo_period
-        if plan.fix_ok[k]:
-            out.fix_log[k, 1] = 1.0
-            ls.fix[0] = 1.0
-            ls.fix[1] = plan.fix_capture[k] * cc.servo_period
-            for j in range(3):
-                ls.fix[2 + j] = ls.pending[j]
-        ls.idx[1] += 1
+            ss.pending[j] = pose[j] + plan.offset[ss.next_capture, j]
+        ss.next_capture += 1
+    fix = ss.fix
+    fix[Fix.ARRIVED] = 0.0
+    ts = sim.controller.schedule[0].servo_period
+    while ss.next_arrival < n_fix and plan.arrive[ss.next_arrival] == i:
+        k = ss.next_arrival
+        sen.fix_log[k, 0] = plan.capture[k] * ts
+        if plan.ok[k]:
+            sen.fix_log[k, 1] = 1.0
+            fix[Fix.ARRIVED] = 1.0
+            fix[Fix.T] = plan.capture[k] * ts
+            fix[Fix.X] = ss.pending[0]
+            fix[Fix.Y] = ss.pending[1]
+            fix[Fix.THETA] = ss.pending[2]
+        ss.next_arrival += 1
 
 
 @njit
-def act(
-    i,
-    n_ticks,
-    n_log,
-    cc,
-    cs,
-    rcfg,
-    rst,
-    kcfg,
-    kst,
-    ls,
-    plant,
-    slip,
-    ref_r,
-    ref_rdot,
-    ip0,
-    outside_pose,
-    out,
-):
-    """Controller, scoring, logging and the plant step of tick i.
-
-    ref_r, ref_rdot hold the reference from position sample ip0 on; out.log the log rows from
-    row ls.idx[3] on (the chunk being run)."""
-    ip = i // cc.n_pos - ip0
-    controller_tick(
-        cc,
-        cs,
-        rcfg,
-        rst,
-        kcfg,
-        kst,
-        i,
-        ls.theta_meas,
-        ls.rate,
-        ls.fix,
-        ref_r,
-        ref_rdot,
-        ip,
-        outside_pose,
-    )
-    pose = plant.pose
-    acc = out.acc
+def act(i, sim, given):
+    """Controller, scoring, logging and the plant step of tick i; ``given`` (3,) is the pose
+    handed to GIVEN estimators (the true pose for the oracle)."""
+    ctl = sim.controller
+    sched = ctl.schedule[0]
+    ref = sim.reference
+    ip = i // sched.n_pos - ref.first
+    ss = sim.sensors.state[0]
+    r_row = ref.r[ip]
+    controller_tick(ctl, i, ss.theta_meas, ss.rate, ss.fix, r_row, ref.r_dot[ip], given)
+    cs = ctl.state[0]
+    est = cs.est
+    pst = sim.plant.state[0]
+    pose = pst.pose
+    m = sim.metrics[0]
+    prev_est, prev_true = m.prev_est, m.prev_true
     if i > 0:
-        jx = (cs.est[0] - ls.prev[0]) - (pose[0] - ls.prev[3])
-        jy = (cs.est[1] - ls.prev[1]) - (pose[1] - ls.prev[4])
-        acc[M_JUMP_MAX] = max(acc[M_JUMP_MAX], math.sqrt(jx * jx + jy * jy))
+        jx = (est[0] - prev_est[0]) - (pose[0] - prev_true[0])
+        jy = (est[1] - prev_est[1]) - (pose[1] - prev_true[1])
+        m.jump_max = max(m.jump_max, math.sqrt(jx * jx + jy * jy))
     for j in range(3):
-        ls.prev[j] = cs.est[j]
-        ls.prev[3 + j] = pose[j]
-    t = i * cc.servo_period
-    slip_at(slip.times, slip.values, slip.amplitude, slip.period, slip.phase, t, ls.slip)
-    if i % cc.n_pos == 0:
-        _metrics_sample(acc, ref_r, ip, pose, cs.est)
-    row = ls.idx[2] - ls.idx[3]
-    if n_log > 0 and i % n_log == 0 and row < out.log.shape[0]:
-        log = out.log
-        log[row, 0] = t
-        if kst is None:
-            kappa, k0 = rst.kappa, 0
-        else:
-            kappa, k0 = kst.x, 3
+        prev_est[j] = est[j]
+        prev_true[j] = pose[j]
+    t = i * sched.servo_period
+    slip = pst.slip
+    slip_at(sim.slip, t, slip)
+    if i % sched.n_pos == 0:
+        _metrics_sample(m, r_row, pose, est)
+    lg = sim.log
+    lst = lg.state[0]
+    row = lst.next_row - lst.first_row
+    if lg.period > 0 and i % lg.period == 0 and row < lg.rows.shape[0]:
+        out = lg.rows[row]
+        kappa, k0 = estimator_kappa(ctl.estimator)
+        out[Log.T] = t
         for j in range(3):
-            log[row, 1 + j] = ref_r[ip, j]
-            log[row, 4 + j] = pose[j]
-            log[row, 7 + j] = cs.est[j]
+            out[Log.X_REF + j] = r_row[j]
+            out[Log.X_TRUE + j] = pose[j]
+            out[Log.X_EST + j] = est[j]
         for c in range(4):
-            b = 10 + 5 * c
-            log[row, b] = plant.q[4 + c]
-            log[row, b + 1] = cs.wheel_ref[c]
-            log[row, b + 2] = cs.tau[c]
-            log[row, b + 3] = ls.slip[c]
-            log[row, b + 4] = kappa[k0 + c]
-        ls.idx[2] += 1
-    if i < n_ticks:
-        plant_step(plant.ad, plant.bd, plant.jp_r, plant.q, pose, cs.tau, ls.slip)
+            b = Log.WHEELS + WHEEL_STRIDE * c
+            out[b + Wheel.W] = pst.q[4 + c]
+            out[b + Wheel.W_REF] = cs.wheel_ref[c]
+            out[b + Wheel.TAU] = cs.tau[c]
+            out[b + Wheel.SLIP] = slip[c]
+            out[b + Wheel.KAPPA] = kappa[k0 + c]
+        lst.next_row += 1
+    if i < sim.n_ticks:
+        plant_step(sim.plant, cs.tau)
 
 
 @njit(inline=False, nogil=True, nrt=False)
-def run_loop(
-    i0,
-    i1,
-    n_ticks,
-    n_log,
-    enc_seed,
-    cc,
-    cs,
-    rcfg,
-    rst,
-    kcfg,
-    kst,
-    ls,
-    plant,
-    slip,
-    plan,
-    ref_r,
-    ref_rdot,
-    ip0,
-    out,
-):
+def run_loop(i0, i1, sim):
     """The closed loop over ticks i0..i1-1 of 0..n_ticks (the last only senses, logs and
-    scores). Runs in chunks: all state lives in the arrays, so consecutive calls continue
-    the run; ref_r/ref_rdot start at position sample ip0, out.log at log row ls.idx[3]."""
-    if i0 == 0 and plan.enc_noise > 0.0:
-        np.random.seed(enc_seed)  # noqa: NPY002 (numba's in-kernel generator, seeded)
+    scores). All state lives in the records, so consecutive calls (chunks) continue the run;
+    ``sim.reference`` and ``sim.log.rows`` hold this chunk's reference and log rows."""
+    pose = sim.plant.state[0].pose
     for i in range(i0, i1):
-        sense(i, cc, ls, plant, plan, out)
-        act(
-            i,
-            n_ticks,
-            n_log,
-            cc,
-            cs,
-            rcfg,
-            rst,
-            kcfg,
-            kst,
-            ls,
-            plant,
-            slip,
-            ref_r,
-            ref_rdot,
-            ip0,
-            plant.pose,
-            out,
-        )
+        sense(i, sim)
+        act(i, sim, pose)
 
 
 @dataclass(frozen=True)
@@ -320,39 +276,21 @@ def _ticks(name: str, period_s: float, servo_s: float) -> int:
 
 @dataclass
 class Prepared:
-    """Everything one run needs, as arrays the compiled loop takes (see :func:`prepare`)."""
+    """Everything one run needs, built from a scenario (see :func:`prepare`): the records
+    the compiled loop takes, the schedule, and (for a Python-level estimator) its object."""
 
     scenario: Scenario
+    spec: registry.EstimatorSpec
     n_ticks: int
     n_log: int
     duration: float
-    cc: ControllerConfig
-    cs: ControllerState
     gains: ServoGains
-    rcfg: RectifierConfig
-    rst: RectifierState
-    kcfg: KalmanConfig | None
-    kst: KalmanState | None
-    ls: LoopState
-    plant: PlantArrays
-    slip: SlipArrays
-    plan: SensorPlan
-    out: Outputs
-
-    @property
-    def state_args(self) -> tuple:
-        """(cc, cs, rcfg, rst, kcfg, kst, ls, plant, slip): the state the kernels take."""
-        return (
-            self.cc,
-            self.cs,
-            self.rcfg,
-            self.rst,
-            self.kcfg,
-            self.kst,
-            self.ls,
-            self.plant,
-            self.slip,
-        )
+    record: SimRecord
+    log: np.ndarray
+    """(rows, LOG_WIDTH) the whole run's log when kept in memory (else no rows)."""
+    noise_rng: np.random.Generator
+    """Source of the encoder noise, drawn chunk by chunk (the same stream for every path)."""
+    python_estimator: object | None = None
 
     def reference(self, ip0: int, ip1: int) -> tuple[np.ndarray, np.ndarray]:
         """r and r_dot (each (ip1 - ip0, 3)) at position samples ip0..ip1-1."""
@@ -362,46 +300,42 @@ class Prepared:
 
     def result(self) -> SimResult:
         """The SimResult of the (finished) run."""
-        kal = self.kst is not None
-        counters = {
-            "fixes_used": int(self.kst.counters[0] if kal else self.rst.counters[0]),
-            "fixes_rejected": int(self.kst.counters[1]) if kal else 0,
-            "kappa_updates": int(self.kst.counters[0] if kal else self.rst.counters[1]),
-            "skid_skips": int(self.kst.counters[3] if kal else self.rst.counters[2]),
-            "short_skips": 0 if kal else int(self.rst.counters[3]),
-            "late_fixes": int(self.kst.counters[2] if kal else self.rst.counters[4]),
-        }
+        rec = self.record
+        est = self.python_estimator
+        if est is None:
+            arr, k0 = estimator_kappa(rec.controller.estimator)
+            kappa = np.array(arr[k0 : k0 + 4])
+            counters = record_dict(rec.controller.estimator.counters)
+        else:
+            kappa = np.array(est.kappa, dtype=float)
+            counters = {k: int(v) for k, v in est.counters.items()}
         return SimResult(
             scenario=self.scenario,
-            log=self.out.log,
-            metrics=metrics_from(self.out.acc, self.duration, self.n_ticks),
-            fixes=self.out.fix_log,
-            kappa=(self.kst.x[3:] if kal else self.rst.kappa).copy(),
+            log=self.log,
+            metrics=metrics_from(rec.metrics, self.duration, self.n_ticks),
+            fixes=rec.sensors.fix_log,
+            kappa=kappa,
             counters=counters,
             gains=self.gains,
-            final_pose=self.plant.pose.copy(),
+            final_pose=rec.plant.state[0]["pose"].copy(),
         )
 
 
-ESTIMATOR_KINDS = {
-    "oracle": EST_ORACLE,
-    "odometry": EST_ENCODER,
-    "rectified": EST_ENCODER,
-    "symptomatic": EST_ENCODER,
-    "preventive-paper": EST_ENCODER,
-    "preventive-per-wheel": EST_ENCODER,
-    "both": EST_ENCODER,
-    "kalman": EST_KALMAN,
-    "wpilib": EST_EXTERNAL,
-}
+def _python_estimator(spec: registry.EstimatorSpec, scenario: Scenario) -> object:
+    """The object of a Python-level estimator (its class named by the registry)."""
+    module, _, name = (spec.factory or "").partition(":")
+    cls = getattr(importlib.import_module(module), name)
+    params = getattr(scenario, spec.params_section) if spec.params_section else None
+    return cls(scenario.vehicle, params, scenario.timing.encoder_period)
 
 
 def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
-    """Validate the scenario's timing and build every array of the run.
+    """Validate the scenario's timing and build every record of the run.
 
     ``keep_log=False``: no in-memory log (the rows go to a sink, see :func:`run_prepared`).
     """
     sc = scenario
+    spec = registry.spec(sc.estimator)
     timing = sc.timing
     ts = timing.servo_period
     n_ticks = math.ceil(sc.duration / ts - 1e-9)  # whole servo ticks covering the duration
@@ -415,146 +349,168 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
                 "output.log_period: expected a multiple of timing.position_period "
                 f"({timing.position_period} s), got {sc.log_period} s"
             )
-    est_kind = ESTIMATOR_KINDS[sc.estimator]
-    cc, cs, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est_kind)
     vis = sc.vision
     n_vis = _ticks("vision.period", vis.period, ts)
     n_lat = 0 if vis.latency == 0.0 else _ticks("vision.latency", vis.latency, ts)
-    rcfg, rst, kcfg, kst = make_estimators(
-        est_kind,
-        sc.vehicle,
-        timing,
-        sc.effective_rectification(),
-        sc.kalman,
-        vis.latency + 0.5,
-    )
+    python_est = _python_estimator(spec, sc) if not spec.compiled else None
+    est = make_estimator(spec, sc.vehicle, timing, sc.rectification, sc.kalman, vis.latency + 0.5)
+    ctl, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est)
     fixes = plan_fixes(vis, duration)
     fix_capture = np.arange(1, fixes.capture_times.shape[0] + 1, dtype=np.int64) * n_vis
     fix_arrive = fix_capture + n_lat
     keep = fix_arrive <= n_ticks
-    plan = SensorPlan(
+    plan = FixPlan(
+        capture=fix_capture[keep],
+        arrive=fix_arrive[keep],
+        ok=fixes.arrives[keep].copy(),
+        offset=np.ascontiguousarray(fixes.offset[keep]),
+    )
+    sensors = Sensors(
         counts_per_rev=int(sc.encoder.counts_per_rev),
-        enc_noise=float(sc.encoder.noise_rad),
-        fix_capture=fix_capture[keep],
-        fix_arrive=fix_arrive[keep],
-        fix_ok=fixes.arrives[keep].copy(),
-        fix_offset=np.ascontiguousarray(fixes.offset[keep]),
+        plan=plan,
+        noise=np.zeros((0, 4)),
+        noise_first=0,
+        state=new_record(SENSOR_STATE_DTYPE),
+        fix_log=np.zeros((plan.capture.shape[0], 2)),
     )
-    plant = plant_arrays(sc.vehicle, ts)
-    sp = sc.slip
-    n_rows = (n_ticks // n_log + 1) if n_log else 0
-    if not keep_log:
-        n_rows = 0
-    out = Outputs(
-        np.zeros((n_rows, len(LOG_COLUMNS))),
-        np.zeros(N_METRICS),
-        np.zeros((plan.fix_capture.shape[0], 2)),
-    )
-    ls = LoopState(
-        np.zeros(4, dtype=np.int64),
-        np.zeros(4),
-        np.zeros(4),
-        np.zeros(4),
-        np.zeros(5),
-        np.zeros(3),
-        np.zeros(6),
+    n_rows = (n_ticks // n_log + 1) if (n_log and keep_log) else 0
+    log = np.zeros((n_rows, LOG_WIDTH))
+    record = SimRecord(
+        n_ticks=n_ticks,
+        plant=plant_record(sc.vehicle, ts),
+        slip=sc.slip.table,
+        sensors=sensors,
+        controller=ctl,
+        reference=Reference(np.zeros((0, 3)), np.zeros((0, 3)), 0),
+        metrics=new_record(METRICS_DTYPE),
+        log=LogBuffer(log, n_log, new_record(LOG_STATE_DTYPE)),
     )
     return Prepared(
         scenario=sc,
+        spec=spec,
         n_ticks=n_ticks,
         n_log=n_log,
         duration=duration,
-        cc=cc,
-        cs=cs,
         gains=gains,
-        rcfg=rcfg,
-        rst=rst,
-        kcfg=kcfg,
-        kst=kst,
-        ls=ls,
-        plant=plant,
-        slip=SlipArrays(sp.times, sp.values, sp.amplitude, sp.period, sp.phase),
-        plan=plan,
-        out=out,
+        record=record,
+        log=log,
+        noise_rng=np.random.default_rng(sc.encoder.seed),
+        python_estimator=python_est,
     )
 
 
 def simulate(scenario: Scenario, log_sink: Callable[[np.ndarray], None] | None = None) -> SimResult:
-    """Run one scenario through the compiled closed loop.
+    """Run one scenario through the closed loop (compiled, or fed tick by tick to a
+    Python-level estimator).
 
     With ``log_sink``, log rows are handed over chunk by chunk instead of kept (the result's
     log is then empty): constant memory for runs of any length.
     """
-    if scenario.estimator == "wpilib":
-        from .estimation.wpilib import simulate_wpilib
-
-        return simulate_wpilib(scenario)
     p = prepare(scenario, keep_log=log_sink is None)
     run_prepared(p, log_sink)
     return p.result()
 
 
 CHUNK_S = 60.0
-"""Simulated seconds per chunk of the loop: the reference is sampled a chunk at a time, so a
-run's memory does not grow with its duration (except for the log it keeps)."""
+"""Simulated seconds per chunk of the loop: the reference (and the encoder noise) is drawn a
+chunk at a time, so a run's memory does not grow with its duration (except for the log it
+keeps)."""
 
 
-def run_prepared(p: Prepared, log_sink: Callable[[np.ndarray], None] | None = None) -> None:
-    """Run a prepared scenario's loop in place, chunk by chunk (the loop releases the GIL:
-    threads run scenarios in parallel).
-
-    ``log_sink(rows)`` receives each chunk's log rows (k, len(LOG_COLUMNS)) as they are
-    produced (then prepare with ``keep_log=False``); otherwise they fill ``p.out.log``.
-    """
-    n_pos = p.cc.n_pos
+def _chunks(p: Prepared, stream_log: bool) -> Iterator[tuple[int, int, SimRecord]]:
+    """(i0, i1, record) for each chunk of ticks [i0, i1): the record holds that chunk's
+    reference, encoder noise and log rows."""
+    rec = p.record
+    n_pos = rec.controller.schedule[0]["n_pos"]
+    n_enc = int(rec.controller.schedule[0]["n_enc"])
     chunk = n_pos * max(1, round(CHUNK_S / p.scenario.timing.position_period))
-    out = p.out
+    sigma = float(p.scenario.encoder.noise_rad)
+    log_state = rec.log.state[0]
     i0 = 0
     while i0 <= p.n_ticks:
         i1 = min(i0 + chunk, p.n_ticks + 1)
         ip0, ip1 = i0 // n_pos, (i1 - 1) // n_pos + 1
-        ref_r, ref_rdot = p.reference(ip0, ip1)
-        row0 = int(p.ls.idx[2])
-        p.ls.idx[3] = row0
-        if p.n_log and log_sink is not None:
-            rows = (i1 - 1) // p.n_log - (i0 - 1) // p.n_log  # multiples of n_log in [i0, i1)
-            buf = Outputs(np.zeros((rows, len(LOG_COLUMNS))), out.acc, out.fix_log)
+        r, rd = p.reference(ip0, ip1)
+        e0 = max(1, -(-i0 // n_enc))  # encoder samples e·n_enc in [i0, i1), e >= 1
+        e1 = (i1 - 1) // n_enc
+        noise = np.zeros((0, 4))
+        if sigma > 0.0 and e1 >= e0:
+            noise = sigma * p.noise_rng.standard_normal((e1 - e0 + 1, 4))
+        row0 = int(log_state["next_row"])
+        log_state["first_row"] = row0
+        if p.n_log and stream_log:
+            n_rows = (i1 - 1) // p.n_log - (i0 - 1) // p.n_log  # multiples of n_log in [i0, i1)
+            rows = np.zeros((n_rows, LOG_WIDTH))
         else:
-            buf = Outputs(out.log[row0:], out.acc, out.fix_log)
-        run_loop(
+            rows = p.log[row0:]
+        yield (
             i0,
             i1,
-            p.n_ticks,
-            p.n_log,
-            p.scenario.encoder.seed,
-            *p.state_args,
-            p.plan,
-            ref_r,
-            ref_rdot,
-            ip0,
-            buf,
+            rec._replace(
+                reference=Reference(r, rd, ip0),
+                sensors=rec.sensors._replace(noise=noise, noise_first=e0),
+                log=rec.log._replace(rows=rows),
+            ),
         )
-        if p.n_log and log_sink is not None:
-            log_sink(buf.log)
         i0 = i1
 
 
+def _run_python(i0: int, i1: int, sim: SimRecord, est: object) -> None:
+    """Ticks i0..i1-1 with a Python-level estimator: the compiled sense and act kernels per
+    tick, the estimator fed between them (~20x slower than the compiled loop, still faster
+    than real time)."""
+    sched = sim.controller.schedule[0]
+    n_enc, ts = int(sched["n_enc"]), float(sched["servo_period"])
+    ss = sim.sensors.state[0]
+    theta, fix = ss["theta_meas"], ss["fix"]
+    pose = sim.plant.state[0]["pose"]
+    kappa = sim.controller.estimator.state[0]["kappa"]
+    given = np.zeros(3)
+    for i in range(i0, i1):
+        sense(i, sim)
+        if i > 0 and i % n_enc == 0:
+            est.encoder(i * ts, theta, float(pose[2]))
+        if fix[Fix.ARRIVED] > 0.5:
+            est.fix(float(fix[Fix.T]), fix[Fix.X : Fix.THETA + 1])
+        given[:] = est.estimate
+        kappa[:] = est.kappa
+        act(i, sim, given)
+
+
+def run_prepared(p: Prepared, log_sink: Callable[[np.ndarray], None] | None = None) -> None:
+    """Run a prepared scenario's loop in place, chunk by chunk (the compiled loop releases
+    the GIL: threads run scenarios in parallel).
+
+    ``log_sink(rows)`` receives each chunk's log rows (k, LOG_WIDTH) as they are produced
+    (then prepare with ``keep_log=False``); otherwise they fill ``p.log``.
+    """
+    est = p.python_estimator
+    for i0, i1, sim in _chunks(p, log_sink is not None):
+        if est is None:
+            run_loop(i0, i1, sim)
+        else:
+            _run_python(i0, i1, sim, est)
+        if p.n_log and log_sink is not None:
+            log_sink(sim.log.rows)
+
+
 def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, float]:
-    """The metrics.json dictionary from the loop's accumulator."""
-    n = max(acc[M_COUNT], 1.0)
+    """The metrics.json dictionary from the loop's accumulator (:data:`METRICS_DTYPE`)."""
+    m = acc[0]
+    n = max(float(m["samples"]), 1.0)
     return {
-        "tracking_position_rms_m": float(math.sqrt(acc[M_TRK_POS_SQ] / n)),
-        "tracking_position_max_m": float(acc[M_TRK_POS_MAX]),
-        "tracking_position_final_m": float(acc[M_TRK_POS_FINAL]),
-        "tracking_heading_rms_rad": float(math.sqrt(acc[M_TRK_TH_SQ] / n)),
-        "tracking_heading_max_rad": float(acc[M_TRK_TH_MAX]),
-        "tracking_heading_final_rad": float(acc[M_TRK_TH_FINAL]),
-        "estimation_position_rms_m": float(math.sqrt(acc[M_EST_POS_SQ] / n)),
-        "estimation_position_max_m": float(acc[M_EST_POS_MAX]),
-        "estimation_position_final_m": float(acc[M_EST_POS_FINAL]),
-        "estimation_heading_rms_rad": float(math.sqrt(acc[M_EST_TH_SQ] / n)),
-        "estimation_heading_final_rad": float(acc[M_EST_TH_FINAL]),
-        "max_estimate_jump_m": float(acc[M_JUMP_MAX]),
+        "tracking_position_rms_m": float(math.sqrt(m["tracking_pos_sq"] / n)),
+        "tracking_position_max_m": float(m["tracking_pos_max"]),
+        "tracking_position_final_m": float(m["tracking_pos_final"]),
+        "tracking_heading_rms_rad": float(math.sqrt(m["tracking_heading_sq"] / n)),
+        "tracking_heading_max_rad": float(m["tracking_heading_max"]),
+        "tracking_heading_final_rad": float(m["tracking_heading_final"]),
+        "estimation_position_rms_m": float(math.sqrt(m["estimation_pos_sq"] / n)),
+        "estimation_position_max_m": float(m["estimation_pos_max"]),
+        "estimation_position_final_m": float(m["estimation_pos_final"]),
+        "estimation_heading_rms_rad": float(math.sqrt(m["estimation_heading_sq"] / n)),
+        "estimation_heading_final_rad": float(m["estimation_heading_final"]),
+        "max_estimate_jump_m": float(m["jump_max"]),
         "duration_s": float(duration),
         "servo_steps": int(n_ticks),
     }

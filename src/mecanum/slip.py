@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -71,21 +72,35 @@ class SlipProfile:
         ts = np.atleast_1d(np.asarray(t, dtype=float))
         out = np.empty((ts.shape[0], 4))
         for k in range(ts.shape[0]):
-            slip_at(
-                self.times,
-                self.values,
-                self.amplitude,
-                self.period,
-                self.phase,
-                float(ts[k]),
-                out[k],
-            )
+            slip_at(self.table, float(ts[k]), out[k])
         return out[0] if np.ndim(t) == 0 else out
+
+    @property
+    def table(self) -> SlipTable:
+        """The profile as the record the compiled core takes."""
+        return SlipTable(self.times, self.values, self.amplitude, self.period, self.phase)
+
+
+class SlipTable(NamedTuple):
+    """A :class:`SlipProfile`'s arrays, as the compiled core takes them."""
+
+    times: np.ndarray
+    values: np.ndarray
+    amplitude: np.ndarray
+    period: np.ndarray
+    phase: np.ndarray
 
 
 @njit
-def slip_at(times, values, amplitude, period, phase, t, out):
-    """Evaluate a :class:`SlipProfile` at time t (s) into ``out`` (4,). Compiled kernel."""
+def slip_at(table, t, out):
+    """Evaluate a slip table (:class:`SlipTable`) at time t (s) into ``out`` (4,)."""
+    times, values, amplitude, period, phase = (
+        table.times,
+        table.values,
+        table.amplitude,
+        table.period,
+        table.phase,
+    )
     k = times.shape[0]
     # last breakpoint with times[j] <= t (binary search); a step is two rows at one time
     lo, hi = 0, k

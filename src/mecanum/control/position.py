@@ -17,32 +17,52 @@ from .. import _checks
 from .._jit import njit
 from ..geometry import rotate, wrap_angle
 from ..kinematics import desaturate_inplace, jacobian
+from ..layout import new_record, record_dtype
 from ..params import PositionParams, VehicleParams
+
+POSITION_DTYPE = record_dtype(
+    [
+        ("kp", np.float64, (3,)),  # 1/s on x, y, heading
+        ("speed_limit", np.float64),  # m/s
+        ("yaw_rate_limit", np.float64),  # rad/s
+        ("j_over_r", np.float64, (4, 3)),  # J / R_w
+        ("wheel_limit", np.float64),  # rad/s
+    ]
+)
+"""The position loop's numbers (one record; see :func:`position_step`)."""
+
+
+def position_record(vehicle: VehicleParams, position: PositionParams) -> np.ndarray:
+    """The :data:`POSITION_DTYPE` record of a vehicle and its position-loop parameters."""
+    rec = new_record(POSITION_DTYPE)
+    r = rec[0]
+    r["kp"] = np.array(position.kp, dtype=float)
+    r["speed_limit"] = float(position.speed_limit)
+    r["yaw_rate_limit"] = float(position.yaw_rate_limit)
+    r["j_over_r"] = jacobian(vehicle) / vehicle.wheel_radius
+    r["wheel_limit"] = float(vehicle.wheel_speed_limit)
+    return rec
 
 
 @njit
-def position_step(
-    kp, speed_limit, yaw_rate_limit, j_over_r, wheel_limit, kappa, k0, r, r_dot, ir, est, ref
-):
-    """Wheel-rate references ``ref`` (4,) rad/s from row ``ir`` of the reference poses ``r``
-    (N, 3) and rates ``r_dot`` (N, 3), and the estimate ``est`` (3,), world frame.
-    j_over_r = J / R_w (4, 3); the factors are kappa[k0 : k0 + 4].
-
-    (Rows and offsets instead of slices: a slice in the compiled tick costs more than the
-    arithmetic.)
-    """
-    vx = r_dot[ir, 0] + kp[0] * (r[ir, 0] - est[0])
-    vy = r_dot[ir, 1] + kp[1] * (r[ir, 1] - est[1])
-    w = r_dot[ir, 2] + kp[2] * wrap_angle(r[ir, 2] - est[2])
+def position_step(pos, kappa, k0, r, r_dot, est, ref):
+    """Wheel-rate references ``ref`` (4,) rad/s from the reference pose ``r`` (3,), its rate
+    ``r_dot`` (3,) and the estimate ``est`` (3,), world frame; ``pos`` is a
+    :data:`POSITION_DTYPE` record; the factors are kappa[k0 : k0 + 4]."""
+    cfg = pos[0]
+    kp, j_over_r = cfg.kp, cfg.j_over_r
+    vx = r_dot[0] + kp[0] * (r[0] - est[0])
+    vy = r_dot[1] + kp[1] * (r[1] - est[1])
+    w = r_dot[2] + kp[2] * wrap_angle(r[2] - est[2])
     sp = math.sqrt(vx * vx + vy * vy)
-    if sp > speed_limit:
-        vx *= speed_limit / sp
-        vy *= speed_limit / sp
-    w = min(max(w, -yaw_rate_limit), yaw_rate_limit)
+    if sp > cfg.speed_limit:
+        vx *= cfg.speed_limit / sp
+        vy *= cfg.speed_limit / sp
+    w = min(max(w, -cfg.yaw_rate_limit), cfg.yaw_rate_limit)
     bx, by = rotate(-est[2], vx, vy)
     for i in range(4):
         ref[i] = (j_over_r[i, 0] * bx + j_over_r[i, 1] * by + j_over_r[i, 2] * w) / kappa[k0 + i]
-    desaturate_inplace(ref, wheel_limit)
+    desaturate_inplace(ref, cfg.wheel_limit)
 
 
 class PositionController:
@@ -51,8 +71,7 @@ class PositionController:
     def __init__(self, vehicle: VehicleParams, position: PositionParams) -> None:
         self.vehicle = vehicle
         self.position = position
-        self._kp = np.array(position.kp, dtype=float)
-        self._j_over_r = jacobian(vehicle) / vehicle.wheel_radius
+        self._rec = position_record(vehicle, position)
 
     def step(
         self, r: object, r_dot: object, estimate: object, kappa: object = (1.0, 1.0, 1.0, 1.0)
@@ -60,16 +79,11 @@ class PositionController:
         """Wheel-rate references (4,) rad/s (world poses in m, m, rad)."""
         ref = np.empty(4)
         position_step(
-            self._kp,
-            self.position.speed_limit,
-            self.position.yaw_rate_limit,
-            self._j_over_r,
-            self.vehicle.wheel_speed_limit,
+            self._rec,
             _checks.array("kappa", kappa, (4,)),
             0,
-            _checks.array("r", r, (3,))[None, :],
-            _checks.array("r_dot", r_dot, (3,))[None, :],
-            0,
+            _checks.array("r", r, (3,)),
+            _checks.array("r_dot", r_dot, (3,)),
             _checks.array("estimate", estimate, (3,)),
             ref,
         )

@@ -30,6 +30,7 @@ import numpy as np
 from .._jit import njit
 from ..dynamics import discretize, free_wheel_mass_matrix
 from ..errors import MecanumError
+from ..layout import new_record, record_dtype
 from ..params import ServoParams, VehicleParams
 
 
@@ -118,10 +119,36 @@ def _design(params: VehicleParams, servo: ServoParams, period_s: float) -> Servo
     return ServoGains(h, h_rate, k, float(period_s), locked, free)
 
 
+SERVO_DTYPE = record_dtype(
+    [
+        ("h_rate", np.float64, (4, 4)),  # state feedback on theta_dot, N·m per rad/s
+        ("k", np.float64, (4, 4)),  # integral gain, N·m per rad/s (z sums rate errors)
+        ("tau_max", np.float64),  # N·m
+        ("anti_windup", np.bool_),
+    ]
+)
+"""The servo law's numbers (one record; see :func:`servo_step`)."""
+
+
+def servo_record(gains: ServoGains, torque_limit: float, anti_windup: bool) -> np.ndarray:
+    """The :data:`SERVO_DTYPE` record of a design."""
+    rec = new_record(SERVO_DTYPE)
+    r = rec[0]
+    r["h_rate"] = gains.h_rate
+    r["k"] = gains.k
+    r["tau_max"] = float(torque_limit)
+    r["anti_windup"] = bool(anti_windup)
+    return rec
+
+
 @njit
-def servo_step(h_rate, k, tau_max, anti_windup, rate, ref, z, tau):
-    """One servo sample: wheel rates ``rate`` (4,) rad/s, references ``ref`` (4,) rad/s,
-    integrators ``z`` (4,) updated in place, torques written to ``tau`` (4,) N·m."""
+def servo_step(servo, rate, ref, z, tau):
+    """One servo sample (eq. 26-28): u[i] = -h·theta_dot[i] + k·z[i], clipped to
+    ±tau_max into ``tau`` (4,) N·m; z[i+1] = z[i] + (ref - theta_dot[i]) unless the wheel is
+    saturated in the error's direction (anti-windup). ``servo`` is a :data:`SERVO_DTYPE`
+    record (``servo[0]``); rates and references (4,) rad/s; z (4,) updated in place."""
+    cfg = servo[0]
+    h_rate, k, tau_max, anti_windup = cfg.h_rate, cfg.k, cfg.tau_max, cfg.anti_windup
     for r in range(4):
         u = 0.0
         for c in range(4):
@@ -147,15 +174,13 @@ class VelocityServo:
         self.torque_limit = float(torque_limit)
         self.anti_windup = bool(anti_windup)
         self.z = np.zeros(4)
+        self._rec = servo_record(gains, self.torque_limit, self.anti_windup)
 
     def step(self, wheel_rates: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """Torques (4,) N·m for measured ``wheel_rates`` and ``reference`` (4,) rad/s."""
         tau = np.empty(4)
         servo_step(
-            self.gains.h_rate,
-            self.gains.k,
-            self.torque_limit,
-            self.anti_windup,
+            self._rec,
             np.asarray(wheel_rates, float),
             np.asarray(reference, float),
             self.z,

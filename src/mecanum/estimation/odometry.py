@@ -1,5 +1,6 @@
 """Encoder odometry on SE(2) with per-wheel effective-radius factors kappa, and a short
-time-stamped history so a late fix can be compared with the pose at its own time.
+time-stamped history (:mod:`mecanum.estimation.ring`) so a late fix can be compared with the
+pose at its own time.
 
 Each encoder sample gives Δtheta (4,) rad; the body displacement is J^+·R_w·diag(kappa)·Δtheta
 and the world pose advances by the SE(2) exponential map (design reference section 6).
@@ -7,16 +8,14 @@ and the world pose advances by the SE(2) exponential map (design reference secti
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .. import _checks
 from .._jit import njit
 from ..errors import MecanumError
-from ..geometry import se2_exp
-from ..kinematics import jacobian_pinv
+from ..kinematics import jacobian_pinv, wheel_step
 from ..params import VehicleParams
+from .ring import new_ring, ring_capacity, ring_interpolate, ring_push
 
 
 @njit
@@ -24,75 +23,16 @@ def odometry_increment(jp_r, kappa, dtheta, pose):
     """Advance ``pose`` (3,) in place by one encoder increment ``dtheta`` (4,) rad.
 
     jp_r (3, 4) = R_w·J^+; kappa (4,) effective-radius factors. Returns the body
-    displacement (dx m, dy m, dth rad) of the step.
+    displacement (dx m, dy m, dth rad) of the step (see :func:`mecanum.kinematics.wheel_step`).
     """
-    dx = 0.0
-    dy = 0.0
-    dth = 0.0
+    return wheel_step(jp_r, kappa, 0, dtheta, pose, 0)
+
+
+@njit
+def clip_kappa(kappa, k0, lo, hi):
+    """Keep the factors kappa[k0 : k0 + 4] in [lo, hi] (the physical range), in place."""
     for c in range(4):
-        d = kappa[c] * dtheta[c]
-        dx += jp_r[0, c] * d
-        dy += jp_r[1, c] * d
-        dth += jp_r[2, c] * d
-    pose[0], pose[1], pose[2] = se2_exp(pose[0], pose[1], pose[2], dx, dy, dth)
-    return dx, dy, dth
-
-
-@njit
-def history_push(hist_t, hist_v, hist_i, t, row):
-    """Append (t, row) to the ring buffer (hist_t (H,), hist_v (H, W)); hist_i = [next, n]."""
-    h = hist_t.shape[0]
-    k = hist_i[0]
-    hist_t[k] = t
-    for j in range(row.shape[0]):
-        hist_v[k, j] = row[j]
-    hist_i[0] = (k + 1) % h
-    if hist_i[1] < h:
-        hist_i[1] += 1
-
-
-@njit
-def history_lookup(hist_t, hist_v, hist_i, t, out):
-    """Linearly interpolate the ring buffer at time t into ``out`` (W,).
-
-    Returns 0 when t lies within the stored span, -1 when it is older than the oldest entry
-    (out = oldest row), +1 when newer than the newest (out = newest row).
-    """
-    h = hist_t.shape[0]
-    n = hist_i[1]
-    if n == 0:
-        return -2
-    first = (hist_i[0] - n) % h
-    last = (hist_i[0] - 1) % h
-    w = out.shape[0]
-    if t <= hist_t[first]:
-        for j in range(w):
-            out[j] = hist_v[first, j]
-        return 0 if t == hist_t[first] else -1
-    if t >= hist_t[last]:
-        for j in range(w):
-            out[j] = hist_v[last, j]
-        return 0 if t == hist_t[last] else 1
-    lo, hi = 0, n - 1  # logical indices, hist_t increasing along them
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if hist_t[(first + mid) % h] <= t:
-            lo = mid
-        else:
-            hi = mid
-    a = (first + lo) % h
-    b = (first + hi) % h
-    ta = hist_t[a]
-    tb = hist_t[b]
-    f = (t - ta) / (tb - ta) if tb > ta else 0.0
-    for j in range(w):
-        out[j] = hist_v[a, j] + f * (hist_v[b, j] - hist_v[a, j])
-    return 0
-
-
-def history_capacity(span_s: float, sample_period_s: float) -> int:
-    """Ring entries needed to keep ``span_s`` seconds of samples every ``sample_period_s``."""
-    return max(16, math.ceil(span_s / sample_period_s) + 2)
+        kappa[k0 + c] = min(max(kappa[k0 + c], lo), hi)
 
 
 class Odometry:
@@ -116,15 +56,13 @@ class Odometry:
         self.kappa = _checks.array("kappa", kappa, (4,)).copy()
         self._pose = _checks.array("initial_pose", initial_pose, (3,)).copy()
         self._prev = _checks.array("initial_angles", initial_angles, (4,)).copy()
-        cap = history_capacity(
+        cap = ring_capacity(
             _checks.positive("history_s", history_s),
             _checks.positive("sample_period_s", sample_period_s),
         )
-        self._ht = np.zeros(cap)
-        self._hv = np.zeros((cap, 3))
-        self._hi = np.zeros(2, dtype=np.int64)
+        self._ring = new_ring(cap, 3)
         self._t = 0.0
-        history_push(self._ht, self._hv, self._hi, 0.0, self._pose)
+        ring_push(self._ring, 0.0, self._pose)
 
     @property
     def pose(self) -> np.ndarray:
@@ -140,13 +78,13 @@ class Odometry:
         odometry_increment(self._jp_r, self.kappa, theta - self._prev, self._pose)
         self._prev = theta.copy()
         self._t = t
-        history_push(self._ht, self._hv, self._hi, t, self._pose)
+        ring_push(self._ring, t, self._pose)
         return self.pose
 
     def pose_at(self, t: float) -> np.ndarray:
         """Pose at time t (s) interpolated from the history; an error outside it."""
         out = np.empty(3)
-        code = history_lookup(self._ht, self._hv, self._hi, _checks.finite("t", t), out)
+        code = ring_interpolate(self._ring, _checks.finite("t", t), out)
         if code != 0:
             raise MecanumError(f"t: {t} s is outside the odometry history")
         return out

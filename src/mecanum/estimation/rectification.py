@@ -43,6 +43,7 @@ that ratio taken along the direction of travel, which stays defined on curved pa
 from __future__ import annotations
 
 import math
+from enum import IntEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -52,146 +53,141 @@ from .._jit import njit
 from .._linalg import inv3, matmul, matmul_bt, scale, symmetrize
 from ..errors import MecanumError
 from ..geometry import wrap_angle
-from ..kinematics import jacobian_pinv, skid_detected
+from ..kinematics import jacobian_pinv, skid_detected, wheel_step
+from ..layout import (
+    COUNTERS_DTYPE,
+    FIX_SIZE,
+    Fix,
+    Preventive,
+    new_record,
+    record_dict,
+    record_dtype,
+)
 from ..params import RectificationParams, VehicleParams
-from .odometry import history_capacity, history_lookup, history_push, odometry_increment
+from .odometry import clip_kappa
+from .ring import Ring, new_ring, ring_capacity, ring_interpolate, ring_push
 
-# layout of one history row / accumulator: [pose (3), phi (12, row-major 3x4), skids (1)]
-ROW_POSE = 0
-ROW_PHI = 3
-ROW_SKID = 15
+
+class Row(IntEnum):
+    """One history row (and the running accumulator): odometry pose, the kappa = 1
+    displacement regressor Φ (3 x 4, row-major) and the running skid count."""
+
+    POSE = 0
+    PHI = 3
+    SKID = 15
+
+
 ROW_WIDTH = 16
 
-# counters
-C_FIXES = 0
-C_UPDATES = 1
-C_SKID_SKIPS = 2
-C_SHORT_SKIPS = 3
-C_LATE = 4
-N_COUNTERS = 5
+RECTIFIER_CONFIG_DTYPE = record_dtype(
+    [
+        ("symptomatic", np.bool_),
+        ("alpha", np.float64),  # 1 - exp(-T_enc / T_f)
+        ("preventive", np.int64),  # a Preventive
+        ("min_travel", np.float64),  # m
+        ("smoothing", np.float64),
+        ("forgetting", np.float64),
+        ("covariance_limit", np.float64),
+        ("heading_weight", np.float64),  # m/rad
+        ("measurement_var", np.float64),  # m²: variance of one fix displacement component
+        ("kappa_min", np.float64),
+        ("kappa_max", np.float64),
+        ("skid_threshold", np.float64),
+        ("skid_floor_step", np.float64),  # skid_floor (rad/s) * T_enc: a threshold on Δtheta
+    ]
+)
+"""Constant numbers of the rectifier (derived from :class:`RectificationParams`)."""
+
+RECTIFIER_STATE_DTYPE = record_dtype(
+    [
+        ("pose", np.float64, (3,)),  # odometry pose with kappa, world (m, m, rad)
+        ("kappa", np.float64, (4,)),  # effective-radius factors
+        ("corr", np.float64, (3,)),  # symptomatic correction c
+        ("held", np.float64, (3,)),  # held error e_k
+        ("prev_theta", np.float64, (4,)),  # last encoder reading, rad
+        ("acc", np.float64, (ROW_WIDTH,)),  # running Row
+        ("prev_fix_pose", np.float64, (3,)),  # vision pose at the previous used fix
+        ("prev_fix_row", np.float64, (ROW_WIDTH,)),  # accumulator at the previous used fix
+        ("P", np.float64, (4, 4)),  # RLS covariance
+        ("dtheta", np.float64, (4,)),  # the last encoder increment, rad
+        # scratch of the fix update (the compiled loop allocates nothing)
+        ("row", np.float64, (ROW_WIDTH,)),
+        ("phi", np.float64, (3, 4)),
+        ("h", np.float64, (3, 4)),
+        ("dp", np.float64, (3,)),
+        ("y", np.float64, (3,)),
+        ("ph", np.float64, (4, 3)),
+        ("s3", np.float64, (3, 3)),
+        ("sinv", np.float64, (3, 3)),
+        ("gain", np.float64, (4, 3)),
+        ("kp", np.float64, (4, 4)),
+    ]
+)
+"""State of the rectifier."""
 
 
-class RectifierConfig(NamedTuple):
-    """Numbers the compiled kernels need (derived from the parameter dataclasses)."""
+class Rectifier(NamedTuple):
+    """The rectifier family's record: ``cfg`` (:data:`RECTIFIER_CONFIG_DTYPE`), ``state``
+    (:data:`RECTIFIER_STATE_DTYPE`), ``counters`` (:data:`~mecanum.layout.COUNTERS_DTYPE`)
+    and the history ``ring`` of :class:`Row` rows."""
 
-    symptomatic: bool
-    alpha: float  # 1 - exp(-T_enc / T_f)
-    preventive: int  # 0 off, 1 paper, 2 per-wheel
-    min_travel: float
-    smoothing: float
-    forgetting: float
-    covariance_limit: float
-    heading_weight: float
-    measurement_var: float  # (m)^2: variance of one fix displacement component
-    kappa_min: float
-    kappa_max: float
-    skid_threshold: float
-    skid_floor_step: float  # skid_floor (rad/s) * T_enc: a threshold on Δtheta (rad)
+    cfg: np.ndarray
+    state: np.ndarray
+    counters: np.ndarray
+    ring: Ring
 
 
-class RectifierState(NamedTuple):
-    """Mutable arrays of one estimator (all float64 unless stated)."""
-
-    pose: np.ndarray  # (3,) odometry pose with kappa, world (m, m, rad)
-    kappa: np.ndarray  # (4,) effective-radius factors
-    corr: np.ndarray  # (3,) symptomatic correction c
-    held: np.ndarray  # (3,) held error e_k
-    prev_theta: np.ndarray  # (4,) last encoder reading, rad
-    acc: np.ndarray  # (16,) running [pose, phi, skids]
-    prev_fix: np.ndarray  # (19,) [vision pose (3), acc row (16) at the previous fix]
-    P: np.ndarray  # (4, 4) RLS covariance
-    dtheta: np.ndarray  # (4,) the last encoder increment, rad
-    hist_t: np.ndarray  # (H,) sample times, s
-    hist_v: np.ndarray  # (H, 16) rows
-    hist_i: np.ndarray  # int64 (2,) ring [next, count]
-    counters: np.ndarray  # int64 (5,)
-    # scratch of the fix update (the compiled loop allocates nothing)
-    row: np.ndarray  # (16,)
-    phi: np.ndarray  # (3, 4)
-    h: np.ndarray  # (3, 4)
-    dp: np.ndarray  # (3,)
-    y: np.ndarray  # (3,)
-    ph: np.ndarray  # (4, 3)
-    s3: np.ndarray  # (3, 3)
-    sinv: np.ndarray  # (3, 3)
-    gain: np.ndarray  # (4, 3)
-    kp: np.ndarray  # (4, 4)
-
-
-def make_config(rect: RectificationParams, encoder_period_s: float) -> RectifierConfig:
-    """Kernel numbers for ``rect`` with encoder samples every ``encoder_period_s`` s."""
-    t_enc = _checks.positive("encoder_period_s", encoder_period_s)
-    return RectifierConfig(
-        symptomatic=bool(rect.symptomatic),
-        alpha=-math.expm1(-t_enc / rect.lowpass_time_constant),
-        preventive=rect.preventive_code,
-        min_travel=rect.min_travel,
-        smoothing=rect.smoothing,
-        forgetting=rect.forgetting,
-        covariance_limit=rect.covariance_limit,
-        heading_weight=rect.heading_weight,
-        measurement_var=rect.measurement_sigma**2,
-        kappa_min=rect.kappa_min,
-        kappa_max=rect.kappa_max,
-        skid_threshold=rect.skid_threshold,
-        skid_floor_step=rect.skid_floor * t_enc,
-    )
-
-
-def make_state(
+def make_rectifier(
     rect: RectificationParams,
     encoder_period_s: float,
     history_s: float,
     initial_pose: object = (0.0, 0.0, 0.0),
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
-) -> RectifierState:
-    """Fresh estimator state: kappa = 1, no correction, history holding the start pose."""
-    pose = _checks.array("initial_pose", initial_pose, (3,)).copy()
-    theta = _checks.array("initial_angles", initial_angles, (4,)).copy()
-    cap = history_capacity(history_s, encoder_period_s)
-    st = RectifierState(
-        pose=pose,
-        kappa=np.ones(4),
-        corr=np.zeros(3),
-        held=np.zeros(3),
-        prev_theta=theta,
-        acc=np.zeros(ROW_WIDTH),
-        prev_fix=np.zeros(3 + ROW_WIDTH),
-        P=np.eye(4) * rect.initial_covariance,
-        dtheta=np.zeros(4),
-        hist_t=np.zeros(cap),
-        hist_v=np.zeros((cap, ROW_WIDTH)),
-        hist_i=np.zeros(2, dtype=np.int64),
-        counters=np.zeros(N_COUNTERS, dtype=np.int64),
-        row=np.zeros(ROW_WIDTH),
-        phi=np.zeros((3, 4)),
-        h=np.zeros((3, 4)),
-        dp=np.zeros(3),
-        y=np.zeros(3),
-        ph=np.zeros((4, 3)),
-        s3=np.zeros((3, 3)),
-        sinv=np.zeros((3, 3)),
-        gain=np.zeros((4, 3)),
-        kp=np.zeros((4, 4)),
-    )
-    st.acc[ROW_POSE : ROW_POSE + 3] = pose
-    st.prev_fix[:3] = pose  # the known start pose is fix 0
-    st.prev_fix[3:] = st.acc
-    history_push(st.hist_t, st.hist_v, st.hist_i, 0.0, st.acc)
-    return st
+) -> Rectifier:
+    """A fresh rectifier for ``rect`` with encoder samples every ``encoder_period_s`` s and
+    ``history_s`` s of history: kappa = 1, no correction, the start pose as fix 0."""
+    t_enc = _checks.positive("encoder_period_s", encoder_period_s)
+    cfg = new_record(RECTIFIER_CONFIG_DTYPE)
+    c = cfg[0]
+    c["symptomatic"] = bool(rect.symptomatic)
+    c["alpha"] = -math.expm1(-t_enc / rect.lowpass_time_constant)
+    c["preventive"] = int(rect.preventive_code)
+    c["min_travel"] = rect.min_travel
+    c["smoothing"] = rect.smoothing
+    c["forgetting"] = rect.forgetting
+    c["covariance_limit"] = rect.covariance_limit
+    c["heading_weight"] = rect.heading_weight
+    c["measurement_var"] = rect.measurement_sigma**2
+    c["kappa_min"] = rect.kappa_min
+    c["kappa_max"] = rect.kappa_max
+    c["skid_threshold"] = rect.skid_threshold
+    c["skid_floor_step"] = rect.skid_floor * t_enc
+    st = new_record(RECTIFIER_STATE_DTYPE)
+    s = st[0]
+    pose = _checks.array("initial_pose", initial_pose, (3,))
+    s["pose"] = pose
+    s["kappa"] = 1.0
+    s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
+    s["P"] = np.eye(4) * rect.initial_covariance
+    s["acc"][Row.POSE : Row.POSE + 3] = pose
+    s["prev_fix_pose"] = pose  # the known start pose is fix 0
+    s["prev_fix_row"] = s["acc"]
+    ring = new_ring(ring_capacity(history_s, t_enc), ROW_WIDTH)
+    ring_push(ring, 0.0, s["acc"])
+    return Rectifier(cfg, st, new_record(COUNTERS_DTYPE), ring)
 
 
 @njit
-def rectifier_encoder(cfg, jp_r, st, t, theta):
-    """One encoder sample at time t (s): angles theta (4,) rad. Updates ``st`` in place."""
-    # each field is read once: a state-tuple access inside a loop costs a reference-count
-    # round trip per iteration in compiled code
+def rectifier_encoder(est, jp_r, t, theta):
+    """One encoder sample at time t (s): angles theta (4,) rad. Updates ``est`` in place."""
+    cfg = est.cfg[0]
+    st = est.state[0]
     dtheta, prev, pose, corr, acc = st.dtheta, st.prev_theta, st.pose, st.corr, st.acc
     for c in range(4):
         dtheta[c] = theta[c] - prev[c]
         prev[c] = theta[c]
     th0 = pose[2] + corr[2]
-    _, _, dth = odometry_increment(jp_r, st.kappa, dtheta, pose)
+    _, _, dth = wheel_step(jp_r, st.kappa, 0, dtheta, pose, 0)
     # regressor at the midpoint heading estimate
     thm = th0 + 0.5 * dth
     cm = math.cos(thm)
@@ -199,30 +195,25 @@ def rectifier_encoder(cfg, jp_r, st, t, theta):
     for c in range(4):
         px = jp_r[0, c] * dtheta[c]
         py = jp_r[1, c] * dtheta[c]
-        acc[ROW_PHI + c] += cm * px - sm * py
-        acc[ROW_PHI + 4 + c] += sm * px + cm * py
-        acc[ROW_PHI + 8 + c] += jp_r[2, c] * dtheta[c]
+        acc[Row.PHI + c] += cm * px - sm * py
+        acc[Row.PHI + 4 + c] += sm * px + cm * py
+        acc[Row.PHI + 8 + c] += jp_r[2, c] * dtheta[c]
     if skid_detected(dtheta, cfg.skid_threshold, cfg.skid_floor_step):
-        acc[ROW_SKID] += 1.0
+        acc[Row.SKID] += 1.0
     for j in range(3):
-        acc[ROW_POSE + j] = pose[j]
+        acc[Row.POSE + j] = pose[j]
     if cfg.symptomatic:
         held = st.held
         for j in range(3):
             corr[j] += cfg.alpha * (held[j] - corr[j])
-    history_push(st.hist_t, st.hist_v, st.hist_i, t, acc)
-
-
-@njit
-def _clip_kappa(cfg, kappa):
-    for c in range(4):
-        kappa[c] = min(max(kappa[c], cfg.kappa_min), cfg.kappa_max)
+    ring_push(est.ring, t, acc)
 
 
 @njit(inline=False)
 def _rls_update(cfg, st, phi, dp):
     """RLS with forgetting on dp (3,) ≈ phi (3, 4)·kappa, heading row weighted."""
     h, y, ph, s, sinv, gain, kp = st.h, st.y, st.ph, st.s3, st.sinv, st.gain, st.kp
+    P, kappa = st.P, st.kappa
     for r in range(3):
         for c in range(4):
             h[r, c] = phi[r, c]
@@ -230,7 +221,7 @@ def _rls_update(cfg, st, phi, dp):
     for c in range(4):
         h[2, c] *= cfg.heading_weight
     y[2] *= cfg.heading_weight
-    matmul_bt(st.P, h, ph)  # P·Hᵀ
+    matmul_bt(P, h, ph)  # P·Hᵀ
     matmul(h, ph, s)  # H·P·Hᵀ
     for j in range(3):
         s[j, j] += cfg.forgetting * cfg.measurement_var
@@ -240,82 +231,89 @@ def _rls_update(cfg, st, phi, dp):
     for j in range(3):
         pred = 0.0
         for c in range(4):
-            pred += h[j, c] * st.kappa[c]
+            pred += h[j, c] * kappa[c]
         y[j] -= pred  # innovation
     for r in range(4):
         for j in range(3):
-            st.kappa[r] += gain[r, j] * y[j]
+            kappa[r] += gain[r, j] * y[j]
     matmul_bt(gain, ph, kp)  # K·(P·Hᵀ)ᵀ = K·H·P
     tr = 0.0
     for r in range(4):
         for c in range(4):
-            st.P[r, c] = (st.P[r, c] - kp[r, c]) / cfg.forgetting
-    symmetrize(st.P)
+            P[r, c] = (P[r, c] - kp[r, c]) / cfg.forgetting
+    symmetrize(P)
     for r in range(4):
-        tr += st.P[r, r]
+        tr += P[r, r]
     if tr > 4.0 * cfg.covariance_limit:
-        scale(st.P, 4.0 * cfg.covariance_limit / tr)
+        scale(P, 4.0 * cfg.covariance_limit / tr)
 
 
 @njit(inline=False)
-def rectifier_fix(cfg, st, rec):
-    """A fix arrives: ``rec`` (5,) is the fix record [flag, capture time t_k s, x m, y m,
-    theta rad] (the flag is not read). Updates ``st`` in place.
+def rectifier_fix(est, rec):
+    """A fix arrives: ``rec`` is the fix record (:class:`~mecanum.layout.Fix`; the arrival
+    flag is not read). Updates ``est`` in place.
 
     Returns 0 when used, 1 when the capture time is older than the history (the fix is then
-    dropped and counted: the history span is too short for the latency).
+    dropped and counted: the history span is too short for the latency), 2 when neither
+    rectification is on (plain odometry uses no fix; nothing is counted).
     """
-    t_capture = rec[1]
-    fix = rec[2:5]
+    cfg = est.cfg[0]
+    if not (cfg.symptomatic or cfg.preventive != Preventive.OFF):
+        return 2
+    st = est.state[0]
+    cnt = est.counters[0]
     row = st.row
-    code = history_lookup(st.hist_t, st.hist_v, st.hist_i, t_capture, row)
+    code = ring_interpolate(est.ring, rec[Fix.T], row)
     if code < 0:
-        st.counters[C_LATE] += 1
+        cnt.late_fixes += 1
         return 1
-    st.counters[C_FIXES] += 1
+    fx, fy, fth = rec[Fix.X], rec[Fix.Y], rec[Fix.THETA]
+    cnt.fixes_used += 1
     if cfg.symptomatic:
-        st.held[0] = fix[0] - row[ROW_POSE]
-        st.held[1] = fix[1] - row[ROW_POSE + 1]
-        st.held[2] = wrap_angle(fix[2] - row[ROW_POSE + 2])
-    if cfg.preventive > 0:
-        phi, dp = st.phi, st.dp
+        st.held[0] = fx - row[Row.POSE]
+        st.held[1] = fy - row[Row.POSE + 1]
+        st.held[2] = wrap_angle(fth - row[Row.POSE + 2])
+    if cfg.preventive != Preventive.OFF:
+        phi, dp, prev_row, prev_pose = st.phi, st.dp, st.prev_fix_row, st.prev_fix_pose
         for r in range(3):
             for c in range(4):
-                phi[r, c] = row[ROW_PHI + 4 * r + c] - st.prev_fix[3 + ROW_PHI + 4 * r + c]
-        dp[0] = fix[0] - st.prev_fix[0]
-        dp[1] = fix[1] - st.prev_fix[1]
-        dp[2] = wrap_angle(fix[2] - st.prev_fix[2])
-        skidded = row[ROW_SKID] - st.prev_fix[3 + ROW_SKID] > 0.5
+                phi[r, c] = row[Row.PHI + 4 * r + c] - prev_row[Row.PHI + 4 * r + c]
+        dp[0] = fx - prev_pose[0]
+        dp[1] = fy - prev_pose[1]
+        dp[2] = wrap_angle(fth - prev_pose[2])
+        skidded = row[Row.SKID] - prev_row[Row.SKID] > 0.5
         if skidded:
-            st.counters[C_SKID_SKIPS] += 1
-        elif cfg.preventive == 1:
+            cnt.skid_skips += 1
+        elif cfg.preventive == Preventive.PAPER:
             d1x = phi[0, 0] + phi[0, 1] + phi[0, 2] + phi[0, 3]
             d1y = phi[1, 0] + phi[1, 1] + phi[1, 2] + phi[1, 3]
             n2 = d1x * d1x + d1y * d1y
             if n2 < cfg.min_travel * cfg.min_travel:
-                st.counters[C_SHORT_SKIPS] += 1
+                cnt.short_skips += 1
             else:
                 k_new = (dp[0] * d1x + dp[1] * d1y) / n2
                 k_old = st.kappa[0]
                 k = k_old + cfg.smoothing * (k_new - k_old)
                 for c in range(4):
                     st.kappa[c] = k
-                _clip_kappa(cfg, st.kappa)
-                st.counters[C_UPDATES] += 1
+                clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
+                cnt.kappa_updates += 1
         else:
             _rls_update(cfg, st, phi, dp)
-            _clip_kappa(cfg, st.kappa)
-            st.counters[C_UPDATES] += 1
-        for j in range(3):
-            st.prev_fix[j] = fix[j]
+            clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
+            cnt.kappa_updates += 1
+        prev_pose[0] = fx
+        prev_pose[1] = fy
+        prev_pose[2] = fth
         for j in range(ROW_WIDTH):
-            st.prev_fix[3 + j] = row[j]
+            prev_row[j] = row[j]
     return 0
 
 
 @njit
-def rectifier_estimate(st, out):
+def rectifier_estimate(est, out):
     """p_hat = p_odo + c into ``out`` (3,), world (m, m, rad continuous)."""
+    st = est.state[0]
     pose, corr = st.pose, st.corr
     for j in range(3):
         out[j] = pose[j] + corr[j]
@@ -338,8 +336,10 @@ class RectifiedOdometry:
         initial_pose: object = (0.0, 0.0, 0.0),
         initial_angles: object = (0.0, 0.0, 0.0, 0.0),
     ) -> None:
-        self.cfg = make_config(rect, encoder_period_s)
-        self.state = make_state(rect, encoder_period_s, history_s, initial_pose, initial_angles)
+        self.record = make_rectifier(
+            rect, encoder_period_s, history_s, initial_pose, initial_angles
+        )
+        self._state = self.record.state[0]
         self._jp_r = params.wheel_radius * jacobian_pinv(params)
         self._t = 0.0
 
@@ -349,7 +349,7 @@ class RectifiedOdometry:
         if t <= self._t:
             raise MecanumError(f"t: expected a time after {self._t} s, got {t} s")
         theta = _checks.array("wheel_angles", wheel_angles, (4,))
-        rectifier_encoder(self.cfg, self._jp_r, self.state, t, theta)
+        rectifier_encoder(self.record, self._jp_r, t, theta)
         self._t = t
 
     def fix(self, capture_time: float | None, pose: object = None) -> bool:
@@ -359,25 +359,30 @@ class RectifiedOdometry:
         """
         if capture_time is None:
             return False
-        rec = np.empty(5)
-        rec[0] = 1.0
-        rec[1] = _checks.finite("capture_time", capture_time)
-        rec[2:] = _checks.array("pose", pose, (3,))
-        return rectifier_fix(self.cfg, self.state, rec) == 0
+        rec = np.empty(FIX_SIZE)
+        rec[Fix.ARRIVED] = 1.0
+        rec[Fix.T] = _checks.finite("capture_time", capture_time)
+        rec[Fix.X : Fix.THETA + 1] = _checks.array("pose", pose, (3,))
+        return rectifier_fix(self.record, rec) == 0
 
     @property
     def estimate(self) -> np.ndarray:
         """Estimated world pose (x m, y m, theta rad)."""
         out = np.empty(3)
-        rectifier_estimate(self.state, out)
+        rectifier_estimate(self.record, out)
         return out
 
     @property
     def kappa(self) -> np.ndarray:
         """Effective-radius factors (4,) = 1 - beta."""
-        return self.state.kappa.copy()
+        return self._state["kappa"].copy()
 
     @property
     def odometry_pose(self) -> np.ndarray:
         """The odometry pose without the symptomatic correction."""
-        return self.state.pose.copy()
+        return self._state["pose"].copy()
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Decisions so far (:data:`~mecanum.layout.COUNTERS_DTYPE`)."""
+        return record_dict(self.record.counters)

@@ -15,48 +15,18 @@ older than that is ignored by WPILib without a word (this adapter counts such fi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .. import _checks
 from ..errors import MecanumError
 from ..geometry import wrap_angle
-from ..params import VehicleParams
+from ..layout import COUNTERS_DTYPE
+from ..params import VehicleParams, WpilibParams
 from .odometry import Odometry
 
+__all__ = ["WPILIB_HISTORY_S", "WpilibEstimator", "WpilibParams"]
+
 WPILIB_HISTORY_S = 1.5
-
-
-@dataclass(frozen=True)
-class WpilibParams:
-    """Standard deviations handed to WPILib (x m, y m, heading rad).
-
-    The defaults are the best setting of the sweep in ``mecanum compare --sweep-wpilib``
-    (state_std s in {0.01, 0.03, 0.1, 0.3} x vision_std v in {0.003, 0.01, 0.03, 0.1, 0.3,
-    0.9}, the same for x, y and heading) over the four comparison scenarios: the lowest mean
-    tracking-RMS ratio to the oracle, 5.69 at s = 0.3, v = 0.003 (see docs/comparators.md).
-    WPILib's vision gain per axis is s²/(s² + sqrt(s²·v²)) = s/(s + v), so only the ratio
-    s/v matters: the best setting is the largest ratio of the grid (gain 0.99, a fix is
-    taken almost whole), a corner of the grid; ``ideal_gyro`` stays off (no gyro on the
-    paper's vehicle).
-    """
-
-    state_std: tuple[float, float, float] = (0.3, 0.3, 0.3)
-    vision_std: tuple[float, float, float] = (0.003, 0.003, 0.003)
-    ideal_gyro: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("state_std", "vision_std"):
-            v = getattr(self, name)
-            if len(v) != 3:
-                raise MecanumError(f"wpilib.{name}: expected 3 values (x, y, heading), got {v!r}")
-            for i, s in enumerate(v):
-                _checks.positive(f"wpilib.{name}[{i}]", s)
-        if not isinstance(self.ideal_gyro, bool):
-            raise MecanumError(
-                f"wpilib.ideal_gyro: expected true or false, got {self.ideal_gyro!r}"
-            )
 
 
 def _wpimath():
@@ -153,30 +123,11 @@ class WpilibEstimator:
         """WPILib has no scale state: always ones."""
         return np.ones(4)
 
-
-def simulate_wpilib(scenario):
-    """Run a scenario whose estimator is ``wpilib``: the compiled sense/act kernels per tick
-    with WPILib's estimate handed to the controller (a Python-level loop: ~20x slower than
-    the compiled one, still faster than real time)."""
-    from ..sim import act, prepare, sense
-
-    p = prepare(scenario)
-    sc = scenario
-    est = WpilibEstimator(sc.vehicle, sc.wpilib, sc.timing.encoder_period)
-    n_enc = p.cc.n_enc
-    ts = p.cc.servo_period
-    ref_r, ref_rdot = p.reference(0, p.n_ticks // p.cc.n_pos + 1)
-    outside = np.zeros(3)
-    for i in range(p.n_ticks + 1):
-        sense(i, p.cc, p.ls, p.plant, p.plan, p.out)
-        if i > 0 and i % n_enc == 0:
-            est.encoder(i * ts, p.ls.theta_meas, float(p.plant.pose[2]))
-        if p.ls.fix[0] > 0.5:
-            est.fix(float(p.ls.fix[1]), p.ls.fix[2:])
-        outside[:] = est.estimate
-        act(i, p.n_ticks, p.n_log, *p.state_args, ref_r, ref_rdot, 0, outside, p.out)
-    res = p.result()
-    res.counters["fixes_used"] = est.fixes
-    res.counters["late_fixes"] = est.late_fixes
-    res.counters["kappa_updates"] = 0
-    return res
+    @property
+    def counters(self) -> dict[str, int]:
+        """Fixes handed to WPILib and fixes older than its history (the other decisions of
+        :data:`~mecanum.layout.COUNTERS_DTYPE` are WPILib's own and not visible: zero)."""
+        out = dict.fromkeys(COUNTERS_DTYPE.names, 0)
+        out["fixes_used"] = self.fixes
+        out["late_fixes"] = self.late_fixes
+        return out

@@ -1,0 +1,218 @@
+"""Estimator families in the compiled core: one record type each, chosen at compile time.
+
+The controller's tick calls four generic kernels on the estimator record it holds:
+
+- :func:`estimator_encoder` ``(est, jp_r, t, theta)``: one encoder sample;
+- :func:`estimator_fix` ``(est, jp_r, fix)``: an arrived fix (the :class:`~mecanum.layout.Fix`
+  record); returns 0 used, 1 refused (gate), 2 not for this estimator, or late;
+- :func:`estimator_estimate` ``(est, given, out)``: the pose estimate into ``out`` (3,);
+  ``given`` (3,) is the pose handed in (used by the GIVEN family only);
+- :func:`estimator_kappa` ``(est)``: (array, offset) of the factors kappa in use.
+
+numba resolves each call by the record's Python type (:func:`numba.extending.overload`), so
+every family compiles to its own specialisation of the whole loop and nothing is decided per
+tick. Without the compiler (``NUMBA_DISABLE_JIT=1``) the same functions dispatch in Python.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba.extending import overload
+
+from .._jit import njit
+from ..errors import MecanumError
+from ..layout import COUNTERS_DTYPE, new_record, record_dtype
+from .kalman import Kalman, kalman_encoder, kalman_estimate, kalman_fix, make_kalman
+from .rectification import (
+    Rectifier,
+    make_rectifier,
+    rectifier_encoder,
+    rectifier_estimate,
+    rectifier_fix,
+)
+from .registry import EstimatorSpec, Family, rectification_for
+
+GIVEN_STATE_DTYPE = record_dtype([("kappa", np.float64, (4,))])
+"""State of the GIVEN family: the factors it hands the controller (ones)."""
+
+
+class Given(NamedTuple):
+    """The GIVEN family's record: the estimate is the pose handed in each tick (the true pose
+    for the oracle, an outside estimator's otherwise); kappa stays as set (ones)."""
+
+    state: np.ndarray
+    counters: np.ndarray
+
+
+def make_given() -> Given:
+    """A GIVEN record with kappa = 1."""
+    st = new_record(GIVEN_STATE_DTYPE)
+    st[0]["kappa"] = 1.0
+    return Given(st, new_record(COUNTERS_DTYPE))
+
+
+EstimatorRecord = Given | Rectifier | Kalman
+
+
+def make_estimator(
+    estimator: EstimatorSpec,
+    vehicle,
+    timing,
+    rectification,
+    kalman,
+    history_s: float,
+    initial_pose: object = (0.0, 0.0, 0.0),
+    initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+) -> EstimatorRecord:
+    """The compiled record of ``estimator`` (a registry spec) for a vehicle and timing.
+
+    ``rectification`` and ``kalman`` are the scenario's sections (the registry preset is
+    applied here); ``history_s`` s of history are kept for late fixes.
+    """
+    fam = estimator.family
+    if fam in (Family.GIVEN, Family.PYTHON):
+        return make_given()
+    if fam is Family.RECTIFIER:
+        return make_rectifier(
+            rectification_for(estimator, rectification),
+            timing.encoder_period,
+            history_s,
+            initial_pose,
+            initial_angles,
+        )
+    if fam is Family.KALMAN:
+        return make_kalman(
+            kalman,
+            vehicle.wheel_radius,
+            timing.encoder_period,
+            history_s,
+            initial_pose,
+            initial_angles,
+        )
+    raise MecanumError(f"estimator.kind: family {fam} has no compiled record")  # pragma: no cover
+
+
+# ------------------------------------------------------------------ per-family kernels
+
+
+@njit
+def _given_encoder(est, jp_r, t, theta):
+    pass
+
+
+@njit
+def _given_fix(est, jp_r, fix):
+    return 2
+
+
+@njit
+def _given_estimate(est, given, out):
+    for j in range(3):
+        out[j] = given[j]
+
+
+@njit
+def _given_kappa(est):
+    return est.state[0].kappa, 0
+
+
+@njit
+def _rect_fix(est, jp_r, fix):
+    return rectifier_fix(est, fix)
+
+
+@njit
+def _rect_estimate(est, given, out):
+    rectifier_estimate(est, out)
+
+
+@njit
+def _rect_kappa(est):
+    return est.state[0].kappa, 0
+
+
+@njit
+def _kalman_estimate(est, given, out):
+    kalman_estimate(est, out)
+
+
+@njit
+def _kalman_kappa(est):
+    return est.state[0].x, 3
+
+
+_KERNELS = {
+    Given: (_given_encoder, _given_fix, _given_estimate, _given_kappa),
+    Rectifier: (rectifier_encoder, _rect_fix, _rect_estimate, _rect_kappa),
+    Kalman: (kalman_encoder, kalman_fix, _kalman_estimate, _kalman_kappa),
+}
+"""The kernels (encoder, fix, estimate, kappa) of each family, by record type."""
+
+
+def _kernels(est) -> tuple:
+    try:
+        return _KERNELS[type(est)]
+    except KeyError:
+        raise MecanumError(f"estimator: not a compiled estimator record: {type(est)}") from None
+
+
+def _typed_kernels(est):
+    cls = getattr(est, "instance_class", None)
+    return _KERNELS.get(cls)
+
+
+# ------------------------------------------------------------------ generic kernels
+
+
+def estimator_encoder(est, jp_r, t, theta):
+    """One encoder sample at t (s): angles theta (4,) rad; jp_r (3, 4) = R_w·J^+."""
+    _kernels(est)[0](est, jp_r, t, theta)
+
+
+def estimator_fix(est, jp_r, fix):
+    """An arrived fix (the Fix record): 0 used, 1 refused by a gate, 2 unused or late."""
+    return _kernels(est)[1](est, jp_r, fix)
+
+
+def estimator_estimate(est, given, out):
+    """The pose estimate into out (3,), world (m, m, rad); ``given`` (3,) the pose handed in."""
+    _kernels(est)[2](est, given, out)
+
+
+def estimator_kappa(est):
+    """(array, offset): the factors in use are array[offset : offset + 4]."""
+    return _kernels(est)[3](est)
+
+
+@overload(estimator_encoder, inline="always")
+def _ov_encoder(est, jp_r, t, theta):
+    k = _typed_kernels(est)
+    if k is not None:
+        f = k[0]
+        return lambda est, jp_r, t, theta: f(est, jp_r, t, theta)
+
+
+@overload(estimator_fix, inline="always")
+def _ov_fix(est, jp_r, fix):
+    k = _typed_kernels(est)
+    if k is not None:
+        f = k[1]
+        return lambda est, jp_r, fix: f(est, jp_r, fix)
+
+
+@overload(estimator_estimate, inline="always")
+def _ov_estimate(est, given, out):
+    k = _typed_kernels(est)
+    if k is not None:
+        f = k[2]
+        return lambda est, given, out: f(est, given, out)
+
+
+@overload(estimator_kappa, inline="always")
+def _ov_kappa(est):
+    k = _typed_kernels(est)
+    if k is not None:
+        f = k[3]
+        return lambda est: f(est)

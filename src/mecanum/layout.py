@@ -1,0 +1,181 @@
+"""Named layouts: the one definition of every packed record the compiled core passes around.
+
+The compiled kernels (numba, no reference counting) take numpy arrays, never Python objects.
+Each block of state is therefore a *record*: a structured numpy array of shape (1,) whose
+fields are named (``state[0].kappa``, ``counters[0].late_fixes``), or a small float64 array
+indexed by an :class:`~enum.IntEnum` (``fix[Fix.T]``). numba reads an IntEnum member as a
+compile-time constant, so a named index costs what a literal costs. Whoever adds a field adds
+it here (or in the block's own ``*_DTYPE``) and every reader follows.
+
+Blocks of state with a fixed size are structured records; what grows with a parameter (a
+time-stamped history, a log, a fix plan) stays a plain array, so that a new history length
+is new data, not a new compiled specialisation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from enum import IntEnum
+
+import numpy as np
+
+FieldSpec = tuple[str, object] | tuple[str, object, tuple[int, ...]]
+
+
+def record_dtype(fields: Sequence[FieldSpec]) -> np.dtype:
+    """A packed structured dtype from ``(name, type[, shape])`` triples."""
+    return np.dtype([tuple(f) for f in fields])
+
+
+def new_record(dtype: np.dtype) -> np.ndarray:
+    """A zeroed record (a structured array of shape (1,): compiled code reads ``rec[0]``)."""
+    return np.zeros(1, dtype=dtype)
+
+
+def record_dict(rec: np.ndarray) -> dict[str, object]:
+    """The scalar fields of a record as Python numbers, array fields as lists."""
+    r = rec[0]
+    return {name: r[name].tolist() for name in rec.dtype.names}
+
+
+class Preventive(IntEnum):
+    """Mode of the preventive rectification (``rectification.preventive``)."""
+
+    OFF = 0
+    PAPER = 1
+    PER_WHEEL = 2
+
+    @property
+    def label(self) -> str:
+        """The name used in scenario files (``off``, ``paper``, ``per-wheel``)."""
+        return self.name.lower().replace("_", "-")
+
+    @classmethod
+    def from_label(cls, label: str) -> Preventive:
+        return cls[label.upper().replace("-", "_")]
+
+
+class Fix(IntEnum):
+    """The fix record (float64, length ``FIX_SIZE``): one absolute pose measurement."""
+
+    ARRIVED = 0
+    """1.0 when a fix arrived this tick, else 0.0."""
+    T = 1
+    """Capture time, s (controller clock)."""
+    X = 2
+    """World x, m."""
+    Y = 3
+    """World y, m."""
+    THETA = 4
+    """World heading, rad."""
+
+
+FIX_SIZE = len(Fix)
+
+COUNTERS_DTYPE = record_dtype(
+    [
+        ("fixes_used", np.int64),
+        ("fixes_rejected", np.int64),
+        ("kappa_updates", np.int64),
+        ("skid_skips", np.int64),
+        ("short_skips", np.int64),
+        ("late_fixes", np.int64),
+    ]
+)
+"""Decisions of an estimator, the same record for every family: fixes used, fixes rejected
+(by a consistency gate), kappa updates, updates skipped for a skid, for too short a travel,
+and fixes older than the estimator's history."""
+
+METRICS_DTYPE = record_dtype(
+    [
+        ("tracking_pos_sq", np.float64),
+        ("tracking_pos_max", np.float64),
+        ("tracking_pos_final", np.float64),
+        ("tracking_heading_sq", np.float64),
+        ("tracking_heading_max", np.float64),
+        ("tracking_heading_final", np.float64),
+        ("estimation_pos_sq", np.float64),
+        ("estimation_pos_max", np.float64),
+        ("estimation_pos_final", np.float64),
+        ("estimation_heading_sq", np.float64),
+        ("estimation_heading_final", np.float64),
+        ("samples", np.float64),
+        ("jump_max", np.float64),
+        ("prev_est", np.float64, (3,)),
+        ("prev_true", np.float64, (3,)),
+    ]
+)
+"""Running figures of merit of a run: sums of squares (m², rad²), maxima and final values of
+the tracking error (true - reference) and the estimation error (estimate - true) at every
+position-loop sample; the largest estimate jump (m) between servo samples, with the previous
+estimate and true pose it is measured from."""
+
+
+# --------------------------------------------------------------------------- the log
+
+LOG_POSE_COLUMNS = (
+    ("t", "s"),
+    ("x_ref", "m"),
+    ("y_ref", "m"),
+    ("theta_ref", "rad"),
+    ("x_true", "m"),
+    ("y_true", "m"),
+    ("theta_true", "rad"),
+    ("x_est", "m"),
+    ("y_est", "m"),
+    ("theta_est", "rad"),
+)
+"""The log's leading columns (name, unit): time, then reference, true and estimated pose
+(world frame)."""
+
+
+class Wheel(IntEnum):
+    """Per-wheel columns of the log, in order within each wheel's group."""
+
+    W = 0
+    """Wheel rate, rad/s."""
+    W_REF = 1
+    """Wheel-rate reference, rad/s."""
+    TAU = 2
+    """Torque, N·m."""
+    SLIP = 3
+    """True slip rate over the step (dimensionless)."""
+    KAPPA = 4
+    """Effective-radius factor in use (dimensionless)."""
+
+
+_WHEEL_COLUMNS = {
+    Wheel.W: ("w{i}", "rad/s"),
+    Wheel.W_REF: ("w{i}_ref", "rad/s"),
+    Wheel.TAU: ("tau{i}", "N·m"),
+    Wheel.SLIP: ("slip{i}", "1"),
+    Wheel.KAPPA: ("kappa{i}", "1"),
+}
+
+Log = IntEnum(
+    "Log",
+    [(name.upper(), i) for i, (name, _) in enumerate(LOG_POSE_COLUMNS)]
+    + [("WHEELS", len(LOG_POSE_COLUMNS))],
+)
+"""Column index of each leading log column; ``Log.WHEELS`` is where wheel 1's group starts."""
+Log.__doc__ = "Column indices of the log (leading columns; wheel groups from ``WHEELS``)."
+
+WHEEL_STRIDE = len(Wheel)
+"""Columns per wheel group: wheel c's field f is column Log.WHEELS + WHEEL_STRIDE·c + f."""
+
+LOG_COLUMNS: list[str] = [n for n, _ in LOG_POSE_COLUMNS] + [
+    _WHEEL_COLUMNS[f][0].format(i=i) for i in range(1, 5) for f in Wheel
+]
+"""Columns of log.csv, in order (SI units, world frame; wheels FL, FR, RL, RR)."""
+
+LOG_UNITS: dict[str, str] = dict(LOG_POSE_COLUMNS) | {
+    _WHEEL_COLUMNS[f][0].format(i=i): _WHEEL_COLUMNS[f][1] for i in range(1, 5) for f in Wheel
+}
+"""Unit of every log column."""
+
+LOG_WIDTH = len(LOG_COLUMNS)
+
+
+def wheel_column(wheel: int, field: Wheel) -> int:
+    """Log column of ``field`` of wheel ``wheel`` (0-based, FL, FR, RL, RR)."""
+    return Log.WHEELS + WHEEL_STRIDE * wheel + field
