@@ -98,6 +98,9 @@ KALMAN_STATE_DTYPE = record_dtype(
 )
 """State of the filter."""
 
+SCRATCH_FIELDS = ("d", "f", "fp", "g", "xc", "pc", "nu", "s3", "sinv", "ph", "gain", "ikh")
+"""Fields of :data:`KALMAN_STATE_DTYPE` that are work space, not state."""
+
 
 class Kalman(NamedTuple):
     """The Kalman family's record: ``cfg`` (:data:`KALMAN_CONFIG_DTYPE`), ``state``
