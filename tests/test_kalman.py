@@ -13,11 +13,9 @@ import pytest
 from scipy.stats import chi2
 
 from mecanum.estimation.kalman import (
-    K_FIXES,
-    K_LATE,
-    K_REJECTED,
-    K_SKID_SKIPS,
+    KALMAN_STATE_DTYPE,
     SCRATCH_FIELDS,
+    Kalman,
     KalmanParams,
     kalman_encoder,
     kalman_estimate,
@@ -27,6 +25,7 @@ from mecanum.estimation.kalman import (
 from mecanum.estimation.odometry import Odometry
 from mecanum.geometry import wrap_angle
 from mecanum.kinematics import inverse, jacobian, jacobian_pinv
+from mecanum.layout import FIX_SIZE, Fix
 from mecanum.params import VehicleParams
 
 V = VehicleParams()
@@ -34,19 +33,39 @@ JP_R = V.wheel_radius * jacobian_pinv(V)
 T_ENC = 1e-3
 
 
-def _filter(params: KalmanParams | None = None, period: float = T_ENC, history: float = 0.5):
-    return make_kalman(params or KalmanParams(), V.wheel_radius, period, history)
+class _State:
+    """Reads of a filter record by name: ``st.x`` is ``est.state[0]["x"]`` (a view),
+    ``st.counters`` the row of ``est.counters``."""
+
+    def __init__(self, est: Kalman) -> None:
+        self._est = est
+
+    def __getattr__(self, name: str):
+        if name == "counters":
+            return self._est.counters[0]
+        return self._est.state[0][name]
 
 
-def _fix(cfg, st, t_capture: float, z) -> int:
+def _filter(
+    params: KalmanParams | None = None, period: float = T_ENC, history: float = 0.5
+) -> tuple[Kalman, _State]:
+    """A fresh filter record and its named view."""
+    est = make_kalman(params or KalmanParams(), V.wheel_radius, period, history)
+    return est, _State(est)
+
+
+def _fix(est: Kalman, t_capture: float, z) -> int:
     """Hand a fix of pose z (3,) captured at t_capture to the filter; the kernel's code."""
-    rec = np.array([1.0, float(t_capture), *np.asarray(z, dtype=float)])
-    return int(kalman_fix(cfg, JP_R, st, rec))
+    rec = np.zeros(FIX_SIZE)
+    rec[Fix.ARRIVED] = 1.0
+    rec[Fix.T] = float(t_capture)
+    rec[Fix.X : Fix.THETA + 1] = np.asarray(z, dtype=float)
+    return int(kalman_fix(est, JP_R, rec))
 
 
-def _estimate(st) -> np.ndarray:
+def _estimate(est: Kalman) -> np.ndarray:
     out = np.empty(3)
-    kalman_estimate(st, out)
+    kalman_estimate(est, out)
     return out
 
 
@@ -72,38 +91,42 @@ class _Drive:
         return t, self.theta.copy()
 
 
-def _drive(cfg, st, drive: _Drive, n: int, **kw) -> float:
+def _drive(est: Kalman, drive: _Drive, n: int, **kw) -> float:
     t = 0.0
     for _ in range(n):
         t, theta = drive.step(**kw)
-        kalman_encoder(cfg, JP_R, st, t, theta)
+        kalman_encoder(est, JP_R, t, theta)
     return t
 
 
-def _snapshot(st) -> dict[str, np.ndarray]:
-    return {name: np.array(getattr(st, name), copy=True) for name in st._fields}
+def _snapshot(est: Kalman) -> dict[str, np.ndarray]:
+    """Copies of every state field and of the history ring (not the counters)."""
+    snap = {name: np.array(est.state[0][name], copy=True) for name in KALMAN_STATE_DTYPE.names}
+    for name, value in est.ring._asdict().items():
+        snap[f"ring.{name}"] = value.copy()
+    return snap
 
 
 # --------------------------------------------------------------------------- prediction
 
 
 def test_prediction_without_fixes_is_the_odometry_pose() -> None:
-    cfg, st = _filter()
+    est, st = _filter()
     odo = Odometry(V, sample_period_s=T_ENC)
     drive = _Drive()
     trace = []
     for _ in range(3000):
         t, theta = drive.step()
-        kalman_encoder(cfg, JP_R, st, t, theta)
+        kalman_encoder(est, JP_R, t, theta)
         odo.update(t, theta)
         trace.append(np.trace(st.P[:3, :3]))
     np.testing.assert_allclose(st.x[:3], odo.pose, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(_estimate(st), odo.pose, rtol=0, atol=1e-12)  # no offset
+    np.testing.assert_allclose(_estimate(est), odo.pose, rtol=0, atol=1e-12)  # no offset
     assert np.array_equal(st.x[3:], np.ones(4))  # nothing teaches kappa without fixes
     assert np.allclose(st.P, st.P.T, rtol=0, atol=0)
     assert np.all(np.linalg.eigvalsh(st.P) > -1e-15)
     assert np.all(np.diff(trace) >= 0.0)  # uncertainty only grows with travel
-    assert st.counters[K_FIXES] == 0
+    assert st.counters["fixes_used"] == 0
 
 
 # --------------------------------------------------------------------------- update
@@ -111,77 +134,78 @@ def test_prediction_without_fixes_is_the_odometry_pose() -> None:
 
 def test_precise_fix_pulls_the_state_onto_it_and_shrinks_the_covariance() -> None:
     params = KalmanParams(fix_sigma_xy=1e-6, fix_sigma_heading=1e-6)
-    cfg, st = _filter(params)
+    est, st = _filter(params)
     drive = _Drive()
-    t = _drive(cfg, st, drive, 2000)
+    t = _drive(est, drive, 2000)
     before = st.P[:3, :3].copy()
-    est_before = _estimate(st)
+    est_before = _estimate(est)
     # a fix 0.5 sigma away along each principal axis: well inside the gate
     z = st.x[:3] + np.linalg.cholesky(before) @ np.full(3, 0.5)
-    assert _fix(cfg, st, t, z) == 0
+    assert _fix(est, t, z) == 0
     np.testing.assert_allclose(st.x[:3], z, rtol=0, atol=1e-9)
     after = st.P[:3, :3]
     assert np.trace(after) < 1e-3 * np.trace(before)
     assert np.all(np.linalg.eigvalsh(before - after) > -1e-18)  # shrinks in every direction
     # output smoothing: the controller's estimate does not jump, then converges to the fix
-    np.testing.assert_allclose(_estimate(st), est_before, rtol=0, atol=1e-12)
-    _drive(cfg, st, drive, 1000, twist=(0.0, 0.0, 0.0))  # standing still: no motion
+    np.testing.assert_allclose(_estimate(est), est_before, rtol=0, atol=1e-12)
+    _drive(est, drive, 1000, twist=(0.0, 0.0, 0.0))  # standing still: no motion
     tau = params.output_time_constant
-    err = np.abs(_estimate(st) - z)
+    err = np.abs(_estimate(est) - z)
     assert np.all(err <= math.exp(-1.0 / tau) * np.abs(z - est_before) + 1e-9)
 
 
 def test_late_fix_is_applied_at_its_capture_time_and_replayed() -> None:
-    cfg_a, st_a = _filter()
-    cfg_b, st_b = _filter()
+    est_a, st_a = _filter()
+    est_b, st_b = _filter()
     drive_a, drive_b = _Drive(), _Drive()
-    t_k = _drive(cfg_a, st_a, drive_a, 1500)
-    _drive(cfg_b, st_b, drive_b, 1500)
+    t_k = _drive(est_a, drive_a, 1500)
+    _drive(est_b, drive_b, 1500)
     z = st_a.x[:3] + np.array([0.01, -0.005, 0.004])
     # B: the fix arrives at once, then 100 ms of driving
-    assert _fix(cfg_b, st_b, t_k, z) == 0
-    _drive(cfg_b, st_b, drive_b, 100)
+    assert _fix(est_b, t_k, z) == 0
+    _drive(est_b, drive_b, 100)
     # A: 100 ms of driving first, then the fix captured 100 ms ago arrives
-    _drive(cfg_a, st_a, drive_a, 100)
-    assert _fix(cfg_a, st_a, t_k, z) == 0
+    _drive(est_a, drive_a, 100)
+    assert _fix(est_a, t_k, z) == 0
     np.testing.assert_allclose(st_a.x, st_b.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(st_a.P, st_b.P, rtol=0, atol=1e-12)
-    assert st_a.counters[K_FIXES] == st_b.counters[K_FIXES] == 1
+    assert st_a.counters["fixes_used"] == st_b.counters["fixes_used"] == 1
     # and later samples continue from the same state
-    _drive(cfg_a, st_a, drive_a, 10)
-    _drive(cfg_b, st_b, drive_b, 10)
+    _drive(est_a, drive_a, 10)
+    _drive(est_b, drive_b, 10)
     np.testing.assert_allclose(st_a.x, st_b.x, rtol=0, atol=1e-12)
 
 
 def test_fix_older_than_the_history_is_counted_late() -> None:
-    cfg, st = _filter(history=0.1)
-    _drive(cfg, st, _Drive(), 500)
-    before = _snapshot(st)
-    assert _fix(cfg, st, 0.05, st.x[:3]) == 2
-    assert st.counters[K_LATE] == 1
+    est, st = _filter(history=0.1)
+    _drive(est, _Drive(), 500)
+    before = _snapshot(est)
+    assert _fix(est, 0.05, st.x[:3]) == 2
+    assert st.counters["late_fixes"] == 1
     np.testing.assert_array_equal(st.x, before["x"])
 
 
 def test_gate_rejects_a_1_m_outlier_and_leaves_the_state_unchanged() -> None:
-    cfg, st = _filter()
-    t = _drive(cfg, st, _Drive(), 2000)
-    before = _snapshot(st)
-    assert _fix(cfg, st, t, st.x[:3] + np.array([1.0, 0.0, 0.0])) == 1
-    assert st.counters[K_REJECTED] == 1 and st.counters[K_FIXES] == 0
+    est, st = _filter()
+    t = _drive(est, _Drive(), 2000)
+    before = _snapshot(est)
+    assert _fix(est, t, st.x[:3] + np.array([1.0, 0.0, 0.0])) == 1
+    assert st.counters["fixes_rejected"] == 1 and st.counters["fixes_used"] == 0
+    after = _snapshot(est)
     for name, value in before.items():
-        if name != "counters" and name not in SCRATCH_FIELDS:
-            np.testing.assert_array_equal(getattr(st, name), value, err_msg=name)
+        if name not in SCRATCH_FIELDS:
+            np.testing.assert_array_equal(after[name], value, err_msg=name)
     # a fix near the prediction passes the same gate
-    assert _fix(cfg, st, t, st.x[:3] + np.array([0.002, 0.0, 0.0])) == 0
+    assert _fix(est, t, st.x[:3] + np.array([0.002, 0.0, 0.0])) == 0
 
 
 @pytest.mark.parametrize("target_x, bound", [(1.5, "kappa_max"), (0.05, "kappa_min")])
 def test_kappa_is_clipped_to_its_bounds(target_x: float, bound: str) -> None:
     params = KalmanParams(kappa_initial_std=1.0, gate_chi2=1e12, fix_sigma_xy=1e-3)
-    cfg, st = _filter(params)
-    t = _drive(cfg, st, _Drive(), 1000, twist=(0.5, 0.0, 0.0))  # 0.5 m straight ahead
+    est, st = _filter(params)
+    t = _drive(est, _Drive(), 1000, twist=(0.5, 0.0, 0.0))  # 0.5 m straight ahead
     assert st.x[0] == pytest.approx(0.5)
-    assert _fix(cfg, st, t, (target_x, 0.0, 0.0)) == 0  # implies kappa ~ 3 or ~ 0.1
+    assert _fix(est, t, (target_x, 0.0, 0.0)) == 0  # implies kappa ~ 3 or ~ 0.1
     kappa = st.x[3:]
     assert np.all(kappa >= params.kappa_min) and np.all(kappa <= params.kappa_max)
     assert np.any(kappa == getattr(params, bound))
@@ -189,29 +213,29 @@ def test_kappa_is_clipped_to_its_bounds(target_x: float, bound: str) -> None:
 
 def _skid_run(skid: bool):
     params = KalmanParams(gate_chi2=1e12)
-    cfg, st = _filter(params)
+    est, st = _filter(params)
     drive = _Drive()
-    t = _drive(cfg, st, drive, 1000, twist=(0.4, 0.0, 0.0))
+    t = _drive(est, drive, 1000, twist=(0.4, 0.0, 0.0))
     # 100 ms in which the front wheels spin 10 rad/s more than the motion needs: the
     # redundancy residual (d1 + d2 - d3 - d4)/2 is far above the skid threshold
     extra = (0.01, 0.01, 0.0, 0.0) if skid else None
-    t = _drive(cfg, st, drive, 100, twist=(0.4, 0.0, 0.0), extra=extra)
-    t = _drive(cfg, st, drive, 100, twist=(0.4, 0.0, 0.0))
+    t = _drive(est, drive, 100, twist=(0.4, 0.0, 0.0), extra=extra)
+    t = _drive(est, drive, 100, twist=(0.4, 0.0, 0.0))
     kappa_before = st.x[3:].copy()
     pose_before = st.x[:3].copy()
     z = pose_before + np.array([-0.03, 0.01, 0.0])
-    assert _fix(cfg, st, t, z) == 0
+    assert _fix(est, t, z) == 0
     return st, kappa_before, pose_before
 
 
 def test_skid_freezes_kappa_but_not_the_pose() -> None:
     st, kappa_before, pose_before = _skid_run(skid=True)
-    assert st.counters[K_SKID_SKIPS] == 1
+    assert st.counters["skid_skips"] == 1
     np.testing.assert_array_equal(st.x[3:], kappa_before)
     assert np.linalg.norm(st.x[:2] - pose_before[:2]) > 0.01
     # without the skid the same fix teaches kappa (the test above has teeth)
     st2, kappa2, _ = _skid_run(skid=False)
-    assert st2.counters[K_SKID_SKIPS] == 0
+    assert st2.counters["skid_skips"] == 0
     assert np.max(np.abs(st2.x[3:] - kappa2)) > 1e-3
 
 
@@ -274,17 +298,17 @@ def test_pose_nees_is_consistent_with_the_filters_model() -> None:
     for seed in range(64):
         rng = np.random.default_rng(seed)
         d_meas, truth = _truth(rng, params, n, dt)
-        cfg, st = _filter(params, period=dt, history=0.5)
+        est, st = _filter(params, period=dt, history=0.5)
         theta = np.zeros(4)
         for k in range(1, n + 1):
             theta = theta + d_meas[k - 1]
-            kalman_encoder(cfg, JP_R, st, k * dt, theta)
+            kalman_encoder(est, JP_R, k * dt, theta)
             if k % fix_every == 0:
                 e = truth[k] - st.x[:3]
                 e[2] = wrap_angle(e[2])
                 nees.append(float(e @ np.linalg.solve(st.P[:3, :3], e)))
                 z = truth[k] + sig * rng.standard_normal(3)
-                _fix(cfg, st, k * dt, z)
+                _fix(est, k * dt, z)
     m = len(nees)
     mean = float(np.mean(nees))
     lo, hi = chi2.ppf([0.005, 0.995], 3 * m) / m

@@ -9,11 +9,15 @@ import pytest
 
 from mecanum import slip
 from mecanum.errors import MecanumError
-from mecanum.estimation.odometry import (
-    Odometry,
-    history_capacity,
-    history_lookup,
-    history_push,
+from mecanum.estimation.odometry import Odometry
+from mecanum.estimation.ring import (
+    TIME_TOLERANCE_S,
+    new_ring,
+    ring_at_or_before,
+    ring_capacity,
+    ring_interpolate,
+    ring_push,
+    ring_slot,
 )
 from mecanum.params import VehicleParams
 from mecanum.plant import KinematicSlipPlant
@@ -127,7 +131,7 @@ def test_pose_at_interpolates_between_samples() -> None:
 
 def test_pose_at_after_ring_wraps() -> None:
     odo = Odometry(P, history_s=0.01, sample_period_s=1e-3)
-    assert history_capacity(0.01, 1e-3) == 16  # floor of 16 entries
+    assert ring_capacity(0.01, 1e-3) == 16  # floor of 16 entries
     for k in range(1, 41):
         odo.update(k * 1e-3, [k * 0.1] * 4)  # x = R * 0.1 k
     # 41 samples pushed (t = 0 .. 40 ms), the last 16 kept: t = 25 .. 40 ms
@@ -155,43 +159,71 @@ def test_pose_at_along_plant_motion() -> None:
     np.testing.assert_allclose(mid, 0.5 * (poses[500] + poses[501]), atol=1e-12)
 
 
-def test_history_capacity() -> None:
-    assert history_capacity(2.0, 1e-3) == 2002
-    assert history_capacity(1e-3, 1e-3) == 16
-    assert history_capacity(0.1, 1e-3) == 102
+def test_ring_capacity() -> None:
+    assert ring_capacity(2.0, 1e-3) == 2002
+    assert ring_capacity(1e-3, 1e-3) == 16
+    assert ring_capacity(0.1, 1e-3) == 102
 
 
-def test_history_lookup_codes() -> None:
-    h = 4
-    ht, hv, hi = np.zeros(h), np.zeros((h, 2)), np.zeros(2, dtype=np.int64)
+def test_ring_interpolate_codes() -> None:
+    ring = new_ring(4, 2)
     out = np.full(2, np.nan)
-    assert history_lookup(ht, hv, hi, 0.0, out) == -2  # empty buffer
+    assert ring_interpolate(ring, 0.0, out) == -2  # empty buffer
     for t, row in [(1.0, (10.0, -1.0)), (2.0, (20.0, -2.0)), (4.0, (40.0, -4.0))]:
-        history_push(ht, hv, hi, t, np.array(row))
-    assert list(hi) == [3, 3]
-    assert history_lookup(ht, hv, hi, 0.5, out) == -1  # older than the oldest
+        ring_push(ring, t, np.array(row))
+    assert list(ring.idx) == [3, 3]
+    assert ring_interpolate(ring, 0.5, out) == -1  # older than the oldest
     np.testing.assert_array_equal(out, [10.0, -1.0])  # ... and out is the oldest row
-    assert history_lookup(ht, hv, hi, 5.0, out) == 1  # newer than the newest
+    assert ring_interpolate(ring, 5.0, out) == 1  # newer than the newest
     np.testing.assert_array_equal(out, [40.0, -4.0])  # ... and out is the newest row
-    assert history_lookup(ht, hv, hi, 1.0, out) == 0  # exactly the oldest
+    assert ring_interpolate(ring, 1.0, out) == 0  # exactly the oldest
     np.testing.assert_array_equal(out, [10.0, -1.0])
-    assert history_lookup(ht, hv, hi, 4.0, out) == 0  # exactly the newest
+    assert ring_interpolate(ring, 4.0, out) == 0  # exactly the newest
     np.testing.assert_array_equal(out, [40.0, -4.0])
-    assert history_lookup(ht, hv, hi, 3.0, out) == 0
+    assert ring_interpolate(ring, 3.0, out) == 0
     np.testing.assert_allclose(out, [30.0, -3.0], atol=1e-15)
-    assert history_lookup(ht, hv, hi, 2.0, out) == 0
+    assert ring_interpolate(ring, 2.0, out) == 0
     np.testing.assert_allclose(out, [20.0, -2.0], atol=1e-15)
     # wrap: two more pushes fill the ring and overwrite t = 1 (kept: t = 2, 4, 5, 7)
-    history_push(ht, hv, hi, 5.0, np.array([50.0, -5.0]))
-    history_push(ht, hv, hi, 7.0, np.array([70.0, -7.0]))
-    assert list(hi) == [1, 4]
-    assert history_lookup(ht, hv, hi, 1.5, out) == -1
+    ring_push(ring, 5.0, np.array([50.0, -5.0]))
+    ring_push(ring, 7.0, np.array([70.0, -7.0]))
+    assert list(ring.idx) == [1, 4]
+    assert ring_interpolate(ring, 1.5, out) == -1
     np.testing.assert_array_equal(out, [20.0, -2.0])  # oldest kept is t = 2
-    assert history_lookup(ht, hv, hi, 3.0, out) == 0
+    assert ring_interpolate(ring, 3.0, out) == 0
     np.testing.assert_allclose(out, [30.0, -3.0], atol=1e-15)
-    assert history_lookup(ht, hv, hi, 6.0, out) == 0
+    assert ring_interpolate(ring, 6.0, out) == 0
     np.testing.assert_allclose(out, [60.0, -6.0], atol=1e-15)
-    assert history_lookup(ht, hv, hi, 4.5, out) == 0
+    assert ring_interpolate(ring, 4.5, out) == 0
     np.testing.assert_allclose(out, [45.0, -4.5], atol=1e-15)
-    assert history_lookup(ht, hv, hi, 8.0, out) == 1
+    assert ring_interpolate(ring, 8.0, out) == 1
     np.testing.assert_array_equal(out, [70.0, -7.0])
+
+
+def test_ring_at_or_before_matches_brute_force() -> None:
+    """The newest row at or before t (clock round-off tolerated), against a linear search of
+    the rows pushed, before and after the ring wraps."""
+    rng = np.random.default_rng(7)
+    ring = new_ring(8, 1)
+    assert ring_at_or_before(ring, 0.0) == -1  # empty
+    times = np.cumsum(rng.uniform(0.1, 1.0, 13))
+    for n, t_new in enumerate(times, start=1):
+        ring_push(ring, t_new, np.array([10.0 * t_new]))
+        kept = times[max(0, n - 8) : n]
+        queries = np.concatenate(
+            [
+                rng.uniform(kept[0] - 1.0, kept[-1] + 1.0, 20),
+                kept,  # exactly a stored time
+                kept - 0.5 * TIME_TOLERANCE_S,  # round-off below a stored time: that row
+                kept - 1e3 * TIME_TOLERANCE_S,  # really before it: the row before
+            ]
+        )
+        for t in queries:
+            want = -1
+            for m, tm in enumerate(kept):
+                if tm <= t + TIME_TOLERANCE_S:
+                    want = m
+            got = ring_at_or_before(ring, t)
+            assert got == want, (n, t, got, want)
+            if got >= 0:
+                assert ring.v[ring_slot(ring, got), 0] == 10.0 * kept[got]

@@ -11,7 +11,7 @@ from mecanum import slip
 from mecanum.errors import MecanumError
 from mecanum.kinematics import inverse, jacobian_pinv
 from mecanum.params import VehicleParams
-from mecanum.plant import KinematicSlipPlant, plant_step
+from mecanum.plant import KinematicSlipPlant, kinematic_plant, plant_step
 
 P = VehicleParams()
 R = P.wheel_radius
@@ -28,13 +28,14 @@ def constant_rate_model(period: float) -> tuple[np.ndarray, np.ndarray]:
 
 def run_kernel(rates: np.ndarray, s: np.ndarray, n: int, pose0=(0.0, 0.0, 0.0)):
     ad, bd = constant_rate_model(T)
-    jp_r = R * jacobian_pinv(P)
-    q = np.concatenate([np.zeros(4), rates])
-    pose = np.array(pose0, dtype=float)
+    plant = kinematic_plant(ad, bd, R * jacobian_pinv(P), pose0)
+    st = plant.state[0]
+    st["q"][4:] = rates
+    st["slip"] = s
     tau = np.zeros(4)
     for _ in range(n):
-        plant_step(ad, bd, jp_r, q, pose, tau, s)
-    return q, pose
+        plant_step(plant, tau)
+    return st["q"].copy(), st["pose"].copy()
 
 
 # ----------------------------------------------------------------------------- kernel
@@ -95,10 +96,12 @@ def test_kernel_applies_bd_and_ad() -> None:
     rng = np.random.default_rng(5)
     ad, bd = rng.normal(size=(8, 8)), rng.normal(size=(8, 4))
     q0, tau = rng.normal(size=8), rng.normal(size=4)
-    q = q0.copy()
-    pose = np.zeros(3)
-    plant_step(ad, bd, R * jacobian_pinv(P), q, pose, tau, np.zeros(4))
-    np.testing.assert_allclose(q, ad @ q0 + bd @ tau, rtol=1e-12, atol=1e-12)
+    plant = kinematic_plant(ad, bd, R * jacobian_pinv(P))
+    st = plant.state[0]
+    st["q"] = q0
+    st["slip"] = np.zeros(4)
+    plant_step(plant, tau)
+    np.testing.assert_allclose(st["q"], ad @ q0 + bd @ tau, rtol=1e-12, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------- plant object

@@ -65,6 +65,7 @@ def _straight_run(rect: RectificationParams, s: float, seconds: float, fixes_at=
     w = inverse(v, (0.3, 0.0, 0.0))
     servo = VelocityServo(design(v, ServoParams(), t_s), v.torque_limit)
     fix_ticks = {round(f / t_s) for f in fixes_at}
+    state = est.record.state[0]
     corr, held, kappa = [], [], []
     for i in range(1, round(seconds / t_s) + 1):
         tau = servo.step(plant.wheel_rates, w)
@@ -72,8 +73,8 @@ def _straight_run(rect: RectificationParams, s: float, seconds: float, fixes_at=
         est.encoder(i * t_s, plant.wheel_angles)
         if i in fix_ticks:
             est.fix(i * t_s, plant.pose)
-        corr.append(est.state.corr.copy())
-        held.append(est.state.held.copy())
+        corr.append(state["corr"].copy())
+        held.append(state["held"].copy())
         kappa.append(est.kappa)
     return np.array(corr), np.array(held), np.array(kappa), fix_ticks
 
@@ -222,10 +223,10 @@ def test_a_skid_teaches_nothing(mode):
             x += 0.3e-3
             est.encoder(i * 1e-3, theta)
         est.fix(3.0, (x, 0.0, 0.0))
-        return est.kappa, est.state.counters
+        return est.kappa, est.counters
 
     kappa, counters = run(0.2)
-    assert counters[2] == 1  # one skid skip
+    assert counters["skid_skips"] == 1  # one skid skip
     np.testing.assert_array_equal(kappa, 1.0)
     kappa_unguarded, _ = run(1e9)
     assert kappa_unguarded.min() < 0.95  # the spin is read as a radius change
