@@ -19,17 +19,21 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import _checks
 from .._jit import njit
 from ..errors import MecanumError
 from ..estimation import registry
 from ..estimation.family import (
+    BLOB_PREFIX,
     EstimatorRecord,
     estimator_encoder,
     estimator_estimate,
     estimator_fix,
+    estimator_from_blob,
     estimator_kappa,
     make_estimator,
 )
+from ..estimation.ring import Ring
 from ..kinematics import jacobian_pinv
 from ..layout import FIX_SIZE, Fix, new_record, record_dict, record_dtype
 from ..params import (
@@ -126,6 +130,52 @@ def controller_tick(ctl, tick, theta_meas, rate_meas, fix, r, r_dot, given):
     servo_step(ctl.servo, rate_meas, cs.wheel_ref, cs.z, cs.tau)
 
 
+def pack(rec: ControllerRecord) -> tuple[np.ndarray, ControllerRecord]:
+    """The whole controller in one packed record, for the deployable tick.
+
+    Returns ``(blob, views)``: ``blob`` is a structured array of shape (1,) holding every
+    block of ``rec`` (a copy of its values: the schedule, position, servo and state records,
+    the estimator's parts under its family's prefix, its history ring), the fix record
+    ``fix``, the handed-in pose ``given`` and the tick counter ``tick``; ``views`` is a
+    :class:`ControllerRecord` whose arrays are views into ``blob``. Handing one array to the
+    compiled tick instead of a tree of ~12 costs a fraction of a microsecond instead of
+    several (numba unboxes every array argument on every call)."""
+    est = rec.estimator
+    prefix = BLOB_PREFIX[type(est)]
+    parts = [(name, getattr(rec, name)) for name in ("schedule", "position", "servo", "state")]
+    for name, value in zip(type(est)._fields, est, strict=True):
+        if isinstance(value, Ring):
+            parts += [(f"{prefix}_ring_{f}", v) for f, v in zip(Ring._fields, value, strict=True)]
+        else:
+            parts.append((f"{prefix}_{name}", value))
+    fields: list = [
+        (name, arr.dtype) if arr.dtype.names else (name, arr.dtype, arr.shape)
+        for name, arr in parts
+    ]
+    fields += [("fix", np.float64, (FIX_SIZE,)), ("given", np.float64, (3,)), ("tick", np.int64)]
+    blob = np.zeros(1, dtype=record_dtype(fields))
+    for name, arr in parts:
+        blob[name][0] = arr[0] if arr.dtype.names else arr
+    views = ControllerRecord(
+        blob["schedule"], blob["position"], blob["servo"], blob["state"], estimator_from_blob(blob)
+    )
+    return blob, views
+
+
+@njit
+def controller_tick_packed(blob, theta_meas, rate_meas, r, r_dot):
+    """:func:`controller_tick` on a packed controller (see :func:`pack`): the tick number,
+    the fix record and the given pose are read from ``blob``; afterwards the fix is marked
+    consumed and the tick counter advanced."""
+    b = blob[0]
+    ctl = ControllerRecord(
+        blob.schedule, blob.position, blob.servo, blob.state, estimator_from_blob(blob)
+    )
+    controller_tick(ctl, b.tick, theta_meas, rate_meas, b.fix, r, r_dot, b.given)
+    b.fix[Fix.ARRIVED] = 0.0
+    b.tick += 1
+
+
 class Controller:
     """Deployable controller: call :meth:`tick` once per servo period.
 
@@ -171,21 +221,24 @@ class Controller:
             initial_angles,
         )
         self.spec = spec
-        self.record, self.gains = make_controller(
+        rec, self.gains = make_controller(
             vehicle, timing, servo or ServoParams(), position or PositionParams(), est
         )
+        self._blob, self.record = pack(rec)
+        """The controller's records: views into the one packed record the tick takes."""
         self._period = float(timing.servo_period)
+        self._takes_pose = spec.takes_pose
         state = self.record.state[0]
         self._tau = state["tau"]
         self._est = state["est"]
-        self._tick = 0
-        self._fix = np.zeros(FIX_SIZE)
-        self._given = np.array(initial_pose, dtype=np.float64)
+        self._fix = self._blob["fix"][0]
+        self._given = self._blob["given"][0]
+        self._given[:] = _checks.array("initial_pose", initial_pose, (3,))
 
     @property
     def time(self) -> float:
         """Controller time of the next tick, s."""
-        return self._tick * self._period
+        return int(self._blob["tick"][0]) * self._period
 
     @property
     def estimate(self) -> np.ndarray:
@@ -215,7 +268,6 @@ class Controller:
                 f"{theta.shape}, {rate.shape}, {r.shape}, {r_dot.shape}"
             )
         rec = self._fix
-        rec[Fix.ARRIVED] = 0.0
         if fix is not None:
             tc = float(fix[0])
             fp = np.asarray(fix[1], dtype=np.float64)
@@ -228,8 +280,7 @@ class Controller:
             if given.shape != (3,):
                 raise MecanumError(f"pose: expected (3,), got {given.shape}")
             self._given[:] = given
-        elif self.spec.takes_pose:
+        elif self._takes_pose:
             raise MecanumError(f"pose: the {self.spec.name!r} estimator needs the pose each tick")
-        controller_tick(self.record, self._tick, theta, rate, rec, r, r_dot, self._given)
-        self._tick += 1
+        controller_tick_packed(self._blob, theta, rate, r, r_dot)
         return self._tau.copy()

@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import types
 from numba.extending import overload
 
 from .._jit import njit
@@ -33,6 +34,7 @@ from .rectification import (
     rectifier_fix,
 )
 from .registry import EstimatorSpec, Family, rectification_for
+from .ring import Ring
 
 GIVEN_STATE_DTYPE = record_dtype([("kappa", np.float64, (4,))])
 """State of the GIVEN family: the factors it hands the controller (ones)."""
@@ -216,3 +218,49 @@ def _ov_kappa(est):
     if k is not None:
         f = k[3]
         return lambda est: f(est)
+
+
+# ------------------------------------------------------------------ packed records
+
+BLOB_PREFIX = {Given: "given", Rectifier: "rectifier", Kalman: "kalman"}
+"""Field-name prefix of each family's parts inside a packed record (see
+:func:`mecanum.control.controller.pack`): ``<prefix>_state``, ``<prefix>_ring_t``, ..."""
+
+
+def estimator_from_blob(blob):
+    """The estimator record whose parts live in the packed record ``blob`` (a (1,)
+    structured array): views, not copies."""
+    for cls, prefix in BLOB_PREFIX.items():
+        if f"{prefix}_state" in blob.dtype.names:
+            parts = {}
+            for name in cls._fields:
+                if name == "ring":
+                    parts[name] = Ring(*(blob[f"{prefix}_ring_{f}"][0] for f in Ring._fields))
+                else:
+                    parts[name] = blob[f"{prefix}_{name}"]
+            return cls(**parts)
+    raise MecanumError("estimator: a packed record without an estimator")
+
+
+@overload(estimator_from_blob, inline="always")
+def _ov_from_blob(blob):
+    if not isinstance(blob, types.Array):
+        return None
+    names = blob.dtype.fields
+    if "given_state" in names:
+        return lambda blob: Given(blob.given_state, blob.given_counters)
+    if "rectifier_state" in names:
+        return lambda blob: Rectifier(
+            blob.rectifier_cfg,
+            blob.rectifier_state,
+            blob.rectifier_counters,
+            Ring(blob.rectifier_ring_t[0], blob.rectifier_ring_v[0], blob.rectifier_ring_idx[0]),
+        )
+    if "kalman_state" in names:
+        return lambda blob: Kalman(
+            blob.kalman_cfg,
+            blob.kalman_state,
+            blob.kalman_counters,
+            Ring(blob.kalman_ring_t[0], blob.kalman_ring_v[0], blob.kalman_ring_idx[0]),
+        )
+    return None
