@@ -23,6 +23,7 @@ import numpy as np
 
 from . import __version__
 from .errors import MecanumError
+from .estimation import registry
 
 EXIT_OK = 0
 EXIT_IO = 1
@@ -53,7 +54,7 @@ def _summary(result, paths: dict[str, Path]) -> str:
     mm = 1000.0
     est = sc.estimator
     rect = sc.effective_rectification()
-    if est not in ("oracle", "odometry", "kalman", "wpilib"):
+    if registry.spec(est).family is registry.Family.RECTIFIER and est != registry.ODOMETRY:
         parts = []
         if rect.symptomatic:
             parts.append(f"symptomatic T_f {rect.lowpass_time_constant:g} s")

@@ -22,26 +22,34 @@ from __future__ import annotations
 
 import copy
 import math
-import shutil
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .output import install_tree, print_progress
+from .estimation import registry
+from .output import building, print_progress, write_text
 from .report import tables
-from .reproduce import ESTIMATORS as REPRODUCE_ESTIMATORS
-from .reproduce import IDEAL_VISION, write_text
 from .scenario import dumps, from_dict
 from .sim import SimResult, simulate
 
-ESTIMATORS = (*REPRODUCE_ESTIMATORS, "wpilib", "kalman")
-"""Estimators of the comparison, in table order (``oracle`` first: the ratios' reference)."""
+ESTIMATORS = registry.names(compared=True)
+"""Estimators of the comparison, in table order (the oracle first: the ratios' reference)."""
 
-NO_FIX_ESTIMATORS = ("oracle", "odometry")
+NO_FIX_ESTIMATORS = registry.names(uses_fixes=False)
 """Estimators that receive the fixes but do not use them."""
+
+IDEAL_VISION: dict[str, Any] = {
+    "period": 3.0,
+    "latency": 0.0,
+    "noise_xy": 0.0,
+    "noise_heading": 0.0,
+    "dropout": 0.0,
+    "outliers": 0.0,
+    "seed": 0,
+}
+"""The ``[vision]`` of the benchmark experiments: an exact fix of the true pose every 3 s."""
 
 IDEAL_SLIPS = ("constant", "uneven", "varying")
 """Slip scenarios run with ideal fixes (scenario names ``<slip>-ideal``)."""
@@ -187,7 +195,7 @@ def compare_rows(results: Mapping[tuple[str, str], SimResult]) -> list[dict[str,
     rows = []
     for (scen, est), r in results.items():
         m = r.metrics
-        oracle = results.get((scen, "oracle"))
+        oracle = results.get((scen, registry.ORACLE))
         ref = oracle.metrics["tracking_position_rms_m"] if oracle is not None else math.nan
         ratio = m["tracking_position_rms_m"] / ref if ref > 0.0 else math.nan
         row: dict[str, Any] = {"scenario": scen, "estimator": est}
@@ -261,7 +269,7 @@ def scenario_summary(scenario: str, rows: Sequence[Mapping[str, Any]]) -> str:
     of the fix-using estimators, odometry, estimate jumps and rejected fixes."""
     mine = {r["estimator"]: r for r in rows if r["scenario"] == scenario}
     parts = [f"**{scenario}**:"]
-    oracle = mine.get("oracle")
+    oracle = mine.get(registry.ORACLE)
     users = sorted(
         (r for e, r in mine.items() if e not in NO_FIX_ESTIMATORS),
         key=lambda r: r["tracking_position_rms_m"],
@@ -282,7 +290,7 @@ def scenario_summary(scenario: str, rows: Sequence[Mapping[str, Any]]) -> str:
                 f"`{r['estimator']}` {_mm(r['tracking_position_rms_m'])}" for r in users[1:]
             )
             parts.append(f"Then, by tracking RMS: {order}.")
-    odo = mine.get("odometry")
+    odo = mine.get(registry.ODOMETRY)
     if odo is not None:
         parts.append(
             f"Odometry alone: {_mm(odo['tracking_position_rms_m'])} RMS, "
@@ -355,11 +363,11 @@ def sweep_matrix(state_std: float, vision_std: float) -> list[tuple[str, str, di
     """The wpilib cells of :func:`comparison_matrix` with ``[wpilib]`` set to one setting."""
     out = []
     for scen, est, data in comparison_matrix():
-        if est != "wpilib":
+        if est != registry.WPILIB:
             continue
         d = copy.deepcopy(data)
         d["name"] = f"{cell_name(scen, est)}_s{state_std:g}_v{vision_std:g}"
-        d["wpilib"] = {"state_std": [state_std] * 3, "vision_std": [vision_std] * 3}
+        d[registry.WPILIB] = {"state_std": [state_std] * 3, "vision_std": [vision_std] * 3}
         out.append((scen, est, d))
     return out
 
@@ -384,7 +392,7 @@ def run_sweep(
         row: dict[str, Any] = {"state_std": s, "vision_std": v}
         ratios = []
         for scen in SCENARIOS:
-            ratio = res[scen, "wpilib"].metrics["tracking_position_rms_m"] / oracle[scen]
+            ratio = res[scen, registry.WPILIB].metrics["tracking_position_rms_m"] / oracle[scen]
             row[scen] = ratio
             ratios.append(ratio)
         row["mean_ratio"] = sum(ratios) / len(ratios)
@@ -479,17 +487,14 @@ def run(
     end); on failure ``out_dir`` is left as it was.
     """
     out = Path(out_dir)
-    parent = out.absolute().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
-    try:
+    with building(out) as tmp:
         results = run_matrix(progress=progress)
         rows = write_outputs(tmp, results)
         if sweep_wpilib:
             oracle = {
                 r["scenario"]: r["tracking_position_rms_m"]
                 for r in rows
-                if r["estimator"] == "oracle"
+                if r["estimator"] == registry.ORACLE
             }
             sweep = run_sweep(oracle, progress=progress)
             write_text(tmp / "wpilib_sweep.csv", sweep_csv(sweep))
@@ -499,7 +504,4 @@ def run(
                 f"best wpilib setting: state_std {best['state_std']:g}, vision_std "
                 f"{best['vision_std']:g} (mean ratio to oracle {best['mean_ratio']:.3f})"
             )
-        install_tree(tmp, out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return out / "compare.md"

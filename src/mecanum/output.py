@@ -13,6 +13,8 @@ import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -104,22 +106,41 @@ def write_run(result: SimResult, out_dir: str | os.PathLike[str]) -> dict[str, P
     return {name: atomic_write_text(out / name, text) for name, text in files.items()}
 
 
+@contextmanager
+def building(out_dir: str | os.PathLike[str]) -> Iterator[Path]:
+    """Build an output directory whole: ``with building(out) as tmp:`` writes into ``tmp``, a
+    temporary directory beside ``out`` (in its nearest existing ancestor); when the block
+    succeeds every file is moved into ``out`` (created with its parents), one
+    :func:`os.replace` each. On any exception, Ctrl-C included, the temporary directory is
+    removed and ``out`` is left as it was (no directory is created)."""
+    out = Path(out_dir)
+    base = out.absolute().parent
+    while not base.exists():
+        base = base.parent
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=base))
+    try:
+        yield tmp
+        install_tree(tmp, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_text(path: Path, text: str) -> None:
+    """UTF-8 text with \\n newlines (a file inside a directory being built)."""
+    path.write_text(text, encoding="utf-8", newline="\n")
+
+
 def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResult, dict[str, Path]]:
     """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` into ``out_dir``, streaming
     the log to disk chunk by chunk (memory independent of the run's length).
 
-    Both files are written into a temporary directory beside ``out_dir`` and moved into it
-    with :func:`os.replace` only after the run succeeded: an error or Ctrl-C leaves no file
-    and no directory behind.
+    Both files are built with :func:`building`: they appear only after the run succeeded; an
+    error or Ctrl-C leaves no file and no directory behind.
     """
     from .sim import simulate
 
     out = Path(out_dir)
-    base = out.parent
-    while not base.exists():
-        base = base.parent
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=base))
-    try:
+    with building(out) as tmp:
         with open(tmp / LOG_NAME, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(",".join(LOG_COLUMNS) + "\n")
 
@@ -127,22 +148,13 @@ def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResul
                 np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
 
             result = simulate(scenario, log_sink=sink)
-        (tmp / METRICS_NAME).write_text(metrics_json(result), encoding="utf-8")
-        out.mkdir(parents=True, exist_ok=True)
-        paths = {}
-        for name in (LOG_NAME, METRICS_NAME):
-            os.chmod(tmp / name, _file_mode())
-            os.replace(tmp / name, out / name)
-            paths[name] = out / name
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return result, paths
+        write_text(tmp / METRICS_NAME, metrics_json(result))
+    return result, {name: out / name for name in (LOG_NAME, METRICS_NAME)}
 
 
 def install_tree(tmp: str | os.PathLike[str], out: str | os.PathLike[str]) -> None:
     """Move every file of the directory ``tmp`` into ``out`` (same relative paths), one
-    :func:`os.replace` each: the last step of commands that build their output in a
-    temporary directory, so a failure before it leaves nothing behind."""
+    :func:`os.replace` each: the last step of :func:`building`."""
     tmp, out = Path(tmp), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     for src in sorted(p for p in tmp.rglob("*") if p.is_file()):

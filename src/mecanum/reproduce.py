@@ -15,8 +15,6 @@ Command line: ``mecanum reproduce --out OUT_DIR [--quick]``.
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -24,37 +22,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import __version__
+from . import __version__, compare
 from . import slip as slip_mod
 from . import trajectory as traj_mod
-from .output import install_tree, print_progress
+from .compare import IDEAL_VISION
+from .estimation import registry
+from .estimation.registry import BOTH, ODOMETRY, RECTIFIED, SYMPTOMATIC
+from .output import building, print_progress, write_text
 from .report import figures, tables
 from .scenario import Scenario, dumps, from_dict
 from .sim import SimResult, simulate
 
-ESTIMATORS = (
-    "oracle",
-    "odometry",
-    "symptomatic",
-    "preventive-paper",
-    "preventive-per-wheel",
-    "both",
-)
+ESTIMATORS = registry.names(paper=True)
 """Estimators of the benchmark matrix (rows of the report's main table)."""
 
 SLIP_SCENARIOS = ("constant", "uneven", "varying")
 """Slip scenarios of the benchmark matrix (see :func:`mecanum.slip.scenario`)."""
-
-IDEAL_VISION: dict[str, Any] = {
-    "period": 3.0,
-    "latency": 0.0,
-    "noise_xy": 0.0,
-    "noise_heading": 0.0,
-    "dropout": 0.0,
-    "outliers": 0.0,
-    "seed": 0,
-}
-"""The ``[vision]`` section of every experiment: an exact fix of the true pose every 3 s."""
 
 STEP_TARGET = (1.0, 0.0, 0.0)
 """Target pose of the step experiments (x m, y m, theta rad)."""
@@ -87,16 +70,16 @@ def step_experiments() -> list[tuple[str, dict[str, Any]]]:
     ``step_both_tf7`` (Fig. 9: the same with T_f = 7 s). Returns (name, scenario dict) pairs.
     """
     return [
-        _step("step_odometry", "odometry", {}),
-        _step("step_symptomatic_tf4", "symptomatic", {"lowpass_time_constant": 4.0}),
+        _step("step_odometry", ODOMETRY, {}),
+        _step("step_symptomatic_tf4", SYMPTOMATIC, {"lowpass_time_constant": 4.0}),
         _step(
             "step_both_tf4",
-            "rectified",
+            RECTIFIED,
             {"symptomatic": True, "preventive": "paper", "lowpass_time_constant": 4.0},
         ),
         _step(
             "step_both_tf7",
-            "rectified",
+            RECTIFIED,
             {"symptomatic": True, "preventive": "paper", "lowpass_time_constant": 7.0},
         ),
     ]
@@ -217,7 +200,7 @@ def _plots() -> list[_Plot]:
             "fig13_constant_slip.png",
             "Fig. 13 - benchmark under constant slip with odometry only: the estimate follows "
             "the reference while the vehicle falls short.",
-            lambda res, quick: f.path_comparison(res[benchmark_name("constant", "odometry")]),
+            lambda res, quick: f.path_comparison(res[benchmark_name("constant", ODOMETRY)]),
         ),
         _Plot(
             "fig14_slip_rates.png",
@@ -229,8 +212,8 @@ def _plots() -> list[_Plot]:
             "Fig. 15 - benchmark under varying slip with symptomatic + preventive "
             "(per-wheel) rectification.",
             lambda res, quick: f.rectified_paths(
-                res[benchmark_name("varying", "both")],
-                None if quick else res[benchmark_name("varying", "odometry")],
+                res[benchmark_name("varying", BOTH)],
+                None if quick else res[benchmark_name("varying", ODOMETRY)],
             ),
             "Below: the tracking error against odometry only.",
         ),
@@ -250,14 +233,14 @@ def _experiment_label(data: dict[str, Any]) -> str:
 def _step_description(data: dict[str, Any]) -> str:
     est = data["estimator"]["kind"]
     rect = data.get("rectification", {})
-    if est == "rectified":
+    if est == RECTIFIED:
         parts = []
         if rect.get("symptomatic"):
             parts.append("symptomatic")
         if rect.get("preventive", "off") != "off":
             parts.append(f"preventive ({rect['preventive']})")
         est = " + ".join(parts) or "none"
-    elif est == "odometry":
+    elif est == ODOMETRY:
         est = "none (odometry only)"
     tf = rect.get("lowpass_time_constant")
     return est + (f", T_f = {tf:g} s" if tf is not None else "")
@@ -352,8 +335,6 @@ def render_report(
 def comparators_section(rows: Sequence[dict[str, Any]]) -> str:
     """The "Comparators" section of report.md: the table of :mod:`mecanum.compare` (rows of
     :func:`mecanum.compare.compare_rows`) and its per-scenario summaries."""
-    from . import compare
-
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
     lines = [
         "## Comparators",
@@ -397,11 +378,6 @@ def metrics_csv(results: dict[str, SimResult]) -> str:
 # --------------------------------------------------------------------------- run
 
 
-def write_text(path: Path, text: str) -> None:
-    """UTF-8 text with \\n newlines (files inside the temporary output directory)."""
-    path.write_text(text, encoding="utf-8", newline="\n")
-
-
 def _comparison(
     results: dict[str, SimResult],
     exps: Sequence[tuple[str, dict[str, Any]]],
@@ -411,8 +387,6 @@ def _comparison(
     """Run :mod:`mecanum.compare` reusing the benchmark results already simulated (only the
     cells not among them run, each reported as "compare [k/n] ..."), write its output into
     ``directory``; its rows."""
-    from . import compare
-
     reuse = {compare.scenario_key(d): results[name] for name, d in exps if name in results}
     cmp_results = compare.run_matrix(reuse=reuse, progress=lambda line: progress(f"compare {line}"))
     return compare.write_outputs(directory, cmp_results)
@@ -438,10 +412,7 @@ def run(
     removed and ``out_dir`` is left as it was. Returns the path of ``report.md``.
     """
     out = Path(out_dir)
-    parent = out.absolute().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=parent))
-    try:
+    with building(out) as tmp:
         scen_dir = tmp / "scenarios"
         scen_dir.mkdir()
         exps = experiments()
@@ -464,7 +435,4 @@ def run(
             render_report(results, captions, quick=quick, comparators=comparators_section(rows)),
         )
         write_text(tmp / "metrics.csv", metrics_csv(results))
-        install_tree(tmp, out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return out / "report.md"

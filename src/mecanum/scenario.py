@@ -58,7 +58,7 @@ class Scenario:
     slip: SlipProfile = field(default_factory=no_slip)
     encoder: EncoderParams = field(default_factory=EncoderParams)
     vision: VisionParams = field(default_factory=VisionParams)
-    estimator: str = "odometry"
+    estimator: str = registry.DEFAULT
     rectification: RectificationParams = field(default_factory=RectificationParams)
     kalman: KalmanParams = field(default_factory=KalmanParams)
     """Tuning of the ``kalman`` estimator."""
@@ -544,7 +544,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
 
     est_table = _section_table("estimator", data, out)
     _, est, _ = _read_keys("estimator", est_table, ESTIMATOR_KEYS, out)
-    estimator = est.get("kind", "odometry")
+    estimator = est.get("kind", registry.DEFAULT)
     if "kind" in est and estimator not in ESTIMATORS:
         out.add(f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got {estimator!r}")
 

@@ -197,7 +197,7 @@ class Controller:
         servo: ServoParams | None = None,
         position: PositionParams | None = None,
         rectification: RectificationParams | None = None,
-        estimator: str = "rectified",
+        estimator: str = registry.RECTIFIED,
         kalman: KalmanParams | None = None,
         history_s: float = 2.0,
         initial_pose: object = (0.0, 0.0, 0.0),

@@ -23,6 +23,7 @@ import control
 import numpy as np
 
 from ..dynamics import discretize
+from ..estimation import registry
 from ..kinematics import jacobian, jacobian_pinv
 from ..params import PositionParams, ServoParams, TimingParams, VehicleParams
 from .servo import design
@@ -75,7 +76,7 @@ def linear_step_scenario(target=(1.0, 0.0, 0.0), duration: float = 30.0):
         timing=timing,
         position=PositionParams(speed_limit=big, yaw_rate_limit=big),
         servo=ServoParams(),
-        estimator="oracle",
+        estimator=registry.ORACLE,
         vision=VisionParams(enabled=False),
         log_period=timing.position_period,
     )

@@ -72,9 +72,24 @@ class EstimatorSpec:
         return self.family in (Family.GIVEN, Family.PYTHON)
 
 
+ORACLE = "oracle"
+ODOMETRY = "odometry"
+RECTIFIED = "rectified"
+SYMPTOMATIC = "symptomatic"
+PREVENTIVE_PAPER = "preventive-paper"
+PREVENTIVE_PER_WHEEL = "preventive-per-wheel"
+BOTH = "both"
+WPILIB = "wpilib"
+KALMAN = "kalman"
+"""Every estimator's name, spelled once (other modules use these constants)."""
+
+DEFAULT = ODOMETRY
+"""The estimator of a scenario that names none."""
+
+
 _SPECS = (
     EstimatorSpec(
-        "oracle",
+        ORACLE,
         Family.GIVEN,
         "the true pose, kappa = 1 (lags with slip by s·v/((1 - s)·K_p))",
         uses_fixes=False,
@@ -82,7 +97,7 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
-        "odometry",
+        ODOMETRY,
         Family.RECTIFIER,
         "encoders only, kappa = 1 (the ceiling to beat)",
         uses_fixes=False,
@@ -91,13 +106,13 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
-        "rectified",
+        RECTIFIED,
         Family.RECTIFIER,
         "odometry with the [rectification] section as written",
         uses_fixes=True,
     ),
     EstimatorSpec(
-        "symptomatic",
+        SYMPTOMATIC,
         Family.RECTIFIER,
         "low-pass-filtered vision correction (paper Fig. 5)",
         uses_fixes=True,
@@ -106,7 +121,7 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
-        "preventive-paper",
+        PREVENTIVE_PAPER,
         Family.RECTIFIER,
         "one slip rate for all wheels revises 1 - beta (paper Fig. 7)",
         uses_fixes=True,
@@ -115,7 +130,7 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
-        "preventive-per-wheel",
+        PREVENTIVE_PER_WHEEL,
         Family.RECTIFIER,
         "per-wheel kappa by recursive least squares",
         uses_fixes=True,
@@ -124,7 +139,7 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
-        "both",
+        BOTH,
         Family.RECTIFIER,
         "symptomatic + per-wheel preventive (paper Fig. 8, 9, 15)",
         uses_fixes=True,
@@ -133,21 +148,21 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
-        "wpilib",
+        WPILIB,
         Family.PYTHON,
         "WPILib's MecanumDrivePoseEstimator (robotpy-wpimath)",
         uses_fixes=True,
         factory="mecanum.estimation.wpilib:WpilibEstimator",
-        params_section="wpilib",
-        extra="wpilib",
+        params_section=WPILIB,
+        extra=WPILIB,
         compared=True,
     ),
     EstimatorSpec(
-        "kalman",
+        KALMAN,
         Family.KALMAN,
         "multi-rate EKF with per-wheel kappa states",
         uses_fixes=True,
-        params_section="kalman",
+        params_section=KALMAN,
         compared=True,
     ),
 )

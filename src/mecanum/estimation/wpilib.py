@@ -23,6 +23,7 @@ from ..geometry import wrap_angle
 from ..layout import COUNTERS_DTYPE
 from ..params import VehicleParams, WpilibParams
 from .odometry import Odometry
+from .registry import WPILIB
 
 __all__ = ["WPILIB_HISTORY_S", "WpilibEstimator", "WpilibParams"]
 
@@ -34,7 +35,7 @@ def _wpimath():
         from wpimath import estimator, geometry, kinematics
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise MecanumError(
-            "estimator.kind: 'wpilib' needs robotpy-wpimath: pip install 'mecanum[wpilib]'"
+            f"estimator.kind: {WPILIB!r} needs robotpy-wpimath: pip install 'mecanum[{WPILIB}]'"
         ) from exc
     return estimator, geometry, kinematics
 

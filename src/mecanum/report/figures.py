@@ -307,12 +307,12 @@ def rectified_paths(
     baseline: SimResult | None = None,
     *,
     title: str = "Fig. 15 - benchmark, varying slip, symptomatic + preventive",
-    label: str = "both",
-    baseline_label: str = "odometry",
+    label: str | None = None,
+    baseline_label: str | None = None,
 ) -> Figure:
     """Fig. 15: reference, true and estimated path (x-y, m) of ``result``; with a
     ``baseline`` run, a second panel of the tracking position error (mm) against time of
-    both runs."""
+    both runs (labelled by their estimators unless ``label`` / ``baseline_label`` say)."""
     if baseline is None:
         fig, (ax,) = _new(1, height=5.5, width=6.0)
     else:
@@ -321,6 +321,7 @@ def rectified_paths(
     ax.set_title(title)
     if baseline is not None:
         for res, name, color in ((baseline, baseline_label, "C3"), (result, label, "C0")):
+            name = res.scenario.estimator if name is None else name
             ax2.plot(res.column("t"), 1e3 * _tracking_error(res), color=color, label=name)
         _mark_fixes(ax2, _fix_times(result), label=True)
         ax2.set_xlabel("time (s)")
