@@ -13,7 +13,10 @@ Figures (all wall-clock on this machine, best of several repetitions where state
 - batch_steps_per_s: vehicle-servo-steps per second over a batch of scenario variants
   (random constant slip per wheel) on all cores (mecanum.batch.simulate_many).
 - tick_median_us / tick_p99_us: the deployable controller's tick (mecanum.control.controller
-  .Controller.tick) called from CPython, one call per servo period of a closed-loop run.
+  .Controller.tick) called from CPython, one call per servo period of a closed-loop run;
+  tick_over_wpilib_update: its median over WPILib's updateWithTime (median of one sample,
+  both measured in this run); in_loop_tick_ns: one servo tick of the compiled loop (the
+  real-time run's time over its 53,888 ticks).
 - peak_rss_mb_1h: peak resident memory of a fresh process running one hour of simulated time
   with log_period 0.01 s written to log.csv as `mecanum simulate` does (streamed chunk by
   chunk); rss_growth_mb_log_off: peak RSS of a 1 h run minus that of a 0.25 h run, logging
@@ -22,7 +25,8 @@ Figures (all wall-clock on this machine, best of several repetitions where state
   closed loop (lifted to the position period) against our simulator on the same reference,
   time ratio; max_diff_vs_forced_response_m: largest difference of the two trajectories.
 - wpilib_update_us / estimator_update_us: one encoder sample into WPILib's
-  MecanumDrivePoseEstimator.updateWithTime vs into our RectifiedOdometry.encoder (both from
+  MecanumDrivePoseEstimator.updateWithTime (median of single timed calls, its arguments
+  built outside the timing) vs into our RectifiedOdometry.encoder (mean, both from
   CPython); estimator_update_compiled_ns: our update inside the compiled loop.
 
 OpenBLAS worker threads spin after each call and take a core from the loop: the script pins
@@ -50,6 +54,10 @@ from mecanum.scenario import Scenario
 sc = Scenario(trajectory=trajectory.benchmark(), estimator="both",
               slip=slip.scenario("varying"), log_period=0.0)
 """
+
+
+BENCHMARK_TICKS = 53_888
+"""Servo ticks of the benchmark run (48.887 s of motion + 5 s at rest, 1 kHz)."""
 
 
 def _benchmark_scenario():
@@ -203,40 +211,40 @@ def estimator_costs(n: int) -> dict[str, float]:
         (0.1, 0.1, 0.1),
         (0.45, 0.45, 0.45),
     )
-    t = time.perf_counter()
+    times = np.empty(n)
+    clock = time.perf_counter_ns
     for i in range(n):
         wp = MecanumDriveWheelPositions()
         a = angles[i] * 0.1
         wp.frontLeft, wp.frontRight, wp.rearLeft, wp.rearRight = a[0], a[1], a[2], a[3]
-        est.updateWithTime((i + 1) * 1e-3, Rotation2d(0.0), wp)
-    out["wpilib_update_us"] = (time.perf_counter() - t) / n * 1e6
+        heading = Rotation2d(0.0)
+        t0 = clock()
+        est.updateWithTime((i + 1) * 1e-3, heading, wp)
+        times[i] = clock() - t0
+    out["wpilib_update_us"] = float(np.median(times)) / 1e3
     return out
 
 
 def _compiled_update_ns(n: int) -> float:
     from mecanum import RectificationParams, VehicleParams
     from mecanum._jit import njit
-    from mecanum.estimation.rectification import (
-        make_config,
-        make_state,
-        rectifier_encoder,
-    )
+    from mecanum.estimation.rectification import make_rectifier, rectifier_encoder
     from mecanum.kinematics import jacobian_pinv
 
     v = VehicleParams()
     rect = RectificationParams(symptomatic=True, preventive="per-wheel")
-    cfg, st = make_config(rect, 1e-3), make_state(rect, 1e-3, 0.5)
+    est = make_rectifier(rect, 1e-3, 0.5)
     jp = v.wheel_radius * jacobian_pinv(v)
 
     @njit(inline=False, nrt=False)  # compiled as the simulation loop is
-    def loop(cfg, jp, st, n, theta):
+    def loop(est, jp, n, theta):
         for i in range(1, n + 1):
             for c in range(4):
                 theta[c] += 0.004
-            rectifier_encoder(cfg, jp, st, i * 1e-3, theta)
+            rectifier_encoder(est, jp, i * 1e-3, theta)
 
-    loop(cfg, jp, st, 10, np.zeros(4))
-    best = min(_timed(lambda: loop(cfg, jp, st, n, np.zeros(4))) for _ in range(3))
+    loop(est, jp, 10, np.zeros(4))
+    best = min(_timed(lambda: loop(est, jp, n, np.zeros(4))) for _ in range(3))
     return best / n * 1e9
 
 
@@ -263,6 +271,8 @@ def main() -> int:
         forced_response_comparison()
     )
     res.update(estimator_costs(2000 if quick else 20000))
+    res["in_loop_tick_ns"] = res["single_run_s"] / BENCHMARK_TICKS * 1e9
+    res["tick_over_wpilib_update"] = res["tick_median_us"] / res["wpilib_update_us"]
     if args.json:
         print(json.dumps(res, indent=2, sort_keys=True))
         return 0
@@ -287,6 +297,16 @@ def main() -> int:
             "deployable tick from CPython, median / p99",
             f"{res['tick_median_us']:.1f} us",
             f"{res['tick_p99_us']:.1f} us",
+        ),
+        (
+            "deployable tick / WPILib updateWithTime",
+            f"{res['tick_over_wpilib_update']:.2f}",
+            "(medians, this run)",
+        ),
+        (
+            "tick inside the compiled loop (one run)",
+            f"{res['in_loop_tick_ns']:.0f} ns",
+            "sensors, controller, plant, scoring",
         ),
         (f"peak RSS, {hour:.0f} s run logged every 10 ms", f"{res['peak_rss_mb_1h']:.0f} MB", ""),
         ("RSS growth 4x duration, logging off", f"{res['rss_growth_mb_log_off']:.1f} MB", ""),

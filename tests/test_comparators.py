@@ -4,6 +4,7 @@ estimator on every compare scenario, and the realistic-vision scenario."""
 from __future__ import annotations
 
 import copy
+import importlib.util
 import math
 from types import SimpleNamespace
 
@@ -23,7 +24,11 @@ from mecanum.scenario import ESTIMATORS, from_dict
 from mecanum.sensors import plan_fixes
 from mecanum.sim import SimResult, simulate
 
-pytest.importorskip("wpimath")
+needs_wpimath = pytest.mark.skipif(
+    importlib.util.find_spec("wpimath") is None,
+    reason="robotpy-wpimath is not installed (pip install 'mecanum[wpilib]')",
+)
+"""Only the tests that run WPILib's estimator need it; the rest of the module always runs."""
 
 RECTIFYING = ("symptomatic", "preventive-paper", "preventive-per-wheel", "both", "wpilib", "kalman")
 """Estimators that use the fixes."""
@@ -58,6 +63,7 @@ def _benchmark_encoder_samples() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(times), np.array(angles), np.array(est)
 
 
+@needs_wpimath
 @pytest.mark.slow
 def test_wpilib_without_fixes_reproduces_our_odometry() -> None:
     """Same encoder samples, same heading source: WPILib's pose = our odometry to 1e-9.
@@ -99,6 +105,7 @@ def all_runs() -> dict[tuple[str, str], SimResult]:
     return compare.run_matrix(matrix)
 
 
+@needs_wpimath
 @pytest.mark.slow
 def test_every_estimator_runs_on_every_compare_scenario(all_runs) -> None:
     assert {s for s, _ in all_runs} == set(compare.SCENARIOS)
@@ -114,6 +121,7 @@ def test_every_estimator_runs_on_every_compare_scenario(all_runs) -> None:
         assert math.isfinite(row["ratio_to_oracle"]) and row["ratio_to_oracle"] > 0.0
 
 
+@needs_wpimath
 @pytest.mark.slow
 def test_realistic_scenario_no_estimator_diverges(all_runs) -> None:
     scen = "varying-realistic"
@@ -140,6 +148,7 @@ def _variant(vision: dict, estimator: str = "kalman") -> dict:
     return data
 
 
+@needs_wpimath
 @pytest.mark.slow
 def test_kalman_on_realistic_fixes(all_runs) -> None:
     scen = "varying-realistic"

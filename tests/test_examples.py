@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mecanum.estimation import registry
 from mecanum.scenario import load
 from mecanum.sim import simulate
 
@@ -18,8 +19,9 @@ EXAMPLES = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.tom
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
 def test_example_runs(path: Path) -> None:
     sc = load(path)
-    if sc.estimator in ("kalman", "wpilib"):
-        pytest.importorskip("mecanum.estimation.comparators")
+    spec = registry.spec(sc.estimator)
+    if spec.requires is not None:  # an estimator behind an extra (WPILib)
+        pytest.importorskip(spec.requires)
     result = simulate(sc)
     assert result.metrics["duration_s"] == pytest.approx(sc.duration, abs=sc.timing.servo_period)
     for key, value in result.metrics.items():

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import control
 import numpy as np
 import pytest
 
 from mecanum import MecanumError, ServoParams, VehicleParams, slip
 from mecanum.control.servo import VelocityServo, augmented, closed_loop, design
-from mecanum.dynamics import free_wheel_mass_matrix
+from mecanum.dynamics import free_wheel_mass_matrix, mass_matrix
 from mecanum.plant import KinematicSlipPlant
 
 T_S = 1e-3
@@ -29,13 +30,25 @@ def test_eight_distinct_poles_placed():
 
 
 def test_lq_gain_matches_dlqr_closed_loop():
+    """The design against python-control's own LQ on an independently built model: the
+    velocity subsystem theta_ddot = M^-1 (tau - D theta_dot) discretised by control.c2d, an
+    integrator z[i+1] = z[i] + (ref - theta_dot[i]) appended, control.dlqr's gain and its
+    closed-loop eigenvalues."""
     p = VehicleParams()
-    g = design(p, ServoParams(), T_S)
-    a, b = augmented(p, T_S)
+    sp = ServoParams()
+    g = design(p, sp, T_S)
+    m_inv = np.linalg.inv(mass_matrix(p))
+    cont = control.ss(-p.viscous_friction * m_inv, m_inv, np.eye(4), np.zeros((4, 4)))
+    disc = control.c2d(cont, T_S, method="zoh")
+    a = np.block([[disc.A, np.zeros((4, 4))], [-np.eye(4), np.eye(4)]])
+    b = np.vstack([disc.B, np.zeros((4, 4))])
+    q = np.diag([sp.q_velocity] * 4 + [sp.q_integral] * 4)
+    gain, _, eig = control.dlqr(a, b, q, sp.r_torque * np.eye(4))
+    # u = -K x with x = [theta_dot; z]: h_rate = K[:, :4], k = -K[:, 4:]
+    np.testing.assert_allclose(g.h_rate, gain[:, :4], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(g.k, -gain[:, 4:], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(
-        np.sort_complex(np.linalg.eigvals(closed_loop(a, b, g.h_rate, g.k))),
-        np.sort_complex(g.poles_locked),
-        atol=1e-12,
+        np.sort_complex(g.poles_locked), np.sort_complex(eig), rtol=0, atol=1e-8
     )
     # h acts on x = [theta; theta_dot] with zeros on theta
     assert g.h.shape == (4, 8)

@@ -56,6 +56,8 @@ class EstimatorSpec:
     """The scenario section holding its tuning (``kalman``, ``wpilib``), if any."""
     extra: str | None = None
     """The ``pip install mecanum[EXTRA]`` it needs, if any."""
+    requires: str | None = None
+    """The module that extra provides (what to import to know it is installed)."""
     paper: bool = False
     """One of the paper's own configurations (the rows of ``mecanum reproduce``)."""
     compared: bool = False
@@ -155,6 +157,7 @@ _SPECS = (
         factory="mecanum.estimation.wpilib:WpilibEstimator",
         params_section=WPILIB,
         extra=WPILIB,
+        requires="wpimath",
         compared=True,
     ),
     EstimatorSpec(
