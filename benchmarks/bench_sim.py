@@ -25,9 +25,10 @@ Figures (all wall-clock on this machine, best of several repetitions where state
   closed loop (lifted to the position period) against our simulator on the same reference,
   time ratio; max_diff_vs_forced_response_m: largest difference of the two trajectories.
 - wpilib_update_us / estimator_update_us: one encoder sample into WPILib's
-  MecanumDrivePoseEstimator.updateWithTime (median of single timed calls, its arguments
-  built outside the timing) vs into our RectifiedOdometry.encoder (mean, both from
-  CPython); estimator_update_compiled_ns: our update inside the compiled loop.
+  MecanumDrivePoseEstimator.updateWithTime as robot code makes it (wheel positions and
+  heading built, then the call; mean) vs into our RectifiedOdometry.encoder (mean, both
+  from CPython); wpilib_call_median_us: the bare updateWithTime call alone (median);
+  estimator_update_compiled_ns: our update inside the compiled loop.
 
 OpenBLAS worker threads spin after each call and take a core from the loop: the script pins
 them to one thread before numpy loads (set OPENBLAS_NUM_THREADS yourself to override).
@@ -195,7 +196,7 @@ def estimator_costs(n: int) -> dict[str, float]:
         from wpimath.geometry import Pose2d, Rotation2d, Translation2d
         from wpimath.kinematics import MecanumDriveKinematics, MecanumDriveWheelPositions
     except ImportError:
-        out["wpilib_update_us"] = float("nan")
+        out["wpilib_update_us"] = out["wpilib_call_median_us"] = float("nan")
         return out
     kin = MecanumDriveKinematics(
         Translation2d(0.3, 0.25),
@@ -213,6 +214,7 @@ def estimator_costs(n: int) -> dict[str, float]:
     )
     times = np.empty(n)
     clock = time.perf_counter_ns
+    t = time.perf_counter()
     for i in range(n):
         wp = MecanumDriveWheelPositions()
         a = angles[i] * 0.1
@@ -221,7 +223,8 @@ def estimator_costs(n: int) -> dict[str, float]:
         t0 = clock()
         est.updateWithTime((i + 1) * 1e-3, heading, wp)
         times[i] = clock() - t0
-    out["wpilib_update_us"] = float(np.median(times)) / 1e3
+    out["wpilib_update_us"] = (time.perf_counter() - t) / n * 1e6
+    out["wpilib_call_median_us"] = float(np.median(times)) / 1e3
     return out
 
 
@@ -273,6 +276,7 @@ def main() -> int:
     res.update(estimator_costs(2000 if quick else 20000))
     res["in_loop_tick_ns"] = res["single_run_s"] / BENCHMARK_TICKS * 1e9
     res["tick_over_wpilib_update"] = res["tick_median_us"] / res["wpilib_update_us"]
+    res["tick_over_wpilib_call"] = res["tick_median_us"] / res["wpilib_call_median_us"]
     if args.json:
         print(json.dumps(res, indent=2, sort_keys=True))
         return 0
@@ -299,9 +303,9 @@ def main() -> int:
             f"{res['tick_p99_us']:.1f} us",
         ),
         (
-            "deployable tick / WPILib updateWithTime",
+            "deployable tick / WPILib update (with args)",
             f"{res['tick_over_wpilib_update']:.2f}",
-            "(medians, this run)",
+            f"/ bare call: {res['tick_over_wpilib_call']:.2f}",
         ),
         (
             "tick inside the compiled loop (one run)",
@@ -318,7 +322,8 @@ def main() -> int:
         (
             "encoder update: WPILib / ours (CPython)",
             f"{res['wpilib_update_us']:.2f} us",
-            f"{res['estimator_update_us']:.2f} us",
+            f"{res['estimator_update_us']:.2f} us (bare WPILib call "
+            f"{res['wpilib_call_median_us']:.2f} us)",
         ),
         (
             "encoder update inside the compiled loop",
