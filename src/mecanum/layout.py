@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from enum import IntEnum
 
+import numba
 import numpy as np
 
 FieldSpec = tuple[str, object] | tuple[str, object, tuple[int, ...]]
@@ -28,8 +29,13 @@ def record_dtype(fields: Sequence[FieldSpec]) -> np.dtype:
 
 
 def new_record(dtype: np.dtype) -> np.ndarray:
-    """A zeroed record (a structured array of shape (1,): compiled code reads ``rec[0]``)."""
-    return np.zeros(1, dtype=dtype)
+    """A zeroed record: a structured array of shape (1,); compiled code reads ``rec[0].field``,
+    Python code ``rec[0]["field"]``. Without the compiler (``NUMBA_DISABLE_JIT=1``) it is a
+    :class:`numpy.recarray`, whose elements have their fields as attributes, so the same
+    kernels run as plain Python (a recarray is not made otherwise: numba's dispatcher types
+    a plain array several times faster)."""
+    rec = np.zeros(1, dtype=dtype)
+    return rec.view(np.recarray) if numba.config.DISABLE_JIT else rec
 
 
 def record_dict(rec: np.ndarray) -> dict[str, object]:

@@ -153,7 +153,7 @@ def pack(rec: ControllerRecord) -> tuple[np.ndarray, ControllerRecord]:
         for name, arr in parts
     ]
     fields += [("fix", np.float64, (FIX_SIZE,)), ("given", np.float64, (3,)), ("tick", np.int64)]
-    blob = np.zeros(1, dtype=record_dtype(fields))
+    blob = new_record(record_dtype(fields))
     for name, arr in parts:
         blob[name][0] = arr[0] if arr.dtype.names else arr
     views = ControllerRecord(

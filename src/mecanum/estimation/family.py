@@ -166,6 +166,11 @@ def _typed_kernels(est):
 
 
 # ------------------------------------------------------------------ generic kernels
+#
+# The overloads are not IR-inlined (``inline="always"``): with numba 0.68, writes through
+# array views built inside compiled code (the packed controller's ring) were lost when they
+# passed through IR-inlined overloads (tests/test_controller.py catches it). LLVM still
+# inlines these one-line forwards; the loop is as fast either way (bench_sim.py).
 
 
 def estimator_encoder(est, jp_r, t, theta):
@@ -188,7 +193,7 @@ def estimator_kappa(est):
     return _kernels(est)[3](est)
 
 
-@overload(estimator_encoder, inline="always")
+@overload(estimator_encoder)
 def _ov_encoder(est, jp_r, t, theta):
     k = _typed_kernels(est)
     if k is not None:
@@ -196,7 +201,7 @@ def _ov_encoder(est, jp_r, t, theta):
         return lambda est, jp_r, t, theta: f(est, jp_r, t, theta)
 
 
-@overload(estimator_fix, inline="always")
+@overload(estimator_fix)
 def _ov_fix(est, jp_r, fix):
     k = _typed_kernels(est)
     if k is not None:
@@ -204,7 +209,7 @@ def _ov_fix(est, jp_r, fix):
         return lambda est, jp_r, fix: f(est, jp_r, fix)
 
 
-@overload(estimator_estimate, inline="always")
+@overload(estimator_estimate)
 def _ov_estimate(est, given, out):
     k = _typed_kernels(est)
     if k is not None:
@@ -212,7 +217,7 @@ def _ov_estimate(est, given, out):
         return lambda est, given, out: f(est, given, out)
 
 
-@overload(estimator_kappa, inline="always")
+@overload(estimator_kappa)
 def _ov_kappa(est):
     k = _typed_kernels(est)
     if k is not None:
@@ -242,7 +247,7 @@ def estimator_from_blob(blob):
     raise MecanumError("estimator: a packed record without an estimator")
 
 
-@overload(estimator_from_blob, inline="always")
+@overload(estimator_from_blob)
 def _ov_from_blob(blob):
     if not isinstance(blob, types.Array):
         return None
