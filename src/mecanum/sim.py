@@ -253,7 +253,8 @@ class SimResult:
     ``metrics`` the figures of merit (design reference section 9); ``fixes`` (F, 2):
     capture time s and arrived (0/1; whether the estimator used it is in ``counters``);
     ``kappa`` the final effective-radius factors;
-    ``counters`` of the rectifier; ``gains`` the servo design used.
+    ``counters`` the estimator's decisions by name (:data:`~mecanum.layout.COUNTERS_DTYPE`);
+    ``gains`` the servo design used.
     """
 
     scenario: Scenario

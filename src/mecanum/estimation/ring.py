@@ -72,6 +72,19 @@ def ring_slot(ring, m):
 
 
 @njit
+def _newest_not_after(ring, lim, lo, hi):
+    """Binary search between logical indices lo < hi with t[lo] <= lim < t[hi] (hi may be
+    one past the newest): the largest m with t[m] <= lim."""
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if ring.t[ring_slot(ring, mid)] <= lim:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit
 def ring_at_or_before(ring, t):
     """Logical index (0 = oldest) of the newest row stamped at or before t (within
     ``TIME_TOLERANCE_S``), or -1 when every stored row is newer (or none is stored)."""
@@ -81,14 +94,7 @@ def ring_at_or_before(ring, t):
     lim = t + TIME_TOLERANCE_S
     if ring.t[ring_slot(ring, 0)] > lim:
         return -1
-    lo, hi = 0, n  # invariant: t[lo] <= lim, t[hi] > lim (hi = n: past the newest)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if ring.t[ring_slot(ring, mid)] <= lim:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    return _newest_not_after(ring, lim, 0, n)
 
 
 @njit
@@ -113,15 +119,9 @@ def ring_interpolate(ring, t, out):
         for j in range(w):
             out[j] = v[last, j]
         return 0 if t == ring.t[last] else 1
-    lo, hi = 0, n - 1  # logical indices, times increasing along them
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if ring.t[ring_slot(ring, mid)] <= t:
-            lo = mid
-        else:
-            hi = mid
+    lo = _newest_not_after(ring, t, 0, n - 1)  # t[0] < t < t[n - 1]
     a = ring_slot(ring, lo)
-    b = ring_slot(ring, hi)
+    b = ring_slot(ring, lo + 1)
     ta = ring.t[a]
     tb = ring.t[b]
     f = (t - ta) / (tb - ta) if tb > ta else 0.0
