@@ -251,7 +251,9 @@ def test_missing_trajectory() -> None:
 
 def test_unknown_key_lists_the_expected_keys() -> None:
     (line,) = problems_of({"trajectory": STEP, "slip": {"kind": "constant", "valuez": 1}})
-    assert line == "slip.valuez: unknown key (expected one of: kind, values)"
+    assert line == (
+        "slip.valuez: unknown key (expected one of: kind, values, lateral, yaw, reverse, patch)"
+    )
     (line,) = problems_of({"trajectory": STEP, "vehicle": {"weight": 1}})
     expected = ", ".join(f.name for f in fields(VehicleParams))
     assert line == f"vehicle.weight: unknown key (expected one of: {expected})"

@@ -110,15 +110,10 @@ def skid_detected(dtheta, threshold, floor_step):
 
 
 @njit
-def wheel_step(jp_r, factor, f0, dtheta, pose, p0):
-    """Advance a world pose by one wheel increment: the one integration of the project.
-
-    The body displacement is R_w·J^+·diag(factor[f0 : f0 + 4])·dtheta (dtheta (4,) rad; the
-    factors are the contact-speed ratios: 1 - s for the true plant, kappa for an estimator)
-    and pose[p0 : p0 + 3] (world x m, y m, theta rad) advances by its SE(2) exponential map
-    (exact for a twist held constant over the increment). jp_r (3, 4) = R_w·J^+.
-    Returns the body displacement (dx m, dy m, dth rad).
-    """
+def body_increment(jp_r, factor, f0, dtheta):
+    """The body displacement (dx m, dy m, dth rad) of one wheel increment: R_w·J^+·diag(
+    factor[f0 : f0 + 4])·dtheta (dtheta (4,) rad; the factors are the contact-speed ratios:
+    1 - s for the true plant, kappa for an estimator). jp_r (3, 4) = R_w·J^+."""
     dx = 0.0
     dy = 0.0
     dth = 0.0
@@ -127,8 +122,30 @@ def wheel_step(jp_r, factor, f0, dtheta, pose, p0):
         dx += jp_r[0, c] * d
         dy += jp_r[1, c] * d
         dth += jp_r[2, c] * d
+    return dx, dy, dth
+
+
+@njit
+def advance(pose, p0, dx, dy, dth):
+    """pose[p0 : p0 + 3] (world x m, y m, theta rad) advanced by the SE(2) exponential map of
+    the body displacement (exact for a twist held constant over the increment)."""
     x, y, th = se2_exp(pose[p0], pose[p0 + 1], pose[p0 + 2], dx, dy, dth)
     pose[p0] = x
     pose[p0 + 1] = y
     pose[p0 + 2] = th
+
+
+@njit
+def wheel_step(jp_r, factor, f0, dtheta, pose, p0):
+    """Advance a world pose by one wheel increment (:func:`body_increment`, then
+    :func:`advance`): the one integration of the plant, the odometry and the filter.
+    Returns the body displacement (dx m, dy m, dth rad)."""
+    dx, dy, dth = body_increment(jp_r, factor, f0, dtheta)
+    advance(pose, p0, dx, dy, dth)
     return dx, dy, dth
+
+
+def wheel_positions(params: VehicleParams) -> np.ndarray:
+    """(4, 2) body-frame contact positions (x m, y m) of the wheels FL, FR, RL, RR."""
+    L, l = params.half_wheelbase, params.half_track
+    return np.array([[L, l], [L, -l], [-L, l], [-L, -l]])

@@ -21,10 +21,10 @@ from . import _checks
 from ._jit import njit
 from .dynamics import discretize
 from .errors import MecanumError
-from .kinematics import jacobian_pinv, wheel_step
+from .kinematics import advance, body_increment, jacobian_pinv, wheel_positions
 from .layout import new_record, record_dtype
 from .params import VehicleParams
-from .slip import SlipProfile, slip_at
+from .slip import SlipProfile, floor_slip
 
 
 class Plant(Protocol):
@@ -56,6 +56,8 @@ PLANT_CONFIG_DTYPE = record_dtype(
         ("ad", np.float64, (8, 8)),  # ZOH wheel dynamics for the period
         ("bd", np.float64, (8, 4)),
         ("jp_r", np.float64, (3, 4)),  # R_w·J^+
+        ("wheel_xy", np.float64, (4, 2)),  # body-frame contact positions, m
+        ("body_scale", np.float64, (3,)),  # (1, 1 - lateral, 1 - yaw) of the floor
     ]
 )
 """Constant numbers of the kinematic-slip plant."""
@@ -87,7 +89,8 @@ def plant_step(plant, tau):
 
     x[k+1] = A_d·x[k] + B_d·tau[k] (x = [theta; theta_dot], tau (4,) N·m held over the
     period); the true pose advances by the wheel increments scaled by the contact-speed
-    ratios 1 - slip (``plant.state[0].slip``, the slip over the period).
+    ratios 1 - slip (``plant.state[0].slip``, the slip over the period), the body
+    displacement scaled by the floor's ``body_scale`` (1, 1 - lateral, 1 - yaw).
     """
     cfg = plant.cfg[0]
     st = plant.state[0]
@@ -97,33 +100,52 @@ def plant_step(plant, tau):
     for c in range(4):
         st.dtheta[c] = nq[c] - q[c]
         st.contact[c] = 1.0 - st.slip[c]
-    wheel_step(cfg.jp_r, st.contact, 0, st.dtheta, st.pose, 0)
+    dx, dy, dth = body_increment(cfg.jp_r, st.contact, 0, st.dtheta)
+    bs = cfg.body_scale
+    advance(st.pose, 0, bs[0] * dx, bs[1] * dy, bs[2] * dth)
     for r in range(8):
         q[r] = nq[r]
 
 
 def kinematic_plant(
-    ad: np.ndarray, bd: np.ndarray, jp_r: np.ndarray, initial_pose: object = (0.0, 0.0, 0.0)
+    ad: np.ndarray,
+    bd: np.ndarray,
+    jp_r: np.ndarray,
+    initial_pose: object = (0.0, 0.0, 0.0),
+    wheel_xy: object = np.zeros((4, 2)),
+    body_scale: object = (1.0, 1.0, 1.0),
 ) -> KinematicPlantRecord:
     """The plant record at rest (wheel angles and rates zero) at ``initial_pose`` with the
-    given ZOH matrices ad (8, 8), bd (8, 4) and jp_r (3, 4) = R_w·J^+."""
+    given ZOH matrices ad (8, 8), bd (8, 4), jp_r (3, 4) = R_w·J^+, the wheels' body-frame
+    contact positions (4, 2) m and the floor's body scale (1, 1 - lateral, 1 - yaw)."""
     cfg = new_record(PLANT_CONFIG_DTYPE)
     cfg[0]["ad"] = ad
     cfg[0]["bd"] = bd
     cfg[0]["jp_r"] = jp_r
+    cfg[0]["wheel_xy"] = _checks.array("wheel_xy", wheel_xy, (4, 2))
+    cfg[0]["body_scale"] = _checks.array("body_scale", body_scale, (3,))
     st = new_record(PLANT_STATE_DTYPE)
     st[0]["pose"] = _checks.array("initial_pose", initial_pose, (3,))
     return KinematicPlantRecord(cfg, st)
 
 
 def plant_record(
-    params: VehicleParams, period_s: float, initial_pose: object = (0.0, 0.0, 0.0)
+    params: VehicleParams,
+    period_s: float,
+    initial_pose: object = (0.0, 0.0, 0.0),
+    slip: SlipProfile | None = None,
 ) -> KinematicPlantRecord:
-    """The plant of ``params`` at rest at ``initial_pose``, stepping by ``period_s`` s: what
-    :func:`plant_step` takes."""
+    """The plant of ``params`` at rest at ``initial_pose``, stepping by ``period_s`` s, on
+    the floor of ``slip`` (its body-frame scale; None: none): what :func:`plant_step`
+    takes."""
     model = discretize(params, _checks.positive("period_s", period_s))
     return kinematic_plant(
-        model.A, model.B, params.wheel_radius * jacobian_pinv(params), initial_pose
+        model.A,
+        model.B,
+        params.wheel_radius * jacobian_pinv(params),
+        initial_pose,
+        wheel_positions(params),
+        (1.0, 1.0, 1.0) if slip is None else slip.body_scale,
     )
 
 
@@ -145,7 +167,7 @@ class KinematicSlipPlant:
         self.slip_profile = slip
         self.period_s = _checks.positive("period_s", period_s)
         self._slip_table = slip.table
-        self._plant = plant_record(params, self.period_s, initial_pose)
+        self._plant = plant_record(params, self.period_s, initial_pose, slip)
         st = self._plant.state[0]
         self._q = st["q"]
         self._pose = st["pose"]
@@ -183,6 +205,7 @@ class KinematicSlipPlant:
         if abs(dt - self.period_s) > 1e-12 * self.period_s:
             raise MecanumError(f"dt: expected the plant period {self.period_s} s, got {dt} s")
         tau = _checks.array("torques", torques, (4,))
-        slip_at(self._slip_table, self.time, self._slip)
+        cfg = self._plant.cfg[0]
+        floor_slip(self._slip_table, self.time, self._pose, cfg["wheel_xy"], self._q, 4, self._slip)
         plant_step(self._plant, tau)
         self._ticks += 1

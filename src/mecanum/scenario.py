@@ -12,7 +12,7 @@ import re
 import tomllib
 import types
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Union, get_args, get_origin, get_type_hints
 
@@ -152,6 +152,12 @@ def _number_list(where: str, value: object) -> tuple[float, ...]:
     return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
 
 
+def _integer_list(where: str, value: object) -> tuple[int, ...]:
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
+        raise _TypeProblem(f"{where}: expected a list of integers, got {value!r}")
+    return tuple(_integer(f"{where}[{i}]", v) for i, v in enumerate(value))
+
+
 def _number_rows(where: str, value: object) -> tuple[tuple[float, ...], ...]:
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
         raise _TypeProblem(f"{where}: expected a list of rows of numbers, got {value!r}")
@@ -250,6 +256,24 @@ SLIP_KINDS: dict[str, dict[str, _Key]] = {
     },
 }
 """``[slip]`` kinds and the keys each accepts besides ``kind``."""
+
+SLIP_FIELD_KEYS: dict[str, _Key] = {
+    "lateral": _Key(_number),
+    "yaw": _Key(_number),
+    "reverse": _Key(_number_list),
+    "patch": _Key(_table_list),
+}
+"""``[slip]`` keys of every kind: the floor's field (body-frame losses, reverse slip,
+patches)."""
+
+PATCH_KEYS: dict[str, _Key] = {
+    "slip": _Key(_number, required=True),
+    "box": _Key(_number_list),
+    "center": _Key(_number_list),
+    "radius": _Key(_number),
+    "wheels": _Key(_integer_list),
+}
+"""``[[slip.patch]]`` keys."""
 
 ESTIMATOR_KEYS: dict[str, _Key] = {"kind": _Key(_string)}
 """``[estimator]`` keys. Options of individual estimators go here (one line each)."""
@@ -463,35 +487,57 @@ def _read_slip(
     kind = _kind("slip", table, SLIP_KINDS, out, default="none")
     if kind is None:
         return None
-    keys = SLIP_KINDS[kind]
+    keys = {**SLIP_KINDS[kind], **SLIP_FIELD_KEYS}
     raw, v, failed = _read_keys("slip", table, keys, out, skip=("kind",), kind=kind)
     if failed & keys.keys():
         return None
+    field_args = {k: v[k] for k in ("lateral", "yaw", "reverse") if k in v}
+    patches = []
+    for i, item in enumerate(v.get("patch", [])):
+        where = f"slip.patch[{i}]"
+        _, pv, pfailed = _read_keys(where, item, PATCH_KEYS, out)
+        if pfailed:
+            return None
+        try:
+            patches.append(slip_module.Patch(**pv))
+        except MecanumError as exc:
+            out.add(str(exc).replace("slip.patch", where, 1))
+            return None
     try:
-        if kind in ("none", "uneven", "varying") or (kind == "constant" and "values" not in v):
-            return slip_module.scenario(kind)
-        if kind == "constant":
-            return slip_module.constant(v["values"])
-        if kind == "table":
-            return slip_module.table(v["table"])
-        if kind == "sine":
-            return slip_module.sine(
-                v["offset"], v["amplitude"], v["period"], v.get("phase", (0.0,) * 4)
-            )
-        if kind == "step":
-            return slip_module.step(raw["time"], v["before"], v["after"])
-        optional = {k: v[k] for k in ("low", "high", "sample_period") if k in v}
-        return slip_module.random_ou(
-            v["mean"],
-            v["sigma"],
-            raw["time_constant"],
-            duration,
-            v.get("seed", 0),
-            **optional,
-        )
+        profile = _read_slip_profile(kind, raw, v, duration)
+        if field_args or patches:
+            profile = replace(profile, **field_args, patches=tuple(patches))
+        return profile
     except MecanumError as exc:
         out.add(str(exc))
         return None
+
+
+def _read_slip_profile(
+    kind: str, raw: Mapping[str, Any], v: Mapping[str, Any], duration: float
+) -> slip_module.SlipProfile:
+    """The time profile of a ``[slip]`` section (checked values ``v``) of ``kind``."""
+    if kind in ("none", "uneven", "varying") or (kind == "constant" and "values" not in v):
+        return slip_module.scenario(kind)
+    if kind == "constant":
+        return slip_module.constant(v["values"])
+    if kind == "table":
+        return slip_module.table(v["table"])
+    if kind == "sine":
+        return slip_module.sine(
+            v["offset"], v["amplitude"], v["period"], v.get("phase", (0.0,) * 4)
+        )
+    if kind == "step":
+        return slip_module.step(raw["time"], v["before"], v["after"])
+    optional = {k: v[k] for k in ("low", "high", "sample_period") if k in v}
+    return slip_module.random_ou(
+        v["mean"],
+        v["sigma"],
+        raw["time_constant"],
+        duration,
+        v.get("seed", 0),
+        **optional,
+    )
 
 
 def _check_period(name: str, period: float, base: float, base_name: str, out: _Collector) -> bool:

@@ -44,7 +44,7 @@ from .layout import (
 from .plant import KinematicPlantRecord, plant_record, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes, quantise
-from .slip import SlipTable, slip_at
+from .slip import SlipTable, floor_slip
 
 __all__ = ["LOG_COLUMNS", "Prepared", "SimResult", "prepare", "run_prepared", "simulate"]
 
@@ -208,7 +208,7 @@ def act(i, sim, given):
         prev_true[j] = pose[j]
     t = i * sched.servo_period
     slip = pst.slip
-    slip_at(sim.slip, t, slip)
+    floor_slip(sim.slip, t, pose, sim.plant.cfg[0].wheel_xy, pst.q, 4, slip)
     if i % sched.n_pos == 0:
         _metrics_sample(m, r_row, pose, est)
     lg = sim.log
@@ -378,7 +378,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     log = np.zeros((n_rows, LOG_WIDTH))
     record = SimRecord(
         n_ticks=n_ticks,
-        plant=plant_record(sc.vehicle, ts),
+        plant=plant_record(sc.vehicle, ts, slip=sc.slip),
         slip=sc.slip.table,
         sensors=sensors,
         controller=ctl,

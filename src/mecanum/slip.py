@@ -8,6 +8,11 @@ Every profile is one :class:`SlipProfile`: a piecewise-linear table of breakpoin
 constant before the first and after the last; two rows at the same time make a step) plus a
 per-wheel sine term. Constant, table, sine, step and the seeded Ornstein-Uhlenbeck process
 all compile to that one form, which the simulator core evaluates with :func:`slip_at`.
+
+A profile also carries the floor's *field*: body-frame ``lateral`` and ``yaw`` losses (the
+true twist is diag(1, 1 - lateral, 1 - yaw)·R_w·J^+·diag(1 - s)·theta_dot), a ``reverse``
+slip per wheel for a wheel turning backwards, and :class:`Patch` regions where the wheels on
+them take the patch's slip; :func:`floor_slip` evaluates it per step.
 """
 
 from __future__ import annotations
@@ -37,6 +42,14 @@ class SlipProfile:
     amplitude: np.ndarray
     period: np.ndarray
     phase: np.ndarray
+    lateral: float = 0.0
+    """Body-frame loss of the lateral speed (the true v_y is scaled by 1 - lateral)."""
+    yaw: float = 0.0
+    """Body-frame loss of the yaw rate (the true omega is scaled by 1 - yaw)."""
+    reverse: np.ndarray | None = None
+    """(4,) slip of each wheel while it turns backwards (None: the profile's value)."""
+    patches: tuple[Patch, ...] = ()
+    """Floor patches: a wheel whose contact point lies inside one takes its slip."""
 
     def __post_init__(self) -> None:
         t = _checks.array("slip.times", self.times, (None,))
@@ -56,13 +69,29 @@ class SlipProfile:
             raise MecanumError(
                 f"slip: expected |s| < 1 on every wheel, wheel {i + 1} reaches {peak[i]:.3g}"
             )
+        for name in ("lateral", "yaw"):
+            _checks.in_range(f"slip.{name}", getattr(self, name), -1.0, 1.0, closed=False)
+            object.__setattr__(self, name, float(getattr(self, name)))
+        rev = None
+        if self.reverse is not None:
+            rev = _checks.array("slip.reverse", self.reverse, (4,))
+            if np.any(np.abs(rev) >= 1.0):
+                raise MecanumError(f"slip.reverse: expected |s| < 1, got {rev.tolist()}")
+        patches = tuple(self.patches)
+        for i, patch in enumerate(patches):
+            if not isinstance(patch, Patch):
+                raise MecanumError(f"slip.patch[{i}]: expected a Patch, got {patch!r}")
+        object.__setattr__(self, "patches", patches)
         for name, arr in (
             ("times", t),
             ("values", v),
             ("amplitude", amp),
             ("period", per),
             ("phase", ph),
+            ("reverse", rev),
         ):
+            if arr is None:
+                continue
             arr = np.ascontiguousarray(arr)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -76,19 +105,98 @@ class SlipProfile:
         return out[0] if np.ndim(t) == 0 else out
 
     @property
+    def body_scale(self) -> tuple[float, float, float]:
+        """(1, 1 - lateral, 1 - yaw): the body-frame scale of the true twist."""
+        return (1.0, 1.0 - self.lateral, 1.0 - self.yaw)
+
+    @property
     def table(self) -> SlipTable:
         """The profile as the record the compiled core takes."""
-        return SlipTable(self.times, self.values, self.amplitude, self.period, self.phase)
+        rev = np.full(4, np.nan) if self.reverse is None else np.array(self.reverse, float)
+        n = len(self.patches)
+        geom, wheels, slip = np.zeros((n, 5)), np.zeros((n, 4)), np.zeros(n)
+        for k, p in enumerate(self.patches):
+            geom[k], wheels[k], slip[k] = p.geometry_row(), p.wheel_mask(), p.slip
+        return SlipTable(
+            self.times,
+            self.values,
+            self.amplitude,
+            self.period,
+            self.phase,
+            rev,
+            geom,
+            wheels,
+            slip,
+        )
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A region of the floor with its own slip: a ``box`` (xmin, ymin, xmax, ymax) m or a
+    circle of ``radius`` m around ``center`` (x, y) m, world frame; ``wheels`` (1-based, FL
+    FR RL RR) it applies to; ``slip`` in (-1, 1)."""
+
+    slip: float
+    box: tuple[float, float, float, float] | None = None
+    center: tuple[float, float] | None = None
+    radius: float | None = None
+    wheels: tuple[int, ...] = (1, 2, 3, 4)
+
+    def __post_init__(self) -> None:
+        _checks.in_range("slip.patch.slip", self.slip, -1.0, 1.0, closed=False)
+        if (self.box is None) == (self.center is None):
+            raise MecanumError("slip.patch: expected either box or center and radius")
+        if self.box is not None:
+            b = _checks.array("slip.patch.box", self.box, (4,))
+            if not (b[0] < b[2] and b[1] < b[3]):
+                raise MecanumError(
+                    f"slip.patch.box: expected [xmin, ymin, xmax, ymax] with xmin < xmax "
+                    f"and ymin < ymax, got {b.tolist()}"
+                )
+            if self.radius is not None:
+                raise MecanumError("slip.patch.radius: only with center, not with box")
+            object.__setattr__(self, "box", tuple(float(x) for x in b))
+        else:
+            c = _checks.array("slip.patch.center", self.center, (2,))
+            if self.radius is None:
+                raise MecanumError("slip.patch.radius: missing (expected with center), m")
+            _checks.positive("slip.patch.radius", self.radius)
+            object.__setattr__(self, "center", tuple(float(x) for x in c))
+        wheels = tuple(self.wheels)
+        if not wheels or any(
+            isinstance(w, bool) or not isinstance(w, (int, np.integer)) or not 1 <= w <= 4
+            for w in wheels
+        ):
+            raise MecanumError(f"slip.patch.wheels: expected wheel numbers 1-4, got {wheels!r}")
+        object.__setattr__(self, "wheels", tuple(int(w) for w in wheels))
+
+    def geometry_row(self) -> np.ndarray:
+        """[0, xmin, ymin, xmax, ymax] for a box, [1, cx, cy, radius, 0] for a circle."""
+        if self.box is not None:
+            return np.array([0.0, *self.box])
+        return np.array([1.0, *self.center, float(self.radius), 0.0])
+
+    def wheel_mask(self) -> np.ndarray:
+        """(4,) 1.0 for each wheel the patch applies to."""
+        m = np.zeros(4)
+        m[[w - 1 for w in self.wheels]] = 1.0
+        return m
 
 
 class SlipTable(NamedTuple):
-    """A :class:`SlipProfile`'s arrays, as the compiled core takes them."""
+    """A :class:`SlipProfile`'s arrays, as the compiled core takes them: the time profile,
+    ``reverse`` (4,) (NaN: the profile's value), the patches' ``patch_geom`` (P, 5) (see
+    :meth:`Patch.geometry_row`), ``patch_wheels`` (P, 4) and ``patch_slip`` (P,)."""
 
     times: np.ndarray
     values: np.ndarray
     amplitude: np.ndarray
     period: np.ndarray
     phase: np.ndarray
+    reverse: np.ndarray
+    patch_geom: np.ndarray
+    patch_wheels: np.ndarray
+    patch_slip: np.ndarray
 
 
 @njit
@@ -123,6 +231,39 @@ def slip_at(table, t, out):
         if amplitude[i] != 0.0:
             s += amplitude[i] * math.sin(2.0 * math.pi * t / period[i] + phase[i])
         out[i] = s
+
+
+@njit
+def floor_slip(table, t, pose, wheel_xy, q, q0, out):
+    """The slip of each wheel over the step starting at t (s), into ``out`` (4,).
+
+    The profile's value, replaced by ``reverse`` for a wheel turning backwards (its rate
+    q[q0 + i] < 0 at the start of the step), replaced by the slip of the last patch that
+    contains the wheel's contact point (world position of its body position wheel_xy[i]
+    (4, 2) m at the vehicle ``pose`` (3,)) and applies to it.
+    """
+    slip_at(table, t, out)
+    c = math.cos(pose[2])
+    s = math.sin(pose[2])
+    geom = table.patch_geom
+    for i in range(4):
+        if q[q0 + i] < 0.0 and not math.isnan(table.reverse[i]):
+            out[i] = table.reverse[i]
+        if geom.shape[0] == 0:
+            continue
+        wx = pose[0] + c * wheel_xy[i, 0] - s * wheel_xy[i, 1]
+        wy = pose[1] + s * wheel_xy[i, 0] + c * wheel_xy[i, 1]
+        for k in range(geom.shape[0]):
+            if table.patch_wheels[k, i] < 0.5:
+                continue
+            if geom[k, 0] < 0.5:
+                inside = geom[k, 1] <= wx <= geom[k, 3] and geom[k, 2] <= wy <= geom[k, 4]
+            else:
+                dx = wx - geom[k, 1]
+                dy = wy - geom[k, 2]
+                inside = dx * dx + dy * dy <= geom[k, 3] * geom[k, 3]
+            if inside:
+                out[i] = table.patch_slip[k]
 
 
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
