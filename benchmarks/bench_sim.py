@@ -8,6 +8,8 @@ Figures (all wall-clock on this machine, best of several repetitions where state
 
 - realtime_factor_single: simulated seconds per wall second, benchmark trajectory, varying
   slip, both rectifications, 1 kHz servo, no log (best of 5; includes preparing the run).
+- traction_realtime_factor: the same benchmark with the oracle on the traction plant
+  (friction 1, no slip profile; best of 3).
 - compile_s: first run in a fresh process with an empty kernel cache (compiles every kernel
   the run needs); cached_load_s: the same in a second fresh process (the cache is used).
 - batch_steps_per_s: vehicle-servo-steps per second over a batch of scenario variants
@@ -74,6 +76,25 @@ def realtime_factor() -> tuple[float, float]:
     simulate(sc)
     best = min(_timed(lambda: simulate(sc)) for _ in range(5))
     return sc.duration / best, best
+
+
+def traction_realtime_factor(friction: float = 1.0) -> float:
+    """The benchmark with the oracle on the traction plant (mu = ``friction``), no log."""
+    from dataclasses import replace
+
+    from mecanum import slip
+    from mecanum.params import PlantParams
+    from mecanum.sim import simulate
+
+    sc = replace(
+        _benchmark_scenario(),
+        estimator="oracle",
+        slip=slip.none(),
+        plant=PlantParams(kind="traction", friction=friction),
+    )
+    simulate(sc)
+    best = min(_timed(lambda: simulate(sc)) for _ in range(3))
+    return sc.duration / best
 
 
 def _timed(fn) -> float:
@@ -262,6 +283,7 @@ def main() -> int:
         f"{platform.python_version()}, {platform.platform()}",
     }
     res["realtime_factor_single"], res["single_run_s"] = realtime_factor()
+    res["traction_realtime_factor"] = traction_realtime_factor()
     res["compile_s"], res["cached_load_s"] = compile_times()
     res["batch_steps_per_s"], res["batch_workers"] = batch_throughput(20 if quick else 1000)
     res["batch_size"] = 20 if quick else 1000
@@ -286,6 +308,11 @@ def main() -> int:
             "real-time factor, one run (both, varying)",
             f"{res['realtime_factor_single']:.0f}x",
             f"{res['single_run_s'] * 1e3:.1f} ms for 53.9 s",
+        ),
+        (
+            "real-time factor, traction plant (oracle, mu 1)",
+            f"{res['traction_realtime_factor']:.0f}x",
+            "sub-stepped friction physics",
         ),
         (
             "compile, first run / cached load",

@@ -377,3 +377,42 @@ class WpilibParams:
             raise MecanumError(
                 f"wpilib.ideal_gyro: expected true or false, got {self.ideal_gyro!r}"
             )
+
+
+PLANT_KINDS = ("kinematic", "traction")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """The true vehicle the simulator runs (``[plant]``).
+
+    ``kinematic``: the paper's plant, slip prescribed by ``[slip]``. ``traction``: a rigid
+    chassis on four wheels whose slip emerges from Coulomb friction along each roller axis
+    (``friction`` mu, ``cog_height`` m for load transfer, ``creep_speed`` m/s the friction
+    law's regularisation; see :mod:`mecanum.traction`).
+    """
+
+    kind: str = "kinematic"
+    friction: float = 1.0
+    cog_height: float = 0.0
+    creep_speed: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.kind not in PLANT_KINDS:
+            raise MecanumError(
+                f"plant.kind: expected one of {', '.join(PLANT_KINDS)}, got {str(self.kind)[:80]!r}"
+            )
+        _checks.positive("plant.friction", self.friction)
+        _checks.nonnegative("plant.cog_height", self.cog_height)
+        _checks.positive("plant.creep_speed", self.creep_speed)
+
+    @property
+    def options(self) -> dict[str, float]:
+        """Keyword options of :func:`mecanum.plant.make_plant` for this kind."""
+        if self.kind == "traction":
+            return {
+                "friction": self.friction,
+                "cog_height": self.cog_height,
+                "creep_speed": self.creep_speed,
+            }
+        return {}

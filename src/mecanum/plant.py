@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from numba.extending import overload
 
 from . import _checks
 from ._jit import njit
@@ -25,6 +26,19 @@ from .kinematics import advance, body_increment, jacobian_pinv, wheel_positions
 from .layout import new_record, record_dtype
 from .params import VehicleParams
 from .slip import SlipProfile, floor_slip
+from .traction import TractionPlant, TractionPlantRecord, traction_record, traction_step
+
+__all__ = [
+    "KinematicPlantRecord",
+    "KinematicSlipPlant",
+    "Plant",
+    "TractionPlant",
+    "TractionPlantRecord",
+    "make_plant",
+    "plant_record",
+    "plant_slip",
+    "plant_step",
+]
 
 
 class Plant(Protocol):
@@ -84,7 +98,7 @@ class KinematicPlantRecord(NamedTuple):
 
 
 @njit
-def plant_step(plant, tau):
+def kinematic_step(plant, tau):
     """Advance the kinematic-slip plant one servo period in place.
 
     x[k+1] = A_d·x[k] + B_d·tau[k] (x = [theta; theta_dot], tau (4,) N·m held over the
@@ -207,5 +221,72 @@ class KinematicSlipPlant:
         tau = _checks.array("torques", torques, (4,))
         cfg = self._plant.cfg[0]
         floor_slip(self._slip_table, self.time, self._pose, cfg["wheel_xy"], self._q, 4, self._slip)
-        plant_step(self._plant, tau)
+        kinematic_step(self._plant, tau)
         self._ticks += 1
+
+
+# --------------------------------------------------------------------------- plant families
+
+PlantRecord = KinematicPlantRecord | TractionPlantRecord
+
+
+def plant_step(plant, tau):
+    """Advance any plant record one servo period with torques ``tau`` (4,) N·m (compiled:
+    resolved by the record's type, like the estimator families)."""
+    if isinstance(plant, TractionPlantRecord):
+        traction_step(plant, tau)
+    else:
+        kinematic_step(plant, tau)
+
+
+def plant_slip(plant, table, t, out):
+    """The slip of the step starting at t (s) into ``out`` (4,): the floor's (profile,
+    reverse, patches) on the kinematic plant; the traction plant's measured slip of the last
+    step (its slip comes from friction, not from the table)."""
+    st = plant.state[0]
+    if isinstance(plant, TractionPlantRecord):
+        for i in range(4):
+            out[i] = st["slip"][i]
+    else:
+        floor_slip(table, t, st["pose"], plant.cfg[0]["wheel_xy"], st["q"], 4, out)
+
+
+@overload(plant_step)
+def _ov_plant_step(plant, tau):
+    cls = getattr(plant, "instance_class", None)
+    if cls is TractionPlantRecord:
+        return lambda plant, tau: traction_step(plant, tau)
+    if cls is KinematicPlantRecord:
+        return lambda plant, tau: kinematic_step(plant, tau)
+    return None
+
+
+@njit
+def _measured_slip(plant, out):
+    st = plant.state[0]
+    for i in range(4):
+        out[i] = st.slip[i]
+
+
+@njit
+def _floor_slip(plant, table, t, out):
+    st = plant.state[0]
+    floor_slip(table, t, st.pose, plant.cfg[0].wheel_xy, st.q, 4, out)
+
+
+@overload(plant_slip)
+def _ov_plant_slip(plant, table, t, out):
+    cls = getattr(plant, "instance_class", None)
+    if cls is TractionPlantRecord:
+        return lambda plant, table, t, out: _measured_slip(plant, out)
+    if cls is KinematicPlantRecord:
+        return lambda plant, table, t, out: _floor_slip(plant, table, t, out)
+    return None
+
+
+def make_plant(kind: str, vehicle: VehicleParams, period_s: float, slip=None, **options):
+    """The plant record of ``kind`` (``kinematic`` or ``traction``; options: ``friction``,
+    ``cog_height`` for the traction plant)."""
+    if kind == "traction":
+        return traction_record(vehicle, period_s, **options)
+    return plant_record(vehicle, period_s, slip=slip)

@@ -26,6 +26,7 @@ from .estimation import registry
 from .params import (
     EncoderParams,
     KalmanParams,
+    PlantParams,
     PositionParams,
     RectificationParams,
     ServoParams,
@@ -52,6 +53,8 @@ class Scenario:
     trajectory: Trajectory
     name: str = "scenario"
     vehicle: VehicleParams = field(default_factory=VehicleParams)
+    plant: PlantParams = field(default_factory=PlantParams)
+    """The true vehicle: the kinematic-slip plant or the traction plant."""
     timing: TimingParams = field(default_factory=TimingParams)
     servo: ServoParams = field(default_factory=ServoParams)
     position: PositionParams = field(default_factory=PositionParams)
@@ -207,6 +210,7 @@ def _dataclass_keys(cls: type) -> dict[str, _Key]:
 
 _PARAM_SECTIONS: dict[str, type] = {
     "vehicle": VehicleParams,
+    "plant": PlantParams,
     "timing": TimingParams,
     "servo": ServoParams,
     "position": PositionParams,
@@ -284,6 +288,7 @@ OUTPUT_KEYS: dict[str, _Key] = {"log_period": _Key(_number)}
 SECTIONS = (
     "name",
     "vehicle",
+    "plant",
     "timing",
     "servo",
     "position",
@@ -618,6 +623,14 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
                 timing.position_period,
                 "timing.position_period",
                 out,
+            )
+
+    plant: PlantParams | None = params["plant"]
+    if plant is not None and plant.kind != "kinematic" and slip is not None:
+        if not slip.is_none:
+            out.add(
+                f"slip: expected kind = 'none' with plant.kind = {plant.kind!r} (its slip "
+                "comes from friction), got a slip profile or field"
             )
 
     if out.problems:

@@ -41,10 +41,10 @@ from .layout import (
     record_dict,
     record_dtype,
 )
-from .plant import KinematicPlantRecord, plant_record, plant_step
+from .plant import PlantRecord, make_plant, plant_slip, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes, quantise
-from .slip import SlipTable, floor_slip
+from .slip import SlipTable
 
 __all__ = ["LOG_COLUMNS", "Prepared", "SimResult", "prepare", "run_prepared", "simulate"]
 
@@ -111,7 +111,7 @@ class SimRecord(NamedTuple):
     """Everything the compiled loop carries, block by block."""
 
     n_ticks: int
-    plant: KinematicPlantRecord
+    plant: PlantRecord
     slip: SlipTable
     sensors: Sensors
     controller: ControllerRecord
@@ -208,7 +208,7 @@ def act(i, sim, given):
         prev_true[j] = pose[j]
     t = i * sched.servo_period
     slip = pst.slip
-    floor_slip(sim.slip, t, pose, sim.plant.cfg[0].wheel_xy, pst.q, 4, slip)
+    plant_slip(sim.plant, sim.slip, t, slip)
     if i % sched.n_pos == 0:
         _metrics_sample(m, r_row, pose, est)
     lg = sim.log
@@ -378,7 +378,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     log = np.zeros((n_rows, LOG_WIDTH))
     record = SimRecord(
         n_ticks=n_ticks,
-        plant=plant_record(sc.vehicle, ts, slip=sc.slip),
+        plant=make_plant(sc.plant.kind, sc.vehicle, ts, sc.slip, **sc.plant.options),
         slip=sc.slip.table,
         sensors=sensors,
         controller=ctl,

@@ -105,6 +105,18 @@ class SlipProfile:
         return out[0] if np.ndim(t) == 0 else out
 
     @property
+    def is_none(self) -> bool:
+        """No slip anywhere: zero profile, no field."""
+        return (
+            not np.any(self.values)
+            and not np.any(self.amplitude)
+            and self.lateral == 0.0
+            and self.yaw == 0.0
+            and (self.reverse is None or not np.any(self.reverse))
+            and not self.patches
+        )
+
+    @property
     def body_scale(self) -> tuple[float, float, float]:
         """(1, 1 - lateral, 1 - yaw): the body-frame scale of the true twist."""
         return (1.0, 1.0 - self.lateral, 1.0 - self.yaw)
