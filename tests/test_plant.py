@@ -34,7 +34,7 @@ def run_kernel(rates: np.ndarray, s: np.ndarray, n: int, pose0=(0.0, 0.0, 0.0)):
     st["slip"] = s
     tau = np.zeros(4)
     for _ in range(n):
-        plant_step(plant, tau)
+        plant_step(plant, tau, np.zeros(4))
     return st["q"].copy(), st["pose"].copy()
 
 
@@ -100,7 +100,7 @@ def test_kernel_applies_bd_and_ad() -> None:
     st = plant.state[0]
     st["q"] = q0
     st["slip"] = np.zeros(4)
-    plant_step(plant, tau)
+    plant_step(plant, tau, np.zeros(4))
     np.testing.assert_allclose(st["q"], ad @ q0 + bd @ tau, rtol=1e-12, atol=1e-12)
 
 

@@ -11,6 +11,7 @@ Vehicles" gives no numbers).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -416,3 +417,100 @@ class PlantParams:
                 "creep_speed": self.creep_speed,
             }
         return {}
+
+
+def _wheel(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 4:
+        raise MecanumError(f"{name}: expected a wheel 1-4 (0: none), got {value!r}")
+    return int(value)
+
+
+def _window(name: str, start: float, end: float) -> None:
+    _checks.nonnegative(f"{name}_start", start)
+    if not end > start:
+        raise MecanumError(f"{name}_end: expected after {name}_start ({start} s), got {end!r} s")
+
+
+@dataclass(frozen=True)
+class FaultParams:
+    """Faults of the drives, the encoders and the vision fixes (``[faults]``), each with its
+    unit; windows are [start, end) s of simulated time (``end = inf``: to the end). All draws
+    come from a generator seeded by ``seed``.
+
+    Actuators: ``dead_wheel`` gives no torque; ``locked_wheel`` is braked (its rate held at
+    zero; traction plant only); ``torque_limits`` (4, N·m) replace the vehicle's limit per
+    wheel; ``actuator_lag`` (s) is a first-order lag between command and torque.
+    Encoders: ``counts_per_rev`` (4) per wheel (replaces ``encoder.counts_per_rev``);
+    ``glitch_rate`` (1/s per wheel) jumps of ``glitch_counts`` counts (a count is 2π/4096
+    rad on an ideal encoder), kept from then on; ``stuck_wheel``'s reading freezes; the drives'
+    wheel-rate measurement gets Gaussian noise ``rate_noise`` (rad/s).
+    Fixes: ``fix_latency_jitter`` (s) extra delay, uniform in [0, jitter] per fix (fixes
+    arrive out of order when it exceeds the period); a fraction ``stale_fraction`` of the fixes
+    arrives ``stale_delay`` s late (older than an estimator's history); a fraction
+    ``future_fraction`` is stamped ``future_offset`` s ahead of its capture; dropouts
+    (``vision.dropout``) come in bursts of mean length ``burst_length`` fixes
+    (Gilbert-Elliott; 1 = independent).
+    """
+
+    dead_wheel: int = 0
+    dead_start: float = 0.0
+    dead_end: float = float("inf")
+    locked_wheel: int = 0
+    locked_start: float = 0.0
+    locked_end: float = float("inf")
+    torque_limits: tuple[float, ...] = ()
+    actuator_lag: float = 0.0
+    counts_per_rev: tuple[float, ...] = ()
+    glitch_rate: float = 0.0
+    glitch_counts: int = 1
+    stuck_wheel: int = 0
+    stuck_start: float = 0.0
+    stuck_end: float = float("inf")
+    rate_noise: float = 0.0
+    fix_latency_jitter: float = 0.0
+    stale_fraction: float = 0.0
+    stale_delay: float = 5.0
+    future_fraction: float = 0.0
+    future_offset: float = 1.0
+    burst_length: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("dead", "locked", "stuck"):
+            _wheel(f"faults.{name}_wheel", getattr(self, f"{name}_wheel"))
+            _window(f"faults.{name}", getattr(self, f"{name}_start"), getattr(self, f"{name}_end"))
+        if self.torque_limits:
+            if len(self.torque_limits) != 4:
+                raise MecanumError(
+                    f"faults.torque_limits: expected 4 values (N·m), got {self.torque_limits!r}"
+                )
+            for i, v in enumerate(self.torque_limits):
+                _checks.nonnegative(f"faults.torque_limits[{i}]", v)
+        _checks.nonnegative("faults.actuator_lag", self.actuator_lag)
+        if self.counts_per_rev:
+            if len(self.counts_per_rev) != 4:
+                raise MecanumError(
+                    f"faults.counts_per_rev: expected 4 values, got {self.counts_per_rev!r}"
+                )
+            for i, v in enumerate(self.counts_per_rev):
+                if not (float(v) == int(v) and 0 <= v <= 2**31):
+                    raise MecanumError(
+                        f"faults.counts_per_rev[{i}]: expected an integer in [0, 2^31], got {v!r}"
+                    )
+        _checks.nonnegative("faults.glitch_rate", self.glitch_rate)
+        if isinstance(self.glitch_counts, bool) or not isinstance(self.glitch_counts, int):
+            raise MecanumError(
+                f"faults.glitch_counts: expected an integer, got {self.glitch_counts!r}"
+            )
+        _checks.nonnegative("faults.rate_noise", self.rate_noise)
+        _checks.nonnegative("faults.fix_latency_jitter", self.fix_latency_jitter)
+        _checks.in_range("faults.stale_fraction", self.stale_fraction, 0.0, 1.0)
+        _checks.positive("faults.stale_delay", self.stale_delay)
+        _checks.in_range("faults.future_fraction", self.future_fraction, 0.0, 1.0)
+        _checks.positive("faults.future_offset", self.future_offset)
+        if not self.burst_length >= 1.0 or not math.isfinite(self.burst_length):
+            raise MecanumError(
+                "faults.burst_length: expected a mean burst length >= 1 fix, got "
+                f"{self.burst_length!r}"
+            )
+        _check_seed("faults.seed", self.seed)

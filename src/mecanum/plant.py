@@ -230,11 +230,13 @@ class KinematicSlipPlant:
 PlantRecord = KinematicPlantRecord | TractionPlantRecord
 
 
-def plant_step(plant, tau):
-    """Advance any plant record one servo period with torques ``tau`` (4,) N·m (compiled:
-    resolved by the record's type, like the estimator families)."""
+def plant_step(plant, tau, locked):
+    """Advance any plant record one servo period with torques ``tau`` (4,) N·m; ``locked``
+    (4,) 1.0 for a braked wheel (the traction plant; the kinematic plant cannot express one,
+    which the scenario refuses). Compiled: resolved by the record's type, like the estimator
+    families."""
     if isinstance(plant, TractionPlantRecord):
-        traction_step(plant, tau)
+        traction_step(plant, tau, locked)
     else:
         kinematic_step(plant, tau)
 
@@ -252,12 +254,12 @@ def plant_slip(plant, table, t, out):
 
 
 @overload(plant_step)
-def _ov_plant_step(plant, tau):
+def _ov_plant_step(plant, tau, locked):
     cls = getattr(plant, "instance_class", None)
     if cls is TractionPlantRecord:
-        return lambda plant, tau: traction_step(plant, tau)
+        return lambda plant, tau, locked: traction_step(plant, tau, locked)
     if cls is KinematicPlantRecord:
-        return lambda plant, tau: kinematic_step(plant, tau)
+        return lambda plant, tau, locked: kinematic_step(plant, tau)
     return None
 
 

@@ -25,6 +25,7 @@ from .errors import MecanumError
 from .estimation import registry
 from .params import (
     EncoderParams,
+    FaultParams,
     KalmanParams,
     PlantParams,
     PositionParams,
@@ -67,6 +68,8 @@ class Scenario:
     """Tuning of the ``kalman`` estimator."""
     wpilib: WpilibParams = field(default_factory=WpilibParams)
     """Tuning of the ``wpilib`` comparator."""
+    faults: FaultParams = field(default_factory=FaultParams)
+    """Faults of the drives, encoders and fixes (none by default)."""
     log_period: float = 0.01
     """Log sample period, s (a multiple of the position period); 0 turns logging off."""
 
@@ -219,6 +222,7 @@ _PARAM_SECTIONS: dict[str, type] = {
     "rectification": RectificationParams,
     "kalman": KalmanParams,
     "wpilib": WpilibParams,
+    "faults": FaultParams,
 }
 """Sections whose keys are the field names of a parameter dataclass."""
 
@@ -300,6 +304,7 @@ SECTIONS = (
     "rectification",
     "kalman",
     "wpilib",
+    "faults",
     "output",
 )
 """Top-level keys of a scenario file: ``name`` and the sections, in the documented order."""
@@ -631,6 +636,14 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             out.add(
                 f"slip: expected kind = 'none' with plant.kind = {plant.kind!r} (its slip "
                 "comes from friction), got a slip profile or field"
+            )
+
+    faults: FaultParams | None = params["faults"]
+    if faults is not None and faults.locked_wheel and plant is not None:
+        if plant.kind == "kinematic":
+            out.add(
+                "faults.locked_wheel: expected plant.kind = 'traction' (a braked wheel slides "
+                "on the floor; the kinematic plant has no wheel-floor forces)"
             )
 
     if out.problems:

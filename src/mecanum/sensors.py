@@ -13,7 +13,7 @@ import numpy as np
 from . import _checks
 from ._jit import njit
 from .errors import MecanumError
-from .params import EncoderParams, VisionParams
+from .params import EncoderParams, FaultParams, VisionParams
 
 
 @njit
@@ -51,17 +51,40 @@ class FixPlan:
     """The random draws of every vision fix of a run, made before the run (seeded).
 
     Row k describes fix k+1, captured at t = (k+1)·period: ``arrives`` (False = dropped),
-    ``offset`` (3,) additive error (x m, y m, theta rad: noise plus any outlier).
+    ``offset`` (3,) additive error (x m, y m, theta rad: noise plus any outlier); with
+    faults, ``delay`` (s) added to the latency (jitter, stale fixes) and ``stamp_offset``
+    (s) added to the capture time it is stamped with (future-stamped fixes).
     """
 
     capture_times: np.ndarray
     arrives: np.ndarray
     offset: np.ndarray
     outlier: np.ndarray
+    delay: np.ndarray | None = None
+    stamp_offset: np.ndarray | None = None
 
 
-def plan_fixes(params: VisionParams, duration: float) -> FixPlan:
-    """Draw dropouts, noise and outliers for every fix within ``duration`` s (seeded)."""
+def _bursty_arrivals(n: int, dropout: float, burst: float, rng: np.random.Generator):
+    """Gilbert-Elliott dropouts: stationary loss probability ``dropout``, mean burst length
+    ``burst`` fixes (P(lost -> arrives) = 1/burst)."""
+    if dropout <= 0.0:
+        return np.ones(n, dtype=bool)
+    if dropout >= 1.0:
+        return np.zeros(n, dtype=bool)
+    p_recover = 1.0 / burst
+    p_lose = min(1.0, dropout * p_recover / (1.0 - dropout))
+    u = rng.random(n)
+    lost = np.empty(n, dtype=bool)
+    state = rng.random() < dropout
+    for k in range(n):
+        lost[k] = state
+        state = (u[k] >= p_recover) if state else (u[k] < p_lose)
+    return ~lost
+
+
+def plan_fixes(params: VisionParams, duration: float, faults: FaultParams | None = None) -> FixPlan:
+    """Draw dropouts, noise and outliers for every fix within ``duration`` s (seeded by
+    ``vision.seed``) and, with ``faults``, their timing faults (seeded by ``faults.seed``)."""
     dur = _checks.positive("duration", duration)
     n = math.floor(dur / params.period + 1e-9) if params.enabled else 0
     rng = np.random.default_rng(params.seed)
@@ -77,7 +100,15 @@ def plan_fixes(params: VisionParams, duration: float) -> FixPlan:
     off[:, 0] += np.where(outlier, params.outlier_size * np.cos(ang), 0.0)
     off[:, 1] += np.where(outlier, params.outlier_size * np.sin(ang), 0.0)
     off[:, 2] += np.where(outlier, params.outlier_heading * sign, 0.0)
-    return FixPlan(times, arrives, off, outlier)
+    delay, stamp = np.zeros(n), np.zeros(n)
+    if faults is not None:
+        frng = np.random.default_rng([faults.seed, 2])
+        if faults.burst_length > 1.0:
+            arrives = _bursty_arrivals(n, params.dropout, faults.burst_length, frng)
+        delay = frng.uniform(0.0, faults.fix_latency_jitter, n)
+        delay += np.where(frng.random(n) < faults.stale_fraction, faults.stale_delay, 0.0)
+        stamp = np.where(frng.random(n) < faults.future_fraction, faults.future_offset, 0.0)
+    return FixPlan(times, arrives, off, outlier, delay, stamp)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,14 @@ from .control.servo import ServoGains
 from .errors import MecanumError
 from .estimation import registry
 from .estimation.family import estimator_kappa, make_estimator
+from .faults import (
+    FaultRecord,
+    drive_torques,
+    hold_stuck,
+    make_faults,
+    read_encoders,
+    read_rates,
+)
 from .geometry import wrap_angle
 from .layout import (
     FIX_SIZE,
@@ -43,7 +51,7 @@ from .layout import (
 )
 from .plant import PlantRecord, make_plant, plant_slip, plant_step
 from .scenario import Scenario
-from .sensors import plan_fixes, quantise
+from .sensors import plan_fixes
 from .slip import SlipTable
 
 __all__ = ["LOG_COLUMNS", "Prepared", "SimResult", "prepare", "run_prepared", "simulate"]
@@ -55,7 +63,6 @@ SENSOR_STATE_DTYPE = record_dtype(
         ("theta_meas", np.float64, (4,)),  # encoder reading, rad
         ("rate", np.float64, (4,)),  # the drives' wheel rates, rad/s
         ("fix", np.float64, (FIX_SIZE,)),  # the Fix record of this tick
-        ("pending", np.float64, (3,)),  # captured fix waiting for its arrival
     ]
 )
 """State of the simulated sensors."""
@@ -70,20 +77,24 @@ LOG_STATE_DTYPE = record_dtype(
 
 class FixPlan(NamedTuple):
     """The planned fixes: capture and arrival ticks (int64), arrives (bool: not dropped),
-    offset (F, 3) additive error (x m, y m, theta rad)."""
+    offset (F, 3) additive error (x m, y m, theta rad), the capture time each is stamped
+    with (s), ``order`` (int64) the fixes by arrival (at most one a tick), and ``captured``
+    (F, 3) the measured poses, filled at capture."""
 
     capture: np.ndarray
     arrive: np.ndarray
     ok: np.ndarray
     offset: np.ndarray
+    stamp: np.ndarray
+    order: np.ndarray
+    captured: np.ndarray
 
 
 class Sensors(NamedTuple):
     """Encoders and vision: ``noise`` (n, 4) rad holds the encoder noise of this chunk's
     encoder samples from number ``noise_first`` on (empty: no noise); ``fix_log`` (F, 2)
-    [capture time s, arrived (0/1)] per planned fix."""
+    [capture time s, arrived (0/1)] per planned fix. (Quantisation: ``faults``.)"""
 
-    counts_per_rev: int
     plan: FixPlan
     noise: np.ndarray
     noise_first: int
@@ -115,6 +126,7 @@ class SimRecord(NamedTuple):
     slip: SlipTable
     sensors: Sensors
     controller: ControllerRecord
+    faults: FaultRecord
     reference: Reference
     metrics: np.ndarray
     log: LogBuffer
@@ -146,39 +158,41 @@ def _metrics_sample(m, r, pose, est):
 
 @njit
 def sense(i, sim):
-    """Sensors at tick i: encoders, the drives' rates, fix capture and arrival."""
+    """Sensors at tick i: encoders (with their faults), the drives' rates, fix capture and
+    arrival."""
     sen = sim.sensors
     ss = sen.state[0]
     q = sim.plant.state[0].q
     theta = ss.theta_meas
-    quantise(q, sen.counts_per_rev, theta)
+    read_encoders(sim.faults, i, q, theta)
     n_enc = sim.controller.schedule[0].n_enc
     if sen.noise.shape[0] > 0 and i > 0 and i % n_enc == 0:
         e = i // n_enc - sen.noise_first
         for c in range(4):
             theta[c] += sen.noise[e, c]
-    for c in range(4):
-        ss.rate[c] = q[4 + c]
+    hold_stuck(sim.faults, i, theta)
+    read_rates(sim.faults, i, q, ss.rate)
     plan = sen.plan
     n_fix = plan.capture.shape[0]
     pose = sim.plant.state[0].pose
     while ss.next_capture < n_fix and plan.capture[ss.next_capture] == i:
+        k = ss.next_capture
         for j in range(3):
-            ss.pending[j] = pose[j] + plan.offset[ss.next_capture, j]
+            plan.captured[k, j] = pose[j] + plan.offset[k, j]
         ss.next_capture += 1
     fix = ss.fix
     fix[Fix.ARRIVED] = 0.0
     ts = sim.controller.schedule[0].servo_period
-    while ss.next_arrival < n_fix and plan.arrive[ss.next_arrival] == i:
-        k = ss.next_arrival
+    while ss.next_arrival < n_fix and plan.arrive[plan.order[ss.next_arrival]] == i:
+        k = plan.order[ss.next_arrival]
         sen.fix_log[k, 0] = plan.capture[k] * ts
         if plan.ok[k]:
             sen.fix_log[k, 1] = 1.0
             fix[Fix.ARRIVED] = 1.0
-            fix[Fix.T] = plan.capture[k] * ts
-            fix[Fix.X] = ss.pending[0]
-            fix[Fix.Y] = ss.pending[1]
-            fix[Fix.THETA] = ss.pending[2]
+            fix[Fix.T] = plan.stamp[k]
+            fix[Fix.X] = plan.captured[k, 0]
+            fix[Fix.Y] = plan.captured[k, 1]
+            fix[Fix.THETA] = plan.captured[k, 2]
         ss.next_arrival += 1
 
 
@@ -231,7 +245,9 @@ def act(i, sim, given):
             out[b + Wheel.KAPPA] = kappa[k0 + c]
         lst.next_row += 1
     if i < sim.n_ticks:
-        plant_step(sim.plant, cs.tau)
+        drive_torques(sim.faults, i, cs.tau)
+        fst = sim.faults.state[0]
+        plant_step(sim.plant, fst.tau, fst.locked)
 
 
 @njit(inline=False, nogil=True, nrt=False)
@@ -291,6 +307,8 @@ class Prepared:
     """(rows, LOG_WIDTH) the whole run's log when kept in memory (else no rows)."""
     noise_rng: np.random.Generator
     """Source of the encoder noise, drawn chunk by chunk (the same stream for every path)."""
+    rate_noise_rng: np.random.Generator
+    """Source of the wheel-rate noise (``faults.rate_noise``), drawn chunk by chunk."""
     python_estimator: object | None = None
 
     def reference(self, ip0: int, ip1: int) -> tuple[np.ndarray, np.ndarray]:
@@ -330,6 +348,35 @@ def _python_estimator(spec: registry.EstimatorSpec, scenario: Scenario) -> objec
     return cls(scenario.vehicle, params, scenario.timing.encoder_period)
 
 
+def fix_plan(fixes, n_vis: int, n_lat: int, ts: float, n_ticks: int) -> FixPlan:
+    """The fixes on the tick schedule: fix k captured at tick (k+1)·n_vis, arriving n_lat
+    ticks (plus its planned delay) later; at most one arrives a tick (a later one in the same
+    tick waits a tick: arrival order kept); only fixes arriving within the run are kept."""
+    n = fixes.capture_times.shape[0]
+    capture = np.arange(1, n + 1, dtype=np.int64) * n_vis
+    delay = np.zeros(n) if fixes.delay is None else fixes.delay
+    stamp_off = np.zeros(n) if fixes.stamp_offset is None else fixes.stamp_offset
+    arrive = capture + n_lat + np.round(delay / ts).astype(np.int64)
+    order = np.argsort(arrive, kind="stable")
+    for m in range(1, n):  # one arrival a tick
+        if arrive[order[m]] <= arrive[order[m - 1]]:
+            arrive[order[m]] = arrive[order[m - 1]] + 1
+    keep = arrive <= n_ticks
+    index = np.flatnonzero(keep)
+    renumber = np.full(n, -1, dtype=np.int64)
+    renumber[index] = np.arange(index.size)
+    kept_order = renumber[order[keep[order]]]
+    return FixPlan(
+        capture=capture[keep],
+        arrive=arrive[keep],
+        ok=fixes.arrives[keep].copy(),
+        offset=np.ascontiguousarray(fixes.offset[keep]),
+        stamp=capture[keep] * ts + stamp_off[keep],
+        order=np.ascontiguousarray(kept_order),
+        captured=np.zeros((index.size, 3)),
+    )
+
+
 def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     """Validate the scenario's timing and build every record of the run.
 
@@ -356,18 +403,8 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     python_est = _python_estimator(spec, sc) if not spec.compiled else None
     est = make_estimator(spec, sc.vehicle, timing, sc.rectification, sc.kalman, vis.latency + 0.5)
     ctl, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est)
-    fixes = plan_fixes(vis, duration)
-    fix_capture = np.arange(1, fixes.capture_times.shape[0] + 1, dtype=np.int64) * n_vis
-    fix_arrive = fix_capture + n_lat
-    keep = fix_arrive <= n_ticks
-    plan = FixPlan(
-        capture=fix_capture[keep],
-        arrive=fix_arrive[keep],
-        ok=fixes.arrives[keep].copy(),
-        offset=np.ascontiguousarray(fixes.offset[keep]),
-    )
+    plan = fix_plan(plan_fixes(vis, duration, sc.faults), n_vis, n_lat, ts, n_ticks)
     sensors = Sensors(
-        counts_per_rev=int(sc.encoder.counts_per_rev),
         plan=plan,
         noise=np.zeros((0, 4)),
         noise_first=0,
@@ -382,6 +419,14 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         slip=sc.slip.table,
         sensors=sensors,
         controller=ctl,
+        faults=make_faults(
+            sc.faults,
+            sc.encoder,
+            sc.vehicle,
+            timing,
+            duration,
+            np.random.default_rng([sc.faults.seed, 0]),
+        ),
         reference=Reference(np.zeros((0, 3)), np.zeros((0, 3)), 0),
         metrics=new_record(METRICS_DTYPE),
         log=LogBuffer(log, n_log, new_record(LOG_STATE_DTYPE)),
@@ -396,6 +441,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         record=record,
         log=log,
         noise_rng=np.random.default_rng(sc.encoder.seed),
+        rate_noise_rng=np.random.default_rng([sc.faults.seed, 1]),
         python_estimator=python_est,
     )
 
@@ -426,6 +472,7 @@ def _chunks(p: Prepared, stream_log: bool) -> Iterator[tuple[int, int, SimRecord
     n_enc = int(rec.controller.schedule[0]["n_enc"])
     chunk = n_pos * max(1, round(CHUNK_S / p.scenario.timing.position_period))
     sigma = float(p.scenario.encoder.noise_rad)
+    rate_sigma = float(p.scenario.faults.rate_noise)
     log_state = rec.log.state[0]
     i0 = 0
     while i0 <= p.n_ticks:
@@ -437,6 +484,9 @@ def _chunks(p: Prepared, stream_log: bool) -> Iterator[tuple[int, int, SimRecord
         noise = np.zeros((0, 4))
         if sigma > 0.0 and e1 >= e0:
             noise = sigma * p.noise_rng.standard_normal((e1 - e0 + 1, 4))
+        rate_noise = np.zeros((0, 4))
+        if rate_sigma > 0.0:
+            rate_noise = rate_sigma * p.rate_noise_rng.standard_normal((i1 - i0, 4))
         row0 = int(log_state["next_row"])
         log_state["first_row"] = row0
         if p.n_log and stream_log:
@@ -450,6 +500,7 @@ def _chunks(p: Prepared, stream_log: bool) -> Iterator[tuple[int, int, SimRecord
             rec._replace(
                 reference=Reference(r, rd, ip0),
                 sensors=rec.sensors._replace(noise=noise, noise_first=e0),
+                faults=rec.faults._replace(rate_noise=rate_noise, rate_noise_first=i0),
                 log=rec.log._replace(rows=rows),
             ),
         )

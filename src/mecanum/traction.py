@@ -142,8 +142,9 @@ def traction_record(
 
 
 @njit
-def traction_step(plant, tau):
-    """Advance the traction plant one period with torques ``tau`` (4,) N·m held over it."""
+def traction_step(plant, tau, locked):
+    """Advance the traction plant one period with torques ``tau`` (4,) N·m held over it;
+    a wheel with ``locked[i]`` = 1 is braked (its rate held at zero: it slides)."""
     cfg = plant.cfg[0]
     st = plant.state[0]
     q, twist, accel, force, normal = st.q, st.twist, st.accel, st.force, st.normal
@@ -175,8 +176,11 @@ def traction_step(plant, tau):
             dfdu = -mu * n_i * eps * eps / (den * den * den)  # <= 0
             rhs = (tau[i] - d * rate - r * f / s2) / jw
             drhs = (-d + r * r * dfdu / 2.0) / jw  # d rhs / d rate (u falls with the rate)
-            q[4 + i] = rate + h * rhs / (1.0 - h * drhs)
-            q[i] += h * q[4 + i]
+            if locked[i] > 0.5:
+                q[4 + i] = 0.0
+            else:
+                q[4 + i] = rate + h * rhs / (1.0 - h * drhs)
+                q[i] += h * q[4 + i]
             force[i] = f
             fx += f / s2
             fy += sigma[i] * f / s2
@@ -219,7 +223,14 @@ class TractionPlant:
             vehicle, self.period_s, friction, cog_height, creep_speed, initial_pose
         )
         self._st = self._plant.state[0]
+        self._locked = np.zeros(4)
         self._ticks = 0
+
+    def lock(self, wheel: int, locked: bool = True) -> None:
+        """Brake wheel ``wheel`` (1-4) from the next step on (``locked=False`` releases it)."""
+        if isinstance(wheel, bool) or wheel not in (1, 2, 3, 4):
+            raise MecanumError(f"wheel: expected 1-4, got {wheel!r}")
+        self._locked[wheel - 1] = 1.0 if locked else 0.0
 
     @property
     def substeps(self) -> int:
@@ -266,5 +277,5 @@ class TractionPlant:
         dt = _checks.positive("dt", dt)
         if abs(dt - self.period_s) > 1e-12 * self.period_s:
             raise MecanumError(f"dt: expected the plant period {self.period_s} s, got {dt} s")
-        traction_step(self._plant, _checks.array("torques", torques, (4,)))
+        traction_step(self._plant, _checks.array("torques", torques, (4,)), self._locked)
         self._ticks += 1
