@@ -1,7 +1,7 @@
 """Determinism: the same scenario gives the same bytes in any process.
 
-Every estimator of the registry runs a short scenario with encoder noise and quantisation,
-noisy, late, dropped and outlying fixes, in two fresh Python processes: one of them first does
+Every estimator of the registry runs a short scenario with encoder noise, quantisation and
+glitches, wheel-rate noise, noisy, late, jittered, bursty-dropped and outlying fixes, in two fresh Python processes: one of them first does
 unrelated random work (numpy's legacy global generator and numba's in-kernel one, which the
 simulator must not read). ``log.csv`` and ``metrics.json`` must be identical byte for byte.
 """
@@ -36,6 +36,13 @@ SCENARIO = {
         "outliers": 0.2,
         "outlier_size": 0.5,
         "seed": 3,
+    },
+    "faults": {
+        "rate_noise": 0.05,
+        "glitch_rate": 0.5,
+        "fix_latency_jitter": 0.3,
+        "burst_length": 2.0,
+        "seed": 5,
     },
 }
 
