@@ -1,9 +1,10 @@
 """Determinism: the same scenario gives the same bytes in any process.
 
 Every estimator of the registry runs a short scenario with encoder noise, quantisation and
-glitches, wheel-rate noise, noisy, late, jittered, bursty-dropped and outlying fixes, in two fresh Python processes: one of them first does
-unrelated random work (numpy's legacy global generator and numba's in-kernel one, which the
-simulator must not read). ``log.csv`` and ``metrics.json`` must be identical byte for byte.
+glitches, wheel-rate noise, and noisy, late, jittered, bursty-dropped and outlying fixes, in
+two fresh Python processes: one of them first does unrelated random work (numpy's legacy
+global generator and numba's in-kernel one, which the simulator must not read). ``log.csv``
+and ``metrics.json`` must be identical byte for byte.
 """
 
 from __future__ import annotations

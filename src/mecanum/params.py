@@ -380,7 +380,7 @@ class WpilibParams:
             )
 
 
-PLANT_KINDS = ("kinematic", "traction")
+PLANT_KINDS = ("kinematic", "traction", "mujoco")
 
 
 @dataclass(frozen=True)
@@ -390,7 +390,9 @@ class PlantParams:
     ``kinematic``: the paper's plant, slip prescribed by ``[slip]``. ``traction``: a rigid
     chassis on four wheels whose slip emerges from Coulomb friction along each roller axis
     (``friction`` mu, ``cog_height`` m for load transfer, ``creep_speed`` m/s the friction
-    law's regularisation; see :mod:`mecanum.traction`).
+    law's regularisation; see :mod:`mecanum.traction`). ``mujoco``: an explicit-roller
+    model in MuJoCo (``friction`` only; ``pip install 'mecanum[mujoco]'``; see
+    :mod:`mecanum.mujoco_plant`).
     """
 
     kind: str = "kinematic"
@@ -410,6 +412,8 @@ class PlantParams:
     @property
     def options(self) -> dict[str, float]:
         """Keyword options of :func:`mecanum.plant.make_plant` for this kind."""
+        if self.kind == "mujoco":
+            return {"friction": self.friction}
         if self.kind == "traction":
             return {
                 "friction": self.friction,

@@ -29,6 +29,7 @@ from .slip import SlipProfile, floor_slip
 from .traction import TractionPlant, TractionPlantRecord, traction_record, traction_step
 
 __all__ = [
+    "ExternalPlantRecord",
     "KinematicPlantRecord",
     "KinematicSlipPlant",
     "Plant",
@@ -227,7 +228,24 @@ class KinematicSlipPlant:
 
 # --------------------------------------------------------------------------- plant families
 
-PlantRecord = KinematicPlantRecord | TractionPlantRecord
+EXTERNAL_STATE_DTYPE = record_dtype(
+    [
+        ("q", np.float64, (8,)),  # [theta (rad); theta_dot (rad/s)]
+        ("pose", np.float64, (3,)),  # world (x m, y m, theta rad continuous)
+        ("slip", np.float64, (4,)),  # measured slip
+    ]
+)
+"""What the compiled loop reads of a plant stepped in Python (MuJoCo)."""
+
+
+class ExternalPlantRecord(NamedTuple):
+    """A plant stepped outside the compiled loop: the loop reads ``state`` (copied from the
+    plant after every step); its compiled step does nothing."""
+
+    state: np.ndarray
+
+
+PlantRecord = KinematicPlantRecord | TractionPlantRecord | ExternalPlantRecord
 
 
 def plant_step(plant, tau, locked):
@@ -237,7 +255,7 @@ def plant_step(plant, tau, locked):
     families."""
     if isinstance(plant, TractionPlantRecord):
         traction_step(plant, tau, locked)
-    else:
+    elif isinstance(plant, KinematicPlantRecord):
         kinematic_step(plant, tau)
 
 
@@ -246,7 +264,7 @@ def plant_slip(plant, table, t, out):
     reverse, patches) on the kinematic plant; the traction plant's measured slip of the last
     step (its slip comes from friction, not from the table)."""
     st = plant.state[0]
-    if isinstance(plant, TractionPlantRecord):
+    if not isinstance(plant, KinematicPlantRecord):
         for i in range(4):
             out[i] = st["slip"][i]
     else:
@@ -260,6 +278,8 @@ def _ov_plant_step(plant, tau, locked):
         return lambda plant, tau, locked: traction_step(plant, tau, locked)
     if cls is KinematicPlantRecord:
         return lambda plant, tau, locked: kinematic_step(plant, tau)
+    if cls is ExternalPlantRecord:
+        return lambda plant, tau, locked: None
     return None
 
 
@@ -279,7 +299,7 @@ def _floor_slip(plant, table, t, out):
 @overload(plant_slip)
 def _ov_plant_slip(plant, table, t, out):
     cls = getattr(plant, "instance_class", None)
-    if cls is TractionPlantRecord:
+    if cls is TractionPlantRecord or cls is ExternalPlantRecord:
         return lambda plant, table, t, out: _measured_slip(plant, out)
     if cls is KinematicPlantRecord:
         return lambda plant, table, t, out: _floor_slip(plant, table, t, out)
@@ -287,8 +307,37 @@ def _ov_plant_slip(plant, table, t, out):
 
 
 def make_plant(kind: str, vehicle: VehicleParams, period_s: float, slip=None, **options):
-    """The plant record of ``kind`` (``kinematic`` or ``traction``; options: ``friction``,
-    ``cog_height`` for the traction plant)."""
+    """(plant record, Python-level plant or None) of ``kind``: ``kinematic``, ``traction``
+    (options ``friction``, ``cog_height``, ``creep_speed``) or ``mujoco`` (``friction``;
+    stepped in Python, its state mirrored into an :class:`ExternalPlantRecord`)."""
     if kind == "traction":
-        return traction_record(vehicle, period_s, **options)
-    return plant_record(vehicle, period_s, slip=slip)
+        return traction_record(vehicle, period_s, **options), None
+    if kind == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        plant = MujocoPlant(vehicle, options["friction"], period_s)
+        rec = ExternalPlantRecord(new_record(EXTERNAL_STATE_DTYPE))
+        mirror_plant(plant, rec)
+        return rec, plant
+    return plant_record(vehicle, period_s, slip=slip), None
+
+
+def mirror_plant(plant, rec: ExternalPlantRecord) -> None:
+    """Copy a Python-level plant's wheel state, pose and slip into its record (the plant's
+    own ``mirror(q, pose, slip)`` when it has one: the fast path)."""
+    st = rec.state[0]
+    if hasattr(plant, "mirror"):
+        plant.mirror(st["q"], st["pose"], st["slip"])
+        return
+    st["q"][:4] = plant.wheel_angles
+    st["q"][4:] = plant.wheel_rates
+    st["pose"] = plant.pose
+    st["slip"] = plant.wheel_slip
+
+
+def __getattr__(name: str):
+    if name == "MujocoPlant":  # the optional extra is imported only when asked for
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant
+    raise AttributeError(name)

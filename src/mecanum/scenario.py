@@ -640,9 +640,10 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
 
     faults: FaultParams | None = params["faults"]
     if faults is not None and faults.locked_wheel and plant is not None:
-        if plant.kind == "kinematic":
+        if plant.kind == "kinematic":  # a locked wheel needs a plant with floor forces
             out.add(
-                "faults.locked_wheel: expected plant.kind = 'traction' (a braked wheel slides "
+                "faults.locked_wheel: expected plant.kind = 'traction' or 'mujoco' (a braked "
+                "wheel slides "
                 "on the floor; the kinematic plant has no wheel-floor forces)"
             )
 

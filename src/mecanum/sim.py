@@ -49,7 +49,7 @@ from .layout import (
     record_dict,
     record_dtype,
 )
-from .plant import PlantRecord, make_plant, plant_slip, plant_step
+from .plant import PlantRecord, make_plant, mirror_plant, plant_slip, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes
 from .slip import SlipTable
@@ -250,6 +250,13 @@ def act(i, sim, given):
         plant_step(sim.plant, fst.tau, fst.locked)
 
 
+@njit(inline=False)
+def tick_once(i, sim, given):
+    """:func:`sense` then :func:`act` of tick i: one call from a Python-level loop."""
+    sense(i, sim)
+    act(i, sim, given)
+
+
 @njit(inline=False, nogil=True, nrt=False)
 def run_loop(i0, i1, sim):
     """The closed loop over ticks i0..i1-1 of 0..n_ticks (the last only senses, logs and
@@ -310,6 +317,8 @@ class Prepared:
     rate_noise_rng: np.random.Generator
     """Source of the wheel-rate noise (``faults.rate_noise``), drawn chunk by chunk."""
     python_estimator: object | None = None
+    python_plant: object | None = None
+    """A plant stepped in Python (MuJoCo), mirrored into ``record.plant`` every tick."""
 
     def reference(self, ip0: int, ip1: int) -> tuple[np.ndarray, np.ndarray]:
         """r and r_dot (each (ip1 - ip0, 3)) at position samples ip0..ip1-1."""
@@ -411,11 +420,12 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         state=new_record(SENSOR_STATE_DTYPE),
         fix_log=np.zeros((plan.capture.shape[0], 2)),
     )
+    plant_rec, python_plant = make_plant(sc.plant.kind, sc.vehicle, ts, sc.slip, **sc.plant.options)
     n_rows = (n_ticks // n_log + 1) if (n_log and keep_log) else 0
     log = np.zeros((n_rows, LOG_WIDTH))
     record = SimRecord(
         n_ticks=n_ticks,
-        plant=make_plant(sc.plant.kind, sc.vehicle, ts, sc.slip, **sc.plant.options),
+        plant=plant_rec,
         slip=sc.slip.table,
         sensors=sensors,
         controller=ctl,
@@ -443,6 +453,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         noise_rng=np.random.default_rng(sc.encoder.seed),
         rate_noise_rng=np.random.default_rng([sc.faults.seed, 1]),
         python_estimator=python_est,
+        python_plant=python_plant,
     )
 
 
@@ -507,26 +518,36 @@ def _chunks(p: Prepared, stream_log: bool) -> Iterator[tuple[int, int, SimRecord
         i0 = i1
 
 
-def _run_python(i0: int, i1: int, sim: SimRecord, est: object) -> None:
-    """Ticks i0..i1-1 with a Python-level estimator: the compiled sense and act kernels per
-    tick, the estimator fed between them (~20x slower than the compiled loop, still faster
-    than real time)."""
+def _run_python(i0: int, i1: int, sim: SimRecord, est: object, plant: object) -> None:
+    """Ticks i0..i1-1 with a Python-level estimator and/or plant: the compiled sense and act
+    kernels per tick, the estimator fed between them, the plant stepped after them (~20x
+    slower than the compiled loop with an estimator, the plant's own cost with a plant)."""
     sched = sim.controller.schedule[0]
     n_enc, ts = int(sched["n_enc"]), float(sched["servo_period"])
     ss = sim.sensors.state[0]
     theta, fix = ss["theta_meas"], ss["fix"]
     pose = sim.plant.state[0]["pose"]
-    kappa = sim.controller.estimator.state[0]["kappa"]
-    given = np.zeros(3)
+    fst = sim.faults.state[0]
+    tau, locked = fst["tau"], fst["locked"]
+    given = pose
+    if est is not None:
+        kappa = sim.controller.estimator.state[0]["kappa"]
+        given = np.zeros(3)
     for i in range(i0, i1):
-        sense(i, sim)
-        if i > 0 and i % n_enc == 0:
-            est.encoder(i * ts, theta, float(pose[2]))
-        if fix[Fix.ARRIVED] > 0.5:
-            est.fix(float(fix[Fix.T]), fix[Fix.X : Fix.THETA + 1])
-        given[:] = est.estimate
-        kappa[:] = est.kappa
-        act(i, sim, given)
+        if est is None:
+            tick_once(i, sim, given)
+        else:
+            sense(i, sim)
+            if i > 0 and i % n_enc == 0:
+                est.encoder(i * ts, theta, float(pose[2]))
+            if fix[Fix.ARRIVED] > 0.5:
+                est.fix(float(fix[Fix.T]), fix[Fix.X : Fix.THETA + 1])
+            given[:] = est.estimate
+            kappa[:] = est.kappa
+            act(i, sim, given)
+        if plant is not None and i < sim.n_ticks:
+            plant.apply(tau, locked)
+            mirror_plant(plant, sim.plant)
 
 
 def run_prepared(p: Prepared, log_sink: Callable[[np.ndarray], None] | None = None) -> None:
@@ -536,12 +557,12 @@ def run_prepared(p: Prepared, log_sink: Callable[[np.ndarray], None] | None = No
     ``log_sink(rows)`` receives each chunk's log rows (k, LOG_WIDTH) as they are produced
     (then prepare with ``keep_log=False``); otherwise they fill ``p.log``.
     """
-    est = p.python_estimator
+    est, plant = p.python_estimator, p.python_plant
     for i0, i1, sim in _chunks(p, log_sink is not None):
-        if est is None:
+        if est is None and plant is None:
             run_loop(i0, i1, sim)
         else:
-            _run_python(i0, i1, sim, est)
+            _run_python(i0, i1, sim, est, plant)
         if p.n_log and log_sink is not None:
             log_sink(sim.log.rows)
 
