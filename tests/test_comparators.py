@@ -15,6 +15,7 @@ from mecanum import compare
 from mecanum import slip as slip_mod
 from mecanum import trajectory as traj_mod
 from mecanum.control.controller import Controller
+from mecanum.errors import MecanumError
 from mecanum.estimation.odometry import Odometry
 from mecanum.estimation.wpilib import WpilibEstimator, WpilibParams
 from mecanum.geometry import wrap_angle
@@ -293,3 +294,17 @@ def test_run_writes_atomically_and_reuses(tmp_path, monkeypatch) -> None:
     first = cmp.comparison_matrix()[0]
     res = cmp.run_matrix([first], reuse={cmp.scenario_key(first[2]): "kept"})
     assert calls == [] and res[first[0], first[1]] == "kept"
+
+
+def test_plants_add_their_rows_and_unknown_plants_are_refused() -> None:
+    kin = compare.comparison_matrix()
+    both = compare.comparison_matrix(("kinematic", "traction"))
+    assert both[: len(kin)] == kin  # the default comparison is unchanged
+    extra = both[len(kin) :]
+    assert {s for s, _, _ in extra} == {"ideal@traction", "realistic@traction"}
+    for _, est, data in extra:
+        sc = from_dict(data)
+        assert sc.plant.kind == "traction" and sc.plant.friction == compare.PHYSICS_FRICTION
+        assert sc.slip.is_none and sc.estimator == est
+    with pytest.raises(MecanumError, match="--plant"):
+        compare.comparison_matrix(("kinematic", "wet"))

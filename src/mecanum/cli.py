@@ -182,7 +182,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     run = _lazy("compare", "compare")
     extra = {"sweep_wpilib": True} if args.sweep_wpilib else {}
-    report = run(args.out, progress=_progress, **extra)
+    plants = [p.strip() for p in args.plant.split(",") if p.strip()]
+    from .compare import compare_scenarios
+
+    compare_scenarios(plants)  # a bad plant name: exit 2 before any run
+    report = run(args.out, progress=_progress, plants=plants, **extra)
     print(f"report: {report}")
     return EXIT_OK
 
@@ -295,6 +299,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--sweep-wpilib",
         action="store_true",
         help="also sweep WPILib's standard deviations (wpilib_sweep.csv/.md; minutes)",
+    )
+    p.add_argument(
+        "--plant",
+        default="kinematic",
+        metavar="P1,P2",
+        help="plants to compare on: kinematic (the slip scenarios), traction, mujoco "
+        "(the benchmark on a mu = 0.3 floor; mujoco needs mecanum[mujoco]); default kinematic",
     )
     p.set_defaults(func=_cmd_compare)
 

@@ -28,8 +28,10 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .errors import MecanumError
 from .estimation import registry
 from .output import building, print_progress, write_text
+from .params import PLANT_KINDS
 from .report import tables
 from .scenario import dumps, from_dict
 from .sim import SimResult, simulate
@@ -96,8 +98,47 @@ Progress = Callable[[str], None]
 # --------------------------------------------------------------------------- scenarios
 
 
-def compare_scenarios() -> list[tuple[str, dict[str, Any]]]:
-    """(scenario name, scenario dict without ``name`` and ``[estimator]``), in table order."""
+PLANTS = PLANT_KINDS
+"""Plants the comparison can run on (``--plant``)."""
+
+PHYSICS_FRICTION = 0.3
+"""Floor friction of the physics plants' rows: a slippery floor, where slip emerges."""
+
+
+def _physics_scenarios(plant: str) -> list[tuple[str, dict[str, Any]]]:
+    """The rows of a physics plant (``traction``, ``mujoco``): the benchmark with no slip
+    profile (slip comes from friction mu = 0.3), ideal and realistic fixes; named
+    ``<vision>@<plant>``."""
+    return [
+        (
+            f"{name}@{plant}",
+            {
+                "trajectory": {"kind": "benchmark"},
+                "plant": {"kind": plant, "friction": PHYSICS_FRICTION},
+                "vision": dict(vision),
+            },
+        )
+        for name, vision in (("ideal", IDEAL_VISION), ("realistic", REALISTIC_VISION))
+    ]
+
+
+def compare_scenarios(plants: Sequence[str] = ("kinematic",)) -> list[tuple[str, dict[str, Any]]]:
+    """(scenario name, scenario dict without ``name`` and ``[estimator]``), in table order:
+    for the kinematic plant the slip scenarios, for each physics plant its rows."""
+    out: list[tuple[str, dict[str, Any]]] = []
+    for plant in plants:
+        if plant not in PLANTS:
+            raise MecanumError(
+                f"--plant: expected some of {', '.join(PLANTS)}, got {str(plant)[:80]!r}"
+            )
+        if plant == "kinematic":
+            out += _kinematic_scenarios()
+        else:
+            out += _physics_scenarios(plant)
+    return out
+
+
+def _kinematic_scenarios() -> list[tuple[str, dict[str, Any]]]:
     out: list[tuple[str, dict[str, Any]]] = []
     for slip in IDEAL_SLIPS:
         out.append(
@@ -132,12 +173,14 @@ def cell_name(scenario: str, estimator: str) -> str:
     return f"{scenario}_{estimator}"
 
 
-def comparison_matrix() -> list[tuple[str, str, dict[str, Any]]]:
-    """Every (scenario name, estimator, scenario dict) of the comparison, ordered by
-    scenario, then estimator (:data:`ESTIMATORS`). The dicts are in the TOML schema and
-    carry no estimator settings: every estimator runs with its defaults."""
+def comparison_matrix(
+    plants: Sequence[str] = ("kinematic",),
+) -> list[tuple[str, str, dict[str, Any]]]:
+    """Every (scenario name, estimator, scenario dict) of the comparison on ``plants``,
+    ordered by scenario, then estimator (:data:`ESTIMATORS`). The dicts are in the TOML
+    schema and carry no estimator settings: every estimator runs with its defaults."""
     out = []
-    for scen, base in compare_scenarios():
+    for scen, base in compare_scenarios(plants):
         for est in ESTIMATORS:
             data = {"name": cell_name(scen, est), **copy.deepcopy(base)}
             data["estimator"] = {"kind": est}
@@ -478,18 +521,21 @@ def run(
     *,
     progress: Progress = print_progress,
     sweep_wpilib: bool = False,
+    plants: Sequence[str] = ("kinematic",),
 ) -> Path:
     """Run the comparison and write it into ``out_dir``; returns the path of compare.md.
 
     Writes ``compare.csv``, ``compare.md`` and ``scenarios/*.toml`` (and with
-    ``sweep_wpilib`` ``wpilib_sweep.csv`` / ``.md``). ``progress`` gets one line per run.
+    ``sweep_wpilib`` ``wpilib_sweep.csv`` / ``.md``); ``plants`` adds the rows of the
+    physics plants (:func:`compare_scenarios`). ``progress`` gets one line per run.
     Output appears only when everything succeeded (temporary directory, moved in at the
     end); on failure ``out_dir`` is left as it was.
     """
     out = Path(out_dir)
+    matrix = comparison_matrix(plants)
     with building(out) as tmp:
-        results = run_matrix(progress=progress)
-        rows = write_outputs(tmp, results)
+        results = run_matrix(matrix, progress=progress)
+        rows = write_outputs(tmp, results, matrix)
         if sweep_wpilib:
             oracle = {
                 r["scenario"]: r["tracking_position_rms_m"]
