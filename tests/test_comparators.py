@@ -308,3 +308,29 @@ def test_plants_add_their_rows_and_unknown_plants_are_refused() -> None:
         assert sc.slip.is_none and sc.estimator == est
     with pytest.raises(MecanumError, match="--plant"):
         compare.comparison_matrix(("kinematic", "wet"))
+
+
+def test_without_wpimath_the_comparison_skips_wpilib_and_says_so(tmp_path, monkeypatch) -> None:
+    """compare.run with WPILib hidden: every other cell runs, compare.md names what is missing."""
+    import sys
+
+    import mecanum.compare as cmp
+
+    monkeypatch.setitem(sys.modules, "wpimath", None)
+    calls = []
+
+    def fake_simulate(sc):
+        calls.append(sc.estimator)
+        return _fake_result(0.001 if sc.estimator == "oracle" else 0.01)
+
+    monkeypatch.setattr(cmp, "simulate", fake_simulate)
+    lines: list[str] = []
+    cmp.run(tmp_path / "cmp", progress=lines.append)
+    assert "wpilib" not in calls and "kalman" in calls
+    assert lines[0].startswith("skipping wpilib: not installed (pip install 'mecanum[wpilib]')")
+    md = (tmp_path / "cmp" / "compare.md").read_text()
+    assert "Skipped, not installed here: `wpilib` (pip install 'mecanum[wpilib]')." in md
+    assert (tmp_path / "cmp" / "compare.csv").read_text().count(",wpilib,") == 0
+    with pytest.raises(MecanumError, match="--sweep-wpilib"):
+        cmp.run(tmp_path / "cmp2", progress=lines.append, sweep_wpilib=True)
+    assert not (tmp_path / "cmp2").exists()

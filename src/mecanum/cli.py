@@ -183,10 +183,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     run = _lazy("compare", "compare")
     extra = {"sweep_wpilib": True} if args.sweep_wpilib else {}
     plants = [p.strip() for p in args.plant.split(",") if p.strip()]
-    from .compare import compare_scenarios
-
-    compare_scenarios(plants)  # a bad plant name: exit 2 before any run
-    report = run(args.out, progress=_progress, plants=plants, **extra)
+    if plants != ["kinematic"]:  # checked by the comparison before anything runs
+        extra["plants"] = plants
+    report = run(args.out, progress=_progress, **extra)
     print(f"report: {report}")
     return EXIT_OK
 

@@ -211,10 +211,19 @@ def run_matrix(
 
     ``reuse`` maps :func:`scenario_key` of a scenario already simulated to its result: such
     cells are not run again. ``progress`` gets one line per simulated cell ("[k/n] scenario
-    estimator ... seconds s"). Returns the results by (scenario, estimator).
+    estimator ... seconds s"). Estimators whose extra is not installed are skipped (one
+    progress line each; their cells are absent). Returns the results by (scenario,
+    estimator).
     """
     cells = comparison_matrix() if matrix is None else list(matrix)
     reuse = reuse or {}
+    missing = sorted(
+        {e for _, e, _ in cells if not registry.available(registry.spec(e))},
+        key=ESTIMATORS.index,
+    )
+    for est in missing:
+        progress(f"skipping {est}: not installed ({registry.install_hint(registry.spec(est))})")
+    cells = [c for c in cells if c[1] not in missing]
     todo = [c for c in cells if scenario_key(c[2]) not in reuse]
     results: dict[tuple[str, str], SimResult] = {}
     k = 0
@@ -389,6 +398,15 @@ def compare_markdown(rows: Sequence[Mapping[str, Any]], *, heading_level: int = 
         "",
         compare_table(rows),
     ]
+    ran = {r["estimator"] for r in rows}
+    skipped = [e for e in ESTIMATORS if e not in ran and not registry.available(registry.spec(e))]
+    if skipped:
+        lines += [
+            "Skipped, not installed here: "
+            + ", ".join(f"`{e}` ({registry.install_hint(registry.spec(e))})" for e in skipped)
+            + ".",
+            "",
+        ]
     for scen in scen_names:
         lines += [scenario_summary(scen, rows), ""]
     return "\n".join(lines).rstrip("\n") + "\n"
@@ -533,6 +551,9 @@ def run(
     """
     out = Path(out_dir)
     matrix = comparison_matrix(plants)
+    wp = registry.spec(registry.WPILIB)
+    if sweep_wpilib and not registry.available(wp):
+        raise MecanumError(f"--sweep-wpilib: needs robotpy-wpimath ({registry.install_hint(wp)})")
     with building(out) as tmp:
         results = run_matrix(matrix, progress=progress)
         rows = write_outputs(tmp, results, matrix)

@@ -203,3 +203,21 @@ def rectification_for(estimator: EstimatorSpec, rect):
         return rect
     sym, prev = estimator.rectification
     return replace(rect, symptomatic=sym, preventive=prev)
+
+
+def available(estimator: EstimatorSpec) -> bool:
+    """Whether the module an estimator's extra provides can be imported here."""
+    if estimator.requires is None:
+        return True
+    import importlib
+
+    try:
+        importlib.import_module(estimator.requires)
+    except ImportError:
+        return False
+    return True
+
+
+def install_hint(estimator: EstimatorSpec) -> str:
+    """``pip install 'mecanum[EXTRA]'`` for an estimator behind an extra ('' otherwise)."""
+    return f"pip install 'mecanum[{estimator.extra}]'" if estimator.extra else ""
