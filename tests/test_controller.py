@@ -51,7 +51,7 @@ def test_packed_tick_equals_the_simulators_tick(name: str) -> None:
         np.testing.assert_array_equal(tau, rec.state[0]["tau"])
     np.testing.assert_array_equal(ctl.estimate, rec.state[0]["est"])
     want = {k: int(rec.estimator.counters[0][k]) for k in rec.estimator.counters.dtype.names}
-    assert ctl.counters == want
+    assert ctl.counters == want | {"bad_samples": 0, "bad_fixes": 0, "future_fixes": 0}
     assert ctl.time == pytest.approx(600 * T.servo_period)
     if (spec.uses_fixes and name != registry.RECTIFIED) or name == registry.RECTIFIED:
         assert np.any(np.abs(tau) > 0.0)
@@ -70,6 +70,9 @@ def test_counters_are_named_and_count_fixes() -> None:
         "skid_skips",
         "short_skips",
         "late_fixes",
+        "bad_samples",
+        "bad_fixes",
+        "future_fixes",
     }
 
 

@@ -15,6 +15,7 @@ Schedule within tick i (t = i·T_s), all on integer tick counts:
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -130,6 +131,34 @@ def controller_tick(ctl, tick, theta_meas, rate_meas, fix, r, r_dot, given):
     servo_step(ctl.servo, rate_meas, cs.wheel_ref, cs.z, cs.tau)
 
 
+GUARD_DTYPE = record_dtype(
+    [
+        ("theta", np.float64, (4,)),  # the inputs the tick uses (last good values held)
+        ("rate", np.float64, (4,)),
+        ("r", np.float64, (3,)),
+        ("r_dot", np.float64, (3,)),
+        ("angle_bound", np.float64),  # |angle| above this is out of range, rad
+        ("rate_bound", np.float64),  # |rate| above this is out of range, rad/s
+        ("bad", np.int64),  # inputs replaced in the last tick
+    ]
+)
+"""The deployable tick's input guard: a non-finite or out-of-range value is replaced by the
+last good one (see :class:`Controller`)."""
+
+
+@njit
+def _take(src, dst, bound):
+    """Copy ``src`` into ``dst`` where finite and within ±bound; returns how many were not."""
+    bad = 0
+    for j in range(src.shape[0]):
+        v = src[j]
+        if math.isfinite(v) and abs(v) <= bound:
+            dst[j] = v
+        else:
+            bad += 1
+    return bad
+
+
 def pack(rec: ControllerRecord) -> tuple[np.ndarray, ControllerRecord]:
     """The whole controller in one packed record, for the deployable tick.
 
@@ -152,7 +181,12 @@ def pack(rec: ControllerRecord) -> tuple[np.ndarray, ControllerRecord]:
         (name, arr.dtype) if arr.dtype.names else (name, arr.dtype, arr.shape)
         for name, arr in parts
     ]
-    fields += [("fix", np.float64, (FIX_SIZE,)), ("given", np.float64, (3,)), ("tick", np.int64)]
+    fields += [
+        ("fix", np.float64, (FIX_SIZE,)),
+        ("given", np.float64, (3,)),
+        ("tick", np.int64),
+        ("guard", GUARD_DTYPE),
+    ]
     blob = new_record(record_dtype(fields))
     for name, arr in parts:
         blob[name][0] = arr[0] if arr.dtype.names else arr
@@ -165,29 +199,54 @@ def pack(rec: ControllerRecord) -> tuple[np.ndarray, ControllerRecord]:
 @njit
 def controller_tick_packed(blob, theta_meas, rate_meas, r, r_dot):
     """:func:`controller_tick` on a packed controller (see :func:`pack`): the tick number,
-    the fix record and the given pose are read from ``blob``; afterwards the fix is marked
-    consumed and the tick counter advanced."""
+    the fix record and the given pose are read from ``blob``; every input passes the guard
+    (a non-finite or out-of-range value is replaced by the last good one; the number
+    replaced is returned and kept in ``guard.bad``); afterwards the fix is marked consumed
+    and the tick counter advanced."""
     b = blob[0]
+    g = blob.guard[0]
+    bad = _take(theta_meas, g.theta, g.angle_bound) + _take(rate_meas, g.rate, g.rate_bound)
+    bad += _take(r, g.r, 1e12) + _take(r_dot, g.r_dot, 1e12)
+    g.bad = bad
     ctl = ControllerRecord(
         blob.schedule, blob.position, blob.servo, blob.state, estimator_from_blob(blob)
     )
-    controller_tick(ctl, b.tick, theta_meas, rate_meas, b.fix, r, r_dot, b.given)
+    controller_tick(ctl, b.tick, g.theta, g.rate, b.fix, g.r, g.r_dot, b.given)
     b.fix[Fix.ARRIVED] = 0.0
     b.tick += 1
+    return bad
+
+
+BAD_INPUT_MODES = ("hold", "raise")
 
 
 class Controller:
     """Deployable controller: call :meth:`tick` once per servo period.
 
-    ``tick(wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None)`` with angles (4,) rad
-    from the encoders, rates (4,) rad/s from the drives, the reference pose and rate (world),
-    an optional fix ``(capture_time_s, (x, y, theta))`` and, for estimators that take the
-    pose from outside (``oracle``), the pose (3,); returns the torques (4,) N·m. The capture
-    time is on the controller's clock: tick n runs at n·T_s, the first at 0.
+    ``tick(wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None, t=None)`` with angles
+    (4,) rad from the encoders, rates (4,) rad/s from the drives, the reference pose and rate
+    (world), an optional fix ``(capture_time_s, (x, y, theta))`` and, for estimators that
+    take the pose from outside (``oracle``), the pose (3,); returns the torques (4,) N·m, or
+    with ``output="wheel_speeds"`` the kappa-corrected wheel-rate set-points (4,) rad/s for
+    drives that run their own velocity loop. The same compiled tick runs inside the
+    simulator, on the same records.
+
     ``estimator`` is any compiled estimator of the registry by its scenario name
     (``rectified`` takes ``rectification`` as written; ``odometry``, ``symptomatic``,
-    ``both``, ... apply their presets; ``kalman`` the ``kalman`` tuning). The same compiled
-    tick runs inside the simulator, on the same records.
+    ``both``, ... apply their presets; ``kalman`` the ``kalman`` tuning).
+
+    Clock: tick n runs at n·T_s after the first; with ``t=`` (s, your clock) on the first
+    tick, fix capture times are on your clock (the first tick's ``t`` is time 0 of the
+    controller). A fix stamped more than one tick after the current tick is rejected and
+    counted (``future_fixes``).
+
+    Bad input never poisons the controller: a non-finite sensor value, an angle beyond
+    ±1e9 rad, a rate beyond 10x the wheel-speed limit, a non-finite reference or pose makes
+    that value missing (the last good one is held) and is counted (``bad_samples``); after
+    ``max_bad_ticks`` ticks in a row with missing values (default 100: 0.1 s at 1 kHz), or at
+    once with ``on_bad_input="raise"``, :class:`MecanumError` names the input. A non-finite
+    fix is dropped and counted (``bad_fixes``). ``initial_angles=None`` takes the first
+    reading as the encoders' zero.
     """
 
     def __init__(
@@ -202,14 +261,38 @@ class Controller:
         history_s: float = 2.0,
         initial_pose: object = (0.0, 0.0, 0.0),
         initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+        output: str = "torques",
+        on_bad_input: str = "hold",
+        max_bad_ticks: int = 100,
     ) -> None:
+        for name, value, cls in (
+            ("vehicle", vehicle, VehicleParams),
+            ("timing", timing, TimingParams),
+            ("servo", servo, ServoParams),
+            ("position", position, PositionParams),
+            ("rectification", rectification, RectificationParams),
+            ("kalman", kalman, KalmanParams),
+        ):
+            if value is not None and not isinstance(value, cls):
+                raise MecanumError(f"{name}: expected a {cls.__name__}, got {type(value).__name__}")
         spec = registry.spec(estimator, "estimator")
         if not spec.compiled:
             raise MecanumError(
                 f"estimator: {estimator!r} runs in Python, not in the compiled controller; "
                 f"expected one of {', '.join(registry.names(compiled=True))}"
             )
+        if output not in ("torques", "wheel_speeds"):
+            raise MecanumError(f"output: expected 'torques' or 'wheel_speeds', got {output!r}")
+        if on_bad_input not in BAD_INPUT_MODES:
+            raise MecanumError(f"on_bad_input: expected 'hold' or 'raise', got {on_bad_input!r}")
+        if (
+            isinstance(max_bad_ticks, bool)
+            or not isinstance(max_bad_ticks, int)
+            or max_bad_ticks < 1
+        ):
+            raise MecanumError(f"max_bad_ticks: expected an integer >= 1, got {max_bad_ticks!r}")
         timing = timing or TimingParams()
+        self._first_angles = initial_angles is None
         est = make_estimator(
             spec,
             vehicle,
@@ -218,7 +301,7 @@ class Controller:
             kalman or KalmanParams(),
             history_s,
             initial_pose,
-            initial_angles,
+            (0.0, 0.0, 0.0, 0.0) if initial_angles is None else initial_angles,
         )
         self.spec = spec
         rec, self.gains = make_controller(
@@ -229,15 +312,24 @@ class Controller:
         self._period = float(timing.servo_period)
         self._takes_pose = spec.takes_pose
         state = self.record.state[0]
-        self._tau = state["tau"]
+        self._out = state["tau"] if output == "torques" else state["wheel_ref"]
         self._est = state["est"]
         self._fix = self._blob["fix"][0]
         self._given = self._blob["given"][0]
         self._given[:] = _checks.array("initial_pose", initial_pose, (3,))
+        guard = self._blob["guard"][0]
+        guard["angle_bound"] = 1e9
+        guard["rate_bound"] = 10.0 * vehicle.wheel_speed_limit
+        guard["theta"] = 0.0 if initial_angles is None else np.asarray(initial_angles, float)
+        self._raise = on_bad_input == "raise"
+        self._max_bad = max_bad_ticks
+        self._bad_run = 0
+        self._extra = {"bad_samples": 0, "bad_fixes": 0, "future_fixes": 0}
+        self._t0: float | None = None
 
     @property
     def time(self) -> float:
-        """Controller time of the next tick, s."""
+        """Controller time of the next tick, s (from the first tick)."""
         return int(self._blob["tick"][0]) * self._period
 
     @property
@@ -253,34 +345,89 @@ class Controller:
 
     @property
     def counters(self) -> dict[str, int]:
-        """The estimator's decisions so far, by name (:data:`~mecanum.layout.COUNTERS_DTYPE`)."""
-        return record_dict(self.record.estimator.counters)
+        """The estimator's decisions (:data:`~mecanum.layout.COUNTERS_DTYPE`) and the
+        controller's own: ``bad_samples``, ``bad_fixes``, ``future_fixes``."""
+        return record_dict(self.record.estimator.counters) | self._extra
 
-    def tick(self, wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None) -> np.ndarray:
-        """Run one servo period; see the class docstring. Returns torques (4,) N·m."""
-        theta = np.asarray(wheel_angles, dtype=np.float64)
-        rate = np.asarray(wheel_rates, dtype=np.float64)
-        r = np.asarray(r, dtype=np.float64)
-        r_dot = np.asarray(r_dot, dtype=np.float64)
-        if theta.shape != (4,) or rate.shape != (4,) or r.shape != (3,) or r_dot.shape != (3,):
+    @staticmethod
+    def _vector(name: str, value: object, n: int) -> np.ndarray:
+        try:
+            a = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise MecanumError(f"{name}: expected {n} numbers, got {str(value)[:80]!r}") from None
+        if a.shape != (n,):
+            raise MecanumError(f"{name}: expected shape ({n},), got {a.shape}")
+        return a
+
+    def _take_fix(self, fix: object) -> None:
+        try:
+            tc, fp = fix  # type: ignore[misc]
+            tc = float(tc)
+        except (TypeError, ValueError):
             raise MecanumError(
-                "tick: expected wheel_angles (4,), wheel_rates (4,), r (3,), r_dot (3,), got "
-                f"{theta.shape}, {rate.shape}, {r.shape}, {r_dot.shape}"
-            )
+                "fix: expected (capture_time_s, (x, y, theta)), got " + str(fix)[:80]
+            ) from None
+        fp = self._vector("fix pose", fp, 3)
+        if self._t0 is not None:
+            tc -= self._t0
+        if not (math.isfinite(tc) and np.isfinite(fp).all()):
+            if self._raise:
+                raise MecanumError(f"fix: expected finite numbers, got {str(fix)[:80]}")
+            self._extra["bad_fixes"] += 1
+            return
+        if tc > self.time + self._period:
+            self._extra["future_fixes"] += 1
+            return
         rec = self._fix
+        rec[Fix.ARRIVED], rec[Fix.T] = 1.0, tc
+        rec[Fix.X : Fix.THETA + 1] = fp
+
+    def tick(self, wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None, t=None) -> np.ndarray:
+        """Run one servo period; see the class docstring. Returns torques (4,) N·m, or the
+        wheel-rate set-points (4,) rad/s with ``output="wheel_speeds"``."""
+        theta = self._vector("wheel_angles", wheel_angles, 4)
+        rate = self._vector("wheel_rates", wheel_rates, 4)
+        r = self._vector("r", r, 3)
+        r_dot = self._vector("r_dot", r_dot, 3)
+        if t is not None and self._t0 is None:
+            self._t0 = _checks.finite("t", t)
+        if self._first_angles:  # the first good reading is the encoders' zero
+            if np.isfinite(theta).all():
+                for part in self.record.estimator:
+                    names = getattr(getattr(part, "dtype", None), "names", None) or ()
+                    if "prev_theta" in names:
+                        part[0]["prev_theta"] = theta
+                self._blob["guard"][0]["theta"] = theta
+                self._first_angles = False
         if fix is not None:
-            tc = float(fix[0])
-            fp = np.asarray(fix[1], dtype=np.float64)
-            if fp.shape != (3,) or not (np.all(np.isfinite(fp)) and np.isfinite(tc)):
-                raise MecanumError(f"fix: expected (finite time, finite pose (3,)), got {fix!r}")
-            rec[Fix.ARRIVED], rec[Fix.T] = 1.0, tc
-            rec[Fix.X : Fix.THETA + 1] = fp
+            self._take_fix(fix)
         if pose is not None:
-            given = np.asarray(pose, dtype=np.float64)
-            if given.shape != (3,):
-                raise MecanumError(f"pose: expected (3,), got {given.shape}")
-            self._given[:] = given
+            given = self._vector("pose", pose, 3)
+            if np.isfinite(given).all():
+                self._given[:] = given
+            else:
+                self._extra["bad_samples"] += 1
         elif self._takes_pose:
             raise MecanumError(f"pose: the {self.spec.name!r} estimator needs the pose each tick")
-        controller_tick_packed(self._blob, theta, rate, r, r_dot)
-        return self._tau.copy()
+        bad = controller_tick_packed(self._blob, theta, rate, r, r_dot)
+        if bad:
+            self._extra["bad_samples"] += int(bad)
+            self._bad_run += 1
+            if self._raise or self._bad_run >= self._max_bad:
+                which = [
+                    name
+                    for name, v in (
+                        ("wheel_angles", theta),
+                        ("wheel_rates", rate),
+                        ("r", r),
+                        ("r_dot", r_dot),
+                    )
+                    if not np.isfinite(v).all()
+                ] or ["wheel_angles/wheel_rates (out of range)"]
+                raise MecanumError(
+                    f"{', '.join(which)}: {self._bad_run} tick(s) in a row with non-finite or "
+                    "out-of-range values"
+                )
+        else:
+            self._bad_run = 0
+        return self._out.copy()

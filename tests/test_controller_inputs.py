@@ -1,0 +1,145 @@
+"""The deployable Controller on a real vehicle: bad input never poisons it, bad arguments
+are clear errors, its clock and the first reading, and the velocity output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mecanum import slip, trajectory
+from mecanum.control.controller import Controller
+from mecanum.errors import MecanumError
+from mecanum.params import VehicleParams
+from mecanum.plant import KinematicSlipPlant
+
+V = VehicleParams()
+T = 1e-3
+
+
+def _loop(estimator: str, inject: dict[int, tuple[str, int, float]], n: int = 8000):
+    """The benchmark's first n ticks through Controller + plant; ``inject`` maps a tick to
+    (input, index, bad value). Returns torques (n, 4) and the true poses (n, 3)."""
+    ctl = Controller(V, estimator=estimator)
+    plant = KinematicSlipPlant(V, slip.scenario("constant"), T)
+    traj = trajectory.benchmark()
+    r, rd = traj.sample(np.arange(n) * T)
+    taus, poses = np.empty((n, 4)), np.empty((n, 3))
+    for i in range(n):
+        inputs = {
+            "wheel_angles": plant.wheel_angles,
+            "wheel_rates": plant.wheel_rates,
+            "r": r[i].copy(),
+            "r_dot": rd[i].copy(),
+        }
+        if i in inject:
+            name, j, value = inject[i]
+            inputs[name][j] = value
+        tau = ctl.tick(**inputs)
+        taus[i] = tau
+        plant.step(tau, T)
+        poses[i] = plant.pose
+    return taus, poses, ctl
+
+
+@pytest.mark.parametrize("estimator", ["both", "kalman"])
+def test_nan_and_inf_at_random_ticks_never_poison_the_loop(estimator: str) -> None:
+    rng = np.random.default_rng(11)
+    names = ["wheel_angles", "wheel_rates", "r", "r_dot"]
+    ticks = sorted(rng.choice(np.arange(500, 6000), 25, replace=False).tolist())
+    inject = {}
+    for t in ticks:
+        name = names[rng.integers(4)]
+        inject[t] = (name, int(rng.integers(3)), [np.nan, np.inf, -np.inf][rng.integers(3)])
+    _, clean_pose, _ = _loop(estimator, {})
+    taus, poses, ctl = _loop(estimator, inject)
+    assert np.isfinite(taus).all()
+    assert ctl.counters["bad_samples"] == len(ticks)
+    # one second after the last injection the vehicle is where the clean run is (to 1 mm)
+    after = ticks[-1] + 1000
+    assert np.max(np.hypot(*(poses[after:, :2] - clean_pose[after:, :2]).T)) < 1e-3
+
+
+def test_bad_input_raises_when_asked_or_after_too_many_in_a_row() -> None:
+    ctl = Controller(V, on_bad_input="raise")
+    with pytest.raises(MecanumError, match="wheel_rates"):
+        ctl.tick(np.zeros(4), [0.0, np.nan, 0.0, 0.0], np.zeros(3), np.zeros(3))
+    ctl = Controller(V, max_bad_ticks=5)
+    for _ in range(4):
+        ctl.tick([np.inf, 0, 0, 0], np.zeros(4), np.zeros(3), np.zeros(3))
+    with pytest.raises(MecanumError, match="wheel_angles: 5 tick"):
+        ctl.tick([np.inf, 0, 0, 0], np.zeros(4), np.zeros(3), np.zeros(3))
+    ok = Controller(V, max_bad_ticks=5)
+    for i in range(20):  # bad every other tick: never 5 in a row
+        ok.tick([np.nan if i % 2 else 0.0, 0, 0, 0], np.zeros(4), np.zeros(3), np.zeros(3))
+    assert ok.counters["bad_samples"] == 10
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "where"),
+    [
+        ({"fix": (None, (0.0, 0.0, 0.0))}, "fix"),
+        ({"fix": {"t": 0.0}}, "fix"),
+        ({"fix": (0.0, (1.0, 2.0))}, "fix pose"),
+        ({"wheel_angles": "four"}, "wheel_angles"),
+        ({"r": [0.0, 0.0]}, "r"),
+    ],
+)
+def test_bad_arguments_are_mecanum_errors_naming_the_argument(kwargs: dict, where: str) -> None:
+    args = {
+        "wheel_angles": np.zeros(4),
+        "wheel_rates": np.zeros(4),
+        "r": np.zeros(3),
+        "r_dot": np.zeros(3),
+    } | kwargs
+    with pytest.raises(MecanumError, match=f"^{where}"):
+        Controller(V).tick(**args)
+
+
+def test_bad_parameters_are_mecanum_errors() -> None:
+    with pytest.raises(MecanumError, match=r"^vehicle"):
+        Controller({"mass": 100})  # type: ignore[arg-type]
+    with pytest.raises(MecanumError, match=r"^output"):
+        Controller(V, output="volts")
+
+
+def _still(ctl: Controller, n: int, fix_at: dict[int, tuple], t0: float | None = None):
+    for i in range(n):
+        kw = {"fix": fix_at.get(i)}
+        if t0 is not None and i == 0:
+            kw["t"] = t0
+        ctl.tick(np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), **kw)
+
+
+def test_future_fixes_are_rejected_and_counted() -> None:
+    ctl = Controller(V, estimator="both")
+    _still(ctl, 300, {100: (1e6, (0.5, 0.0, 0.0)), 200: (0.1, (0.01, 0.0, 0.0))})
+    assert ctl.counters["future_fixes"] == 1
+    assert ctl.counters["fixes_used"] == 1
+    assert abs(ctl.estimate[0]) < 0.011  # the 0.5 m future fix never acted
+
+
+def test_fix_times_are_on_the_users_clock_when_t_is_given() -> None:
+    ctl = Controller(V, estimator="kalman")
+    _still(ctl, 400, {300: (1000.2, (0.0, 0.0, 0.0))}, t0=1000.0)
+    assert ctl.counters["fixes_used"] == 1 and ctl.counters["future_fixes"] == 0
+    late = Controller(V, estimator="kalman")
+    _still(late, 400, {300: (1000.2, (0.0, 0.0, 0.0))})  # no t: 1000.2 s is in the future
+    assert late.counters["future_fixes"] == 1
+
+
+def test_initial_angles_none_takes_the_first_reading() -> None:
+    start = np.array([5.0, -3.0, 12.0, 0.5])
+    for initial, jumps in ((None, False), ((0.0, 0.0, 0.0, 0.0), True)):
+        ctl = Controller(V, estimator="odometry", initial_angles=initial)
+        for _ in range(3):
+            ctl.tick(start, np.zeros(4), np.zeros(3), np.zeros(3))
+        assert (np.max(np.abs(ctl.estimate)) > 0.01) == jumps
+
+
+def test_velocity_output_is_the_wheel_rate_set_point() -> None:
+    ctl = Controller(V, output="wheel_speeds")
+    w = ctl.tick(np.zeros(4), np.zeros(4), np.zeros(3), np.array([0.2, 0.0, 0.0]))
+    np.testing.assert_allclose(w, 0.2 / V.wheel_radius, rtol=1e-12)  # J·(0.2, 0, 0)/R_w
+    for _ in range(10):  # the position loop runs every 10th tick; the set-point is held
+        strafe = ctl.tick(np.zeros(4), np.zeros(4), np.zeros(3), np.array([0.0, 0.1, 0.0]))
+    np.testing.assert_allclose(strafe, np.array([-1, 1, 1, -1]) * 0.1 / V.wheel_radius, atol=1e-9)
