@@ -143,3 +143,28 @@ def test_velocity_output_is_the_wheel_rate_set_point() -> None:
     for _ in range(10):  # the position loop runs every 10th tick; the set-point is held
         strafe = ctl.tick(np.zeros(4), np.zeros(4), np.zeros(3), np.array([0.0, 0.1, 0.0]))
     np.testing.assert_allclose(strafe, np.array([-1, 1, 1, -1]) * 0.1 / V.wheel_radius, atol=1e-9)
+
+
+def test_a_reference_faster_than_the_position_loop_is_a_warning() -> None:
+    from mecanum.errors import MecanumWarning
+    from mecanum.scenario import from_dict
+
+    fast = {"kind": "benchmark", "v_max": 0.8, "a_max": 0.4, "omega_max": 0.9}
+    with pytest.warns(MecanumWarning, match=r"^position\.speed_limit: the reference reaches 0\.8"):
+        from_dict({"trajectory": fast})
+    with pytest.warns(MecanumWarning, match=r"^position\.yaw_rate_limit"):
+        from_dict({"trajectory": fast, "position": {"speed_limit": 1.0, "yaw_rate_limit": 0.5}})
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        from_dict({"trajectory": fast, "position": {"speed_limit": 1.0}})  # within: silent
+
+
+def test_covariance_where_the_estimator_has_one() -> None:
+    k = Controller(V, estimator="kalman")
+    for _ in range(50):
+        k.tick(np.full(4, 0.01), np.zeros(4), np.zeros(3), np.zeros(3))
+    p = k.covariance
+    assert p.shape == (7, 7) and np.allclose(p, p.T) and np.all(np.linalg.eigvalsh(p) >= -1e-15)
+    assert Controller(V, estimator="both").covariance is None

@@ -16,13 +16,14 @@ import argparse
 import importlib
 import math
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .errors import MecanumError
+from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 
 EXIT_OK = 0
@@ -330,6 +331,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"mecanum: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (see the module docstring)."""
     parser = build_parser()
@@ -338,7 +343,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, --version, usage errors
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     try:
-        with np.printoptions(precision=6, suppress=True, linewidth=110):
+        with np.printoptions(precision=6, suppress=True, linewidth=110), warnings.catch_warnings():
+            warnings.simplefilter("default", MecanumWarning)  # printed once each, one line
+            warnings.showwarning = _show_warning
             return int(args.func(args))
     except KeyboardInterrupt:
         print("mecanum: interrupted", file=sys.stderr)

@@ -11,6 +11,7 @@ import os
 import re
 import tomllib
 import types
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -21,7 +22,7 @@ import numpy as np
 from . import _checks
 from . import slip as slip_module
 from . import trajectory as trajectory_module
-from .errors import MecanumError
+from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 from .params import (
     EncoderParams,
@@ -80,6 +81,8 @@ class Scenario:
             )
         if not (self.log_period >= 0.0):
             raise MecanumError(f"output.log_period: expected >= 0 s, got {self.log_period!r}")
+        for message in reference_beyond_limits(self.trajectory, self.position, self.timing):
+            warnings.warn(MecanumWarning(message), stacklevel=3)
 
     @property
     def duration(self) -> float:
@@ -91,6 +94,30 @@ class Scenario:
     def effective_rectification(self) -> RectificationParams:
         """The rectification settings the estimator name implies (its registry preset)."""
         return registry.rectification_for(registry.spec(self.estimator), self.rectification)
+
+
+def reference_beyond_limits(
+    trajectory: Trajectory, position: PositionParams, timing: TimingParams
+) -> list[str]:
+    """One line for each position-loop limit the reference's own speed exceeds (sampled at
+    the position period): the loop would silently cap it and the vehicle would lag."""
+    t = np.arange(0.0, trajectory.duration + timing.position_period, timing.position_period)
+    _, r_dot = trajectory.sample(t)
+    speed = float(np.max(np.hypot(r_dot[:, 0], r_dot[:, 1]))) if t.size else 0.0
+    yaw = float(np.max(np.abs(r_dot[:, 2]))) if t.size else 0.0
+    out = []
+    if speed > position.speed_limit * (1 + 1e-9):
+        out.append(
+            f"position.speed_limit: the reference reaches {speed:.3g} m/s, above the limit "
+            f"{position.speed_limit:g} m/s: the vehicle will lag (raise the limit or slow the "
+            "reference)"
+        )
+    if yaw > position.yaw_rate_limit * (1 + 1e-9):
+        out.append(
+            f"position.yaw_rate_limit: the reference turns at {yaw:.3g} rad/s, above the limit "
+            f"{position.yaw_rate_limit:g} rad/s: the vehicle will lag"
+        )
+    return out
 
 
 # --------------------------------------------------------------------------- scenario files

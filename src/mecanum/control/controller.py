@@ -344,6 +344,15 @@ class Controller:
         return np.array(arr[k0 : k0 + 4])
 
     @property
+    def covariance(self) -> np.ndarray | None:
+        """The estimator's covariance where it has one (the Kalman filter: 7 x 7 over
+        [x m, y m, theta rad, kappa_1..4]); None otherwise."""
+        st = self.record.estimator.state
+        if "P" in st.dtype.names and st[0]["P"].shape == (7, 7):
+            return st[0]["P"].copy()
+        return None
+
+    @property
     def counters(self) -> dict[str, int]:
         """The estimator's decisions (:data:`~mecanum.layout.COUNTERS_DTYPE`) and the
         controller's own: ``bad_samples``, ``bad_fixes``, ``future_fixes``."""
