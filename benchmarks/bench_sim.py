@@ -168,7 +168,7 @@ def peak_rss(duration: float, log_period: float) -> float:
         + SCENARIO_CODE
         + "from dataclasses import replace\nfrom mecanum import TimingParams\n"
         + f"sc = replace(sc, timing=TimingParams(duration={duration}), log_period={log_period})\n"
-        + "import tempfile\nfrom mecanum.output import simulate_to_dir\n"
+        + "import tempfile\nfrom mecanum.sim import simulate_to_dir\n"
         + "with tempfile.TemporaryDirectory() as d:\n    simulate_to_dir(sc, d)\n"
         + "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
     )

@@ -54,12 +54,19 @@ def _resolve(module: str, path: Path, node: ast.ImportFrom | ast.Import) -> set[
 
 def import_graph() -> dict[str, set[str]]:
     """module -> the mecanum modules it imports anywhere (module level or in a function),
-    without the implicit package ``__init__`` imports."""
+    without the implicit package ``__init__`` imports and the type-checking-only ones."""
     graph = {}
     for mod, path in MODULES.items():
         edges: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, (ast.Import, ast.ImportFrom)):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        typing_only = {  # ``if TYPE_CHECKING:`` imports never run
+            id(n)
+            for block in ast.walk(tree)
+            if isinstance(block, ast.If) and ast.unparse(block.test).endswith("TYPE_CHECKING")
+            for n in ast.walk(block)
+        }
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)) and id(node) not in typing_only:
                 edges |= _resolve(mod, path, node)
         edges.discard(mod)
         graph[mod] = {e for e in edges if e in MODULES}

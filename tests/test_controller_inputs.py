@@ -168,3 +168,45 @@ def test_covariance_where_the_estimator_has_one() -> None:
     p = k.covariance
     assert p.shape == (7, 7) and np.allclose(p, p.T) and np.all(np.linalg.eigvalsh(p) >= -1e-15)
     assert Controller(V, estimator="both").covariance is None
+
+
+@pytest.mark.parametrize("estimator", ["kalman", "preventive-per-wheel"])
+def test_calibration_round_trip_warm_starts_kappa(tmp_path, estimator: str) -> None:
+    import json
+
+    ctl = Controller(V, estimator=estimator)
+    st = ctl.record.estimator.state[0]
+    learned = np.array([0.95, 0.97, 0.93, 0.99])
+    if "x" in st.dtype.names:
+        st["x"][3:] = learned
+        st["P"][3:, 3:] = np.diag([1e-4, 2e-4, 3e-4, 4e-4])
+    else:
+        st["kappa"][:] = learned
+        st["P"][:, :] = np.diag([1e-4, 2e-4, 3e-4, 4e-4])
+    path = ctl.save_calibration(tmp_path / "cal.json")
+    data = json.loads(path.read_text())
+    assert data["format"] == "mecanum-calibration/1" and data["estimator"] == estimator
+    np.testing.assert_array_equal(data["kappa"], learned)
+    fresh = Controller(V, estimator=estimator)
+    np.testing.assert_array_equal(fresh.kappa, 1.0)
+    fresh.load_calibration(path)
+    np.testing.assert_array_equal(fresh.kappa, learned)
+    np.testing.assert_allclose(fresh.calibration().kappa_covariance, np.diag([1, 2, 3, 4]) * 1e-4)
+
+
+@pytest.mark.parametrize(
+    ("content", "where"),
+    [
+        ("{", "not a calibration file"),
+        ('{"format": "x"}', "format"),
+        ('{"format": "mecanum-calibration/1"}', "kappa: missing"),
+        ('{"format": "mecanum-calibration/1", "kappa": [1, 1, 1]}', "calibration.kappa"),
+        ('{"format": "mecanum-calibration/1", "kappa": [1, 1, 1, -1]}', "calibration.kappa"),
+        ('{"format": "mecanum-calibration/1", "kappa": [1, 1, 1, 1], "x": 1}', "x: unknown"),
+    ],
+)
+def test_bad_calibration_files_name_the_problem(tmp_path, content: str, where: str) -> None:
+    f = tmp_path / "bad.json"
+    f.write_text(content)
+    with pytest.raises(MecanumError, match=where):
+        Controller(V, estimator="kalman").load_calibration(f)

@@ -67,7 +67,7 @@ RUNNER = textwrap.dedent(
         np.random.normal(size=1000)
         random.seed(9)
         draw(1000)
-    from mecanum.output import simulate_to_dir
+    from mecanum.sim import simulate_to_dir
     from mecanum.scenario import from_dict
     data = json.loads(Path(sys.argv[1]).read_text())
     for est in data.pop("estimators"):

@@ -84,7 +84,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     scenario = load(args.scenario)  # before importing the simulator: bad files fail fast
 
-    from .output import simulate_to_dir
+    from .sim import simulate_to_dir
 
     out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
     try:

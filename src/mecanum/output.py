@@ -130,28 +130,6 @@ def write_text(path: Path, text: str) -> None:
     path.write_text(text, encoding="utf-8", newline="\n")
 
 
-def simulate_to_dir(scenario, out_dir: str | os.PathLike[str]) -> tuple[SimResult, dict[str, Path]]:
-    """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` into ``out_dir``, streaming
-    the log to disk chunk by chunk (memory independent of the run's length).
-
-    Both files are built with :func:`building`: they appear only after the run succeeded; an
-    error or Ctrl-C leaves no file and no directory behind.
-    """
-    from .sim import simulate
-
-    out = Path(out_dir)
-    with building(out) as tmp:
-        with open(tmp / LOG_NAME, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(",".join(LOG_COLUMNS) + "\n")
-
-            def sink(rows: np.ndarray) -> None:
-                np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
-
-            result = simulate(scenario, log_sink=sink)
-        write_text(tmp / METRICS_NAME, metrics_json(result))
-    return result, {name: out / name for name in (LOG_NAME, METRICS_NAME)}
-
-
 def install_tree(tmp: str | os.PathLike[str], out: str | os.PathLike[str]) -> None:
     """Move every file of the directory ``tmp`` into ``out`` (same relative paths), one
     :func:`os.replace` each: the last step of :func:`building`."""

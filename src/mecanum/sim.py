@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -49,6 +51,7 @@ from .layout import (
     record_dict,
     record_dtype,
 )
+from .output import LOG_NAME, METRICS_NAME, building, metrics_json, write_text
 from .plant import PlantRecord, make_plant, mirror_plant, plant_slip, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes
@@ -587,3 +590,25 @@ def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, fl
         "duration_s": float(duration),
         "servo_steps": int(n_ticks),
     }
+
+
+def simulate_to_dir(
+    scenario: Scenario, out_dir: str | os.PathLike[str]
+) -> tuple[SimResult, dict[str, Path]]:
+    """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` into ``out_dir``, streaming
+    the log to disk chunk by chunk (memory independent of the run's length).
+
+    Both files are built with :func:`building`: they appear only after the run succeeded; an
+    error or Ctrl-C leaves no file and no directory behind.
+    """
+    out = Path(out_dir)
+    with building(out) as tmp:
+        with open(tmp / LOG_NAME, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(",".join(LOG_COLUMNS) + "\n")
+
+            def sink(rows: np.ndarray) -> None:
+                np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
+
+            result = simulate(scenario, log_sink=sink)
+        write_text(tmp / METRICS_NAME, metrics_json(result))
+    return result, {name: out / name for name in (LOG_NAME, METRICS_NAME)}

@@ -1,0 +1,102 @@
+"""Slip calibration files: what an estimator learned, to start the next run from it.
+
+A calibration is a small JSON object::
+
+    {"format": "mecanum-calibration/1", "estimator": "kalman",
+     "kappa": [k1, k2, k3, k4], "kappa_covariance": [[...4 x 4...]] or null}
+
+``kappa`` are the effective-radius factors (FL, FR, RL, RR; 1 = no slip); the covariance is
+their 4 x 4 block where the estimator keeps one (the Kalman filter's kappa states, the
+per-wheel learner's recursive-least-squares covariance). Files are written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MecanumError
+from .output import atomic_write_text
+
+FORMAT = "mecanum-calibration/1"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Learned effective-radius factors (4,) and, where known, their covariance (4, 4)."""
+
+    kappa: tuple[float, float, float, float]
+    kappa_covariance: tuple[tuple[float, ...], ...] | None = None
+    estimator: str = ""
+
+    def __post_init__(self) -> None:
+        k = np.asarray(self.kappa, dtype=float)
+        if k.shape != (4,) or not np.all(np.isfinite(k)) or np.any(k <= 0.0):
+            raise MecanumError(
+                f"calibration.kappa: expected 4 positive numbers, got {self.kappa!r}"
+            )
+        object.__setattr__(self, "kappa", tuple(float(v) for v in k))
+        if self.kappa_covariance is not None:
+            p = np.asarray(self.kappa_covariance, dtype=float)
+            if (
+                p.shape != (4, 4)
+                or not np.all(np.isfinite(p))
+                or not np.allclose(p, p.T, rtol=1e-9, atol=1e-15)
+                or np.min(np.linalg.eigvalsh(p)) < -1e-12
+            ):
+                raise MecanumError(
+                    "calibration.kappa_covariance: expected a symmetric positive semi-definite "
+                    "4 x 4 matrix"
+                )
+            object.__setattr__(self, "kappa_covariance", tuple(tuple(map(float, r)) for r in p))
+
+    def to_json(self) -> str:
+        data = {
+            "format": FORMAT,
+            "estimator": self.estimator,
+            "kappa": list(self.kappa),
+            "kappa_covariance": None
+            if self.kappa_covariance is None
+            else [list(r) for r in self.kappa_covariance],
+        }
+        return json.dumps(data, indent=2) + "\n"
+
+
+def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
+    """Write ``calibration`` to ``path`` atomically."""
+    return atomic_write_text(path, calibration.to_json())
+
+
+def load(path: str | os.PathLike[str]) -> Calibration:
+    """Read a calibration file; a :class:`MecanumError` names the file and the field."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MecanumError(f"{p}: no such calibration file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MecanumError(f"{p}: not a calibration file ({str(exc)[:80]})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise MecanumError(f"{p}: format: expected {FORMAT!r}")
+    unknown = set(data) - {"format", "estimator", "kappa", "kappa_covariance"}
+    if unknown:
+        raise MecanumError(f"{p}: {sorted(unknown)[0]}: unknown key")
+    try:
+        kappa = data["kappa"]
+        if not isinstance(kappa, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in kappa
+        ):
+            raise MecanumError(f"calibration.kappa: expected 4 numbers, got {str(kappa)[:80]}")
+        return Calibration(
+            tuple(kappa), data.get("kappa_covariance"), str(data.get("estimator", ""))
+        )
+    except KeyError:
+        raise MecanumError(f"{p}: kappa: missing key") from None
+    except (TypeError, ValueError) as exc:
+        raise MecanumError(f"{p}: {str(exc)[:120]}") from None
