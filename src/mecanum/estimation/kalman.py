@@ -41,7 +41,14 @@ from ..params import KalmanParams
 from .odometry import clip_kappa
 from .ring import Ring, new_ring, ring_advance, ring_at_or_before, ring_capacity, ring_slot
 
-__all__ = ["Kalman", "KalmanParams", "kalman_encoder", "kalman_estimate", "kalman_fix"]
+__all__ = [
+    "Kalman",
+    "KalmanParams",
+    "kalman_encoder",
+    "kalman_estimate",
+    "kalman_fix",
+    "kalman_heading",
+]
 
 
 class KRow(IntEnum):
@@ -313,6 +320,36 @@ def kalman_fix(est, jp_r, rec):
     copy_vec(xc, x)
     copy_mat(pc, st.P)
     return 0
+
+
+@njit(inline=False)
+def kalman_heading(est, heading, var):
+    """A heading measurement (a gyro) at the current time: heading rad (continuous or not:
+    the innovation is wrapped), variance var rad². Updates the state, the covariance and the
+    newest history row (so a late fix replays from the corrected state)."""
+    st = est.state[0]
+    x, p, g = st.x, st.P, st.xc
+    s = p[2, 2] + var
+    if not s > 0.0:
+        return
+    nu = wrap_angle(heading - x[2])
+    for r in range(7):
+        g[r] = p[r, 2] / s
+    for r in range(7):
+        x[r] += g[r] * nu
+    fp = st.fp
+    for r in range(7):
+        for c in range(7):
+            fp[r, c] = p[r, c] - g[r] * p[2, c]
+    for r in range(7):
+        for c in range(7):
+            p[r, c] = fp[r, c]
+    symmetrize(p)
+    cfg = est.cfg[0]
+    clip_kappa(x, 3, cfg.kappa_min, cfg.kappa_max)
+    ring = est.ring
+    if ring.idx[1] > 0:
+        _store(ring, ring_slot(ring, ring.idx[1] - 1), x, p)
 
 
 @njit

@@ -1,0 +1,158 @@
+"""The robotpy drop-in against WPILib's own estimator, fed exactly the same data.
+
+    python benchmarks/bench_dropin.py           # table
+    python benchmarks/bench_dropin.py --quick   # one slip scenario, a small WPILib sweep
+
+A recorded drive: the benchmark trajectory driven by the deployable Controller (oracle pose,
+so the path is the same for everyone) on the kinematic-slip plant under the constant,
+uneven and varying slip scenarios. Both estimators get, at every 1 ms sample, the same wheel
+positions (R_w·theta, metres) and the same gyro (the true heading: WPILib's best case), and
+every 3 s the same fix of the true pose (ideal, or 10 mm / 0.01 rad noise, 100 ms late).
+WPILib is best-tuned per scenario: its state and vision standard deviations are swept
+({0.01, 0.03, 0.1, 0.3} x {0.003, 0.01, 0.03, 0.1, 0.3, 0.9}) and the lowest estimation RMS
+is kept. ``SlipAwareMecanumDrivePoseEstimator`` runs with its defaults and the fixes' true
+standard deviation. Printed: estimation RMS (estimate - true, m), the largest estimate
+jump (|change of (estimate - true)| between samples, m) and the ratio WPILib / ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+SWEEP = [(s, v) for s in (0.01, 0.03, 0.1, 0.3) for v in (0.003, 0.01, 0.03, 0.1, 0.3, 0.9)]
+
+
+def record(slip_name: str, duration: float) -> dict[str, np.ndarray]:
+    from mecanum import slip, trajectory
+    from mecanum.control.controller import Controller
+    from mecanum.params import VehicleParams
+    from mecanum.plant import KinematicSlipPlant
+
+    v = VehicleParams()
+    ctl = Controller(v, estimator="oracle")
+    plant = KinematicSlipPlant(v, slip.scenario(slip_name), 1e-3)
+    traj = trajectory.benchmark()
+    n = round(duration / 1e-3)
+    r, rd = traj.sample(np.arange(n) * 1e-3)
+    wheels, poses = np.empty((n, 4)), np.empty((n, 3))
+    for i in range(n):
+        wheels[i] = v.wheel_radius * plant.wheel_angles
+        poses[i] = plant.pose
+        tau = ctl.tick(plant.wheel_angles, plant.wheel_rates, r[i], rd[i], pose=plant.pose)
+        plant.step(tau, 1e-3)
+    return {
+        "t": np.arange(n) * 1e-3,
+        "wheels": wheels,
+        "poses": poses,
+        "L": v.half_wheelbase,
+        "l": v.half_track,
+    }
+
+
+def fixes(rec, period: float, latency: float, sigma: float, seed: int = 0):
+    """{arrival sample: (capture time, pose)} of fixes every ``period`` s."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    step = round(period / 1e-3)
+    lag = round(latency / 1e-3)
+    for k in range(step, rec["t"].size - lag, step):
+        noisy = rec["poses"][k] + sigma * rng.standard_normal(3)
+        out[k + lag] = (rec["t"][k], noisy)
+    return out
+
+
+def _score(est_poses, true_poses):
+    err = est_poses[:, :2] - true_poses[:, :2]
+    rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    jump = float(np.max(np.hypot(*np.diff(err, axis=0).T)))
+    return rms, jump
+
+
+def run(estimator_factory, rec, fx) -> tuple[float, float]:
+    from wpimath.geometry import Pose2d, Rotation2d
+    from wpimath.kinematics import MecanumDriveWheelPositions
+
+    def wp(row):
+        w = MecanumDriveWheelPositions()
+        w.frontLeft, w.frontRight, w.rearLeft, w.rearRight = (float(x) for x in row)
+        return w
+
+    poses = rec["poses"]
+    est = estimator_factory(
+        Rotation2d(float(poses[0, 2])),
+        wp(rec["wheels"][0]),
+        Pose2d(*poses[0, :2], Rotation2d(float(poses[0, 2]))),
+    )
+    out = np.empty_like(poses)
+    for i, t in enumerate(rec["t"]):
+        est.updateWithTime(float(t) + 1.0, Rotation2d(float(poses[i, 2])), wp(rec["wheels"][i]))
+        if i in fx:
+            tc, p = fx[i]
+            est.addVisionMeasurement(Pose2d(p[0], p[1], Rotation2d(float(p[2]))), float(tc) + 1.0)
+        e = est.getEstimatedPosition()
+        out[i] = (e.X(), e.Y(), e.rotation().radians())
+    return _score(out, poses)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    from wpimath.estimator import MecanumDrivePoseEstimator
+    from wpimath.geometry import Translation2d
+    from wpimath.kinematics import MecanumDriveKinematics
+
+    from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
+
+    slips = ["varying"] if args.quick else ["constant", "uneven", "varying"]
+    sweep = SWEEP[::5] if args.quick else SWEEP
+    rows = []
+    for slip_name in slips:
+        rec = record(slip_name, 53.9)
+        kin = MecanumDriveKinematics(
+            Translation2d(rec["L"], rec["l"]),
+            Translation2d(rec["L"], -rec["l"]),
+            Translation2d(-rec["L"], rec["l"]),
+            Translation2d(-rec["L"], -rec["l"]),
+        )
+        for label, latency, sigma in (("ideal", 0.0, 0.0), ("noisy", 0.1, 0.01)):
+            fx = fixes(rec, 3.0, latency, sigma)
+            best = min(
+                (
+                    run(
+                        lambda g, w, p, s=s, v=v, kin=kin: MecanumDrivePoseEstimator(
+                            kin, g, w, p, (s, s, s), (v, v, v)
+                        ),
+                        rec,
+                        fx,
+                    ),
+                    s,
+                    v,
+                )
+                for s, v in sweep
+            )
+            vis = max(sigma, 0.005)
+            ours = run(
+                lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
+                    kin, g, w, p, visionMeasurementStdDevs=(vis, vis, vis)
+                ),
+                rec,
+                fx,
+            )
+            rows.append((f"{slip_name}-{label}", best, ours))
+    print(
+        f"{'scenario':<18} {'WPILib rms':>11} {'jump':>8} {'(state, vision)':>16} "
+        f"{'ours rms':>9} {'jump':>8} {'ratio':>6}"
+    )
+    for name, ((w_rms, w_jump), s, v), (o_rms, o_jump) in rows:
+        print(
+            f"{name:<18} {1e3 * w_rms:9.2f}mm {1e3 * w_jump:6.2f}mm {f'({s:g}, {v:g})':>16} "
+            f"{1e3 * o_rms:7.2f}mm {1e3 * o_jump:6.2f}mm {w_rms / o_rms:6.2f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,109 @@
+"""The robotpy drop-in: WPILib's method names and types, learning slip, late fixes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mecanum.errors import MecanumError
+
+pytest.importorskip("wpimath")
+
+from wpimath.estimator import MecanumDrivePoseEstimator
+from wpimath.geometry import Pose2d, Rotation2d, Translation2d
+from wpimath.kinematics import MecanumDriveKinematics, MecanumDriveWheelPositions
+
+from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
+
+KIN = MecanumDriveKinematics(
+    Translation2d(0.3, 0.25),
+    Translation2d(0.3, -0.25),
+    Translation2d(-0.3, 0.25),
+    Translation2d(-0.3, -0.25),
+)
+
+
+def _wp(d: float) -> MecanumDriveWheelPositions:
+    w = MecanumDriveWheelPositions()
+    w.frontLeft = w.frontRight = w.rearLeft = w.rearRight = d
+    return w
+
+
+def _drive(est, slip: float, seconds: float, fix_every: float = 1.0):
+    """Straight ahead at 0.5 m/s on wheels that slip by ``slip``; exact fixes."""
+    n = round(seconds / 0.01)
+    for i in range(1, n + 1):
+        t = i * 0.01
+        wheels = 0.5 * t  # what the encoders report
+        true_x = (1.0 - slip) * wheels
+        est.updateWithTime(t, Rotation2d(0.0), _wp(wheels))
+        if i % round(fix_every / 0.01) == 0:
+            est.addVisionMeasurement(Pose2d(true_x, 0.0, Rotation2d(0.0)), t)
+    return true_x
+
+
+def test_same_api_and_no_slip_means_odometry() -> None:
+    ours = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0.0), _wp(0.0), Pose2d())
+    theirs = MecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), (0.1, 0.1, 0.1), (0.45, 0.45, 0.45)
+    )
+    for est in (ours, theirs):
+        for i in range(1, 101):
+            est.updateWithTime(i * 0.01, Rotation2d(0.0), _wp(0.005 * i))
+    a, b = ours.getEstimatedPosition(), theirs.getEstimatedPosition()
+    assert isinstance(a, Pose2d)
+    assert a.X() == pytest.approx(b.X(), abs=1e-9) == pytest.approx(0.5)
+    assert a.Y() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_it_learns_the_slip_and_stops_drifting() -> None:
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+    )
+    true_x = _drive(est, 0.1, 12.0)
+    np.testing.assert_allclose(est.kappa, 0.9, atol=0.02)  # 1 - slip on every wheel
+    # between fixes the estimate now follows the true pose: 0.9 s after the last fix
+    for i in range(1, 91):
+        t = 12.0 + i * 0.01
+        est.updateWithTime(t, Rotation2d(0.0), _wp(0.5 * t))
+    assert est.getEstimatedPosition().X() == pytest.approx(0.9 * 0.5 * (12.0 + 0.9), abs=0.01)
+    assert true_x == pytest.approx(0.9 * 6.0)
+    assert est.counters["fixes_used"] == 12
+
+
+def test_a_late_fix_is_applied_at_its_timestamp_and_reset_keeps_kappa() -> None:
+    def run(fix_time: float | None) -> tuple[float, SlipAwareMecanumDrivePoseEstimator]:
+        est = SlipAwareMecanumDrivePoseEstimator(
+            KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+        )
+        for i in range(1, 301):
+            est.updateWithTime(i * 0.01, Rotation2d(0.0), _wp(0.005 * i))
+            if i == 200 and fix_time is not None:  # at t = 2 s, a fix taken at 1 s
+                est.addVisionMeasurement(Pose2d(0.45, 0.0, Rotation2d(0.0)), fix_time)
+        return est.getEstimatedPosition().X(), est
+
+    x_none, _ = run(None)
+    x_late, est = run(1.0)
+    assert x_none == pytest.approx(1.5, abs=1e-9)
+    # the fix says the vehicle made 0.45 m of the 0.5 m the wheels reported by 1 s: the
+    # filter corrects the pose *and* learns kappa < 1, so by 3 s it is near 0.9 x 1.5 m
+    assert 1.30 < x_late < 1.46
+    assert np.all(est.kappa < 0.99)
+    est.resetPosition(Rotation2d(1.0), _wp(0.0), Pose2d(2.0, 3.0, Rotation2d(0.5)))
+    p = est.getEstimatedPosition()
+    assert (p.X(), p.Y(), p.rotation().radians()) == pytest.approx((2.0, 3.0, 0.5))
+    assert np.all(est.kappa < 0.99)  # what it learned survives the reset
+    assert math.isfinite(x_late)
+
+
+def test_an_asymmetric_layout_is_refused() -> None:
+    kin = MecanumDriveKinematics(
+        Translation2d(0.3, 0.25),
+        Translation2d(0.3, -0.2),
+        Translation2d(-0.3, 0.25),
+        Translation2d(-0.3, -0.25),
+    )
+    with pytest.raises(MecanumError, match="symmetric"):
+        SlipAwareMecanumDrivePoseEstimator(kin, Rotation2d(0.0), _wp(0.0), Pose2d())
