@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 from mecanum import MecanumError, ServoParams, VehicleParams, slip
-from mecanum.control.servo import VelocityServo, augmented, closed_loop, design
+from mecanum.control.servo import (
+    R_TORQUE_BASE,
+    VelocityServo,
+    augmented,
+    auto_r_torque,
+    closed_loop,
+    design,
+)
 from mecanum.dynamics import free_wheel_mass_matrix, mass_matrix
 from mecanum.plant import KinematicSlipPlant
 
@@ -43,7 +50,10 @@ def test_lq_gain_matches_dlqr_closed_loop():
     a = np.block([[disc.A, np.zeros((4, 4))], [-np.eye(4), np.eye(4)]])
     b = np.vstack([disc.B, np.zeros((4, 4))])
     q = np.diag([sp.q_velocity] * 4 + [sp.q_integral] * 4)
-    gain, _, eig = control.dlqr(a, b, q, sp.r_torque * np.eye(4))
+    # the default torque weight of this vehicle at 1 ms is the base weight (the paper figures'
+    # design, unchanged by the automatic weighting)
+    assert auto_r_torque(p, sp, T_S) == R_TORQUE_BASE == 1e-4
+    gain, _, eig = control.dlqr(a, b, q, R_TORQUE_BASE * np.eye(4))
     # u = -K x with x = [theta_dot; z]: h_rate = K[:, :4], k = -K[:, 4:]
     np.testing.assert_allclose(g.h_rate, gain[:, :4], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(g.k, -gain[:, 4:], rtol=1e-6, atol=1e-9)
@@ -71,8 +81,62 @@ def test_default_design_stable_on_locked_and_free_wheel_models():
 
 def test_aggressive_lq_unstable_on_free_wheel_model_is_refused():
     # very cheap torque: a gain tuned on M alone that a free (slipping) wheel cannot take
-    with pytest.raises(MecanumError, match="free-wheel"):
+    with pytest.raises(
+        MecanumError, match=r"^servo\.r_torque: raise it to at least ([0-9.e-]+) "
+    ) as e:
         design(VehicleParams(), ServoParams(q_velocity=1.0, q_integral=1.0, r_torque=1e-9), T_S)
+    assert "free-wheel" in str(e.value)
+    # the value it asks for is enough (and 10 % less is not)
+    need = float(str(e.value).split("at least ")[1].split()[0])
+    design(VehicleParams(), ServoParams(q_velocity=1.0, q_integral=1.0, r_torque=need * 1.01), T_S)
+    with pytest.raises(MecanumError):
+        design(
+            VehicleParams(), ServoParams(q_velocity=1.0, q_integral=1.0, r_torque=need / 1.3), T_S
+        )
+
+
+VEHICLES = {
+    "default": VehicleParams(),
+    "roller-model": VehicleParams(
+        mass=107.92, yaw_inertia=7.39, wheel_inertia=0.00794, viscous_friction=0.02
+    ),
+    "frc": VehicleParams(
+        mass=55.0,
+        yaw_inertia=2.5,
+        wheel_inertia=0.002,
+        wheel_radius=0.0762,
+        half_wheelbase=0.26,
+        half_track=0.28,
+        viscous_friction=0.01,
+        torque_limit=10.0,
+        wheel_speed_limit=60.0,
+    ),
+}
+
+
+@pytest.mark.parametrize("period", [5e-4, 1e-3, 2e-3, 5e-3])
+@pytest.mark.parametrize("name", sorted(VEHICLES))
+def test_the_default_design_fits_any_vehicle_and_period(name: str, period: float) -> None:
+    """Accepted, stable on the locked and free-wheel models, and a 1 m step settles."""
+    from mecanum.params import TimingParams
+    from mecanum.scenario import Scenario
+    from mecanum.sim import simulate
+    from mecanum.trajectory import step
+
+    v = VEHICLES[name]
+    g = design(v, ServoParams(), period)
+    assert np.max(np.abs(g.poles_locked)) < 1.0 and np.max(np.abs(g.poles_free)) < 1.0
+    timing = TimingParams(servo_period=period, encoder_period=period, duration=12.0)
+    res = simulate(
+        Scenario(
+            trajectory=step((1.0, 0.0, 0.0)),
+            vehicle=v,
+            timing=timing,
+            estimator="oracle",
+            log_period=0.0,
+        )
+    )
+    assert res.metrics["tracking_position_final_m"] < 2e-3, res.metrics
 
 
 def test_unstable_pole_request_is_refused_at_construction():

@@ -116,14 +116,15 @@ class ServoParams:
     ``design="lq"``: discrete LQ on the reduced augmented model (theta_dot, z) with diagonal
     weights ``q_velocity`` on each wheel-rate error state ((rad/s)^-2), ``q_integral`` on each
     integrator state ((rad)^-2: z is summed rad/s over samples, i.e. rad / T_s) and
-    ``r_torque`` on each torque ((N·m)^-2). ``design="poles"``: the closed-loop poles of the
+    ``r_torque`` on each torque ((N·m)^-2; None: chosen for the vehicle and the period, see
+    :func:`mecanum.control.servo.auto_r_torque`). ``design="poles"``: the closed-loop poles of the
     reduced augmented system (z-plane): 8 values, or 2 values each used for all four wheels.
     """
 
     design: str = "lq"
     q_velocity: float = 1.0
     q_integral: float = 4e-4
-    r_torque: float = 1e-4
+    r_torque: float | None = None
     poles: tuple[float, ...] = ()
     anti_windup: bool = True
     """Conditional integration: a saturated wheel's integrator stops while its error would
@@ -134,7 +135,8 @@ class ServoParams:
             raise MecanumError(f"servo.design: expected 'lq' or 'poles', got {self.design!r}")
         _checks.positive("servo.q_velocity", self.q_velocity)
         _checks.positive("servo.q_integral", self.q_integral)
-        _checks.positive("servo.r_torque", self.r_torque)
+        if self.r_torque is not None:
+            _checks.positive("servo.r_torque", self.r_torque)
         if self.design == "poles":
             if len(self.poles) not in (2, 8):
                 raise MecanumError(

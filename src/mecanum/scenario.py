@@ -22,6 +22,7 @@ import numpy as np
 from . import _checks
 from . import slip as slip_module
 from . import trajectory as trajectory_module
+from .control.servo_design import design
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 from .params import (
@@ -664,6 +665,13 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
                 f"slip: expected kind = 'none' with plant.kind = {plant.kind!r} (its slip "
                 "comes from friction), got a slip profile or field"
             )
+
+    servo: ServoParams | None = params["servo"]
+    if servo is not None and params["vehicle"] is not None and timing is not None:
+        try:  # a refused servo design is a problem of the file, not of the run
+            design(params["vehicle"], servo, timing.servo_period)
+        except MecanumError as exc:
+            out.add(str(exc))
 
     faults: FaultParams | None = params["faults"]
     if faults is not None and faults.locked_wheel and plant is not None:

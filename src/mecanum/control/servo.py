@@ -21,103 +21,20 @@ of its share of M. :func:`design` reports the closed-loop poles on that free-whe
 
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass
-
-import control
 import numpy as np
 
 from .._jit import njit
-from ..dynamics import discretize, free_wheel_mass_matrix
-from ..errors import MecanumError
 from ..layout import new_record, record_dtype
-from ..params import ServoParams, VehicleParams
-
-
-@dataclass(frozen=True)
-class ServoGains:
-    """Gains of eq. 28 and the closed-loop poles they give (z-plane, period ``period_s``).
-
-    ``h`` (4, 8) acts on x = [theta; theta_dot] (its theta columns are zero); ``h_rate``
-    (4, 4) is its theta_dot part; ``k`` (4, 4) acts on the integrators z.
-    """
-
-    h: np.ndarray
-    h_rate: np.ndarray
-    k: np.ndarray
-    period_s: float
-    poles_locked: np.ndarray
-    """Closed-loop poles with the wheels locked to the chassis (mass matrix M)."""
-    poles_free: np.ndarray
-    """Closed-loop poles with every wheel free (diag(J_w)): traction lost."""
-
-    @property
-    def spectral_radius(self) -> float:
-        """Largest |pole| over both models (< 1 for every accepted design)."""
-        return float(max(np.max(np.abs(self.poles_locked)), np.max(np.abs(self.poles_free))))
-
-
-def augmented(params: VehicleParams, period_s: float, mass: np.ndarray | None = None):
-    """Reduced augmented pair (A_a 8x8, B_a 8x4) of (theta_dot, z) for the period (s)."""
-    d = discretize(params, period_s, mass)
-    phi = d.A[4:, 4:]
-    gam = d.B[4:, :]
-    z, i = np.zeros((4, 4)), np.eye(4)
-    a = np.block([[phi, z], [-i, i]])
-    b = np.vstack([gam, z])
-    return a, b
-
-
-def closed_loop(a: np.ndarray, b: np.ndarray, h_rate: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Closed-loop matrix of u = -h_rate·theta_dot + k·z on the pair (a, b)."""
-    return a - b @ np.hstack([h_rate, -k])
-
-
-def design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoGains:
-    """Design the servo gains by LQ (``control.dlqr``) or pole placement (``control.place``).
-
-    Raises MecanumError when the closed loop is not stable (some |pole| >= 1) on the locked
-    model or on the free-wheel model. The design is a pure function of its (frozen)
-    arguments: it is cached, and the returned arrays are read-only, so sweeps over many
-    scenarios with the same vehicle and servo design it once.
-    """
-    return _design(params, servo, float(period_s))
-
-
-@functools.lru_cache(maxsize=256)
-def _design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoGains:
-    a, b = augmented(params, period_s)
-    if servo.design == "lq":
-        q = np.diag([servo.q_velocity] * 4 + [servo.q_integral] * 4)
-        r = np.eye(4) * servo.r_torque
-        gain, _, _ = control.dlqr(a, b, q, r)
-    else:
-        poles = list(servo.poles)
-        if len(poles) == 2:
-            poles = [poles[0]] * 4 + [poles[1]] * 4
-        try:
-            gain = control.place(a, b, poles)
-        except Exception as exc:  # python-control raises several types here
-            raise MecanumError(f"servo.poles: cannot place {poles}: {exc}") from exc
-    gain = np.asarray(gain, dtype=float)
-    h_rate = gain[:, :4].copy()
-    k = -gain[:, 4:].copy()
-    locked = np.linalg.eigvals(closed_loop(a, b, h_rate, k))
-    af, bf = augmented(params, period_s, free_wheel_mass_matrix(params))
-    free = np.linalg.eigvals(closed_loop(af, bf, h_rate, k))
-    for name, poles_ in (("locked (M)", locked), ("free-wheel (diag(J_w))", free)):
-        rho = float(np.max(np.abs(poles_)))
-        if not rho < 1.0:
-            raise MecanumError(
-                f"servo: the closed loop on the {name} model is unstable "
-                f"(largest |pole| = {rho:.6f}, expected < 1); lower the gains"
-            )
-    h = np.hstack([np.zeros((4, 4)), h_rate])
-    arrays = (h, h_rate, k, locked, free)
-    for a in arrays:
-        a.setflags(write=False)
-    return ServoGains(h, h_rate, k, float(period_s), locked, free)
-
+from .servo_design import (  # noqa: F401  (the design's names, re-exported)
+    R_TORQUE_BASE,
+    RADIUS_LIMIT,
+    ServoGains,
+    augmented,
+    auto_r_torque,
+    closed_loop,
+    design,
+    min_r_torque,
+)
 
 SERVO_DTYPE = record_dtype(
     [
