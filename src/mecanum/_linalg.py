@@ -91,33 +91,3 @@ def copy_mat(src, dst):
     for i in range(dst.shape[0]):
         for j in range(dst.shape[1]):
             dst[i, j] = src[i, j]
-
-
-@njit
-def put_row(table, k, row):
-    """table[k, :] = row."""
-    for j in range(row.shape[0]):
-        table[k, j] = row[j]
-
-
-@njit
-def take_row(table, k, row):
-    """row[:] = table[k, :]."""
-    for j in range(row.shape[0]):
-        row[j] = table[k, j]
-
-
-@njit
-def put_mat(stack, k, mat):
-    """stack[k, :, :] = mat."""
-    for i in range(mat.shape[0]):
-        for j in range(mat.shape[1]):
-            stack[k, i, j] = mat[i, j]
-
-
-@njit
-def take_mat(stack, k, mat):
-    """mat[:, :] = stack[k, :, :]."""
-    for i in range(mat.shape[0]):
-        for j in range(mat.shape[1]):
-            mat[i, j] = stack[k, i, j]

@@ -24,6 +24,7 @@ import numpy as np
 from ._jit import njit
 from .layout import new_record, record_dtype
 from .params import EncoderParams, FaultParams, TimingParams, VehicleParams
+from .sensors import quantise_angle
 
 NO_WINDOW = np.iinfo(np.int64).max
 """End tick of a window that lasts to the end of the run."""
@@ -103,8 +104,8 @@ def make_faults(
         for w in range(4):
             n = rng.poisson(faults.glitch_rate * duration_s)
             t = np.sort(rng.uniform(0.0, duration_s, n))
-            count = 2.0 * math.pi / c["counts_per_rev"][w] if c["counts_per_rev"][w] else 0.0
-            step = count or IDEAL_COUNT_RAD
+            cpr_w = c["counts_per_rev"][w]
+            step = 2.0 * math.pi / cpr_w if cpr_w else IDEAL_COUNT_RAD
             sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
             ticks += list(np.maximum(1, np.round(t / ts)).astype(np.int64))
             wheels += [w] * n
@@ -158,13 +159,7 @@ def read_encoders(faults, i, q, theta):
         st.glitch_offset[faults.glitch_wheel[k]] += faults.glitch_delta[k]
         st.next_glitch += 1
     for c in range(4):
-        cpr = cfg.counts_per_rev[c]
-        if cpr <= 0:
-            v = q[c]
-        else:
-            step = 2.0 * math.pi / cpr
-            v = math.floor(q[c] / step) * step
-        theta[c] = v + st.glitch_offset[c]
+        theta[c] = quantise_angle(q[c], cfg.counts_per_rev[c]) + st.glitch_offset[c]
 
 
 @njit

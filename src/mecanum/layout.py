@@ -78,6 +78,17 @@ class Fix(IntEnum):
 
 FIX_SIZE = len(Fix)
 
+
+def put_fix(rec: np.ndarray, capture_time: float, x: float, y: float, theta: float) -> None:
+    """Fill the fix record ``rec`` (FIX_SIZE,) with an arrived fix of (x m, y m, theta rad)
+    captured at ``capture_time`` s."""
+    rec[Fix.ARRIVED] = 1.0
+    rec[Fix.T] = capture_time
+    rec[Fix.X] = x
+    rec[Fix.Y] = y
+    rec[Fix.THETA] = theta
+
+
 COUNTERS_DTYPE = record_dtype(
     [
         ("fixes_used", np.int64),

@@ -24,7 +24,7 @@ from . import _checks
 from .errors import MecanumError
 from .kinematics import jacobian, wheel_positions
 from .params import VehicleParams
-from .traction import GRAVITY, ROLLER_SIGN
+from .traction import GRAVITY, ROLLER_SIGN, measured_slip
 
 SETTLE_S = 0.2
 """Time the model settles on its rollers before time 0, s."""
@@ -180,22 +180,24 @@ class MujocoPlant:
         """True world pose (x m, y m, theta rad continuous) of the chassis."""
         return np.array([self.data.qpos[0], self.data.qpos[1], self._heading()])
 
-    @property
-    def body_velocity(self) -> np.ndarray:
-        """Chassis twist (v_x m/s, v_y m/s, omega rad/s), body frame."""
-        th = self._heading()
+    def _twist(self, heading: float) -> np.ndarray:
+        """Chassis twist (v_x, v_y, omega), body frame, at the given heading."""
+        c, s = math.cos(heading), math.sin(heading)
         vx, vy = self.data.qvel[0], self.data.qvel[1]
-        c, s = math.cos(th), math.sin(th)
         return np.array([c * vx + s * vy, -s * vx + c * vy, self.data.qvel[5]])
 
     @property
+    def body_velocity(self) -> np.ndarray:
+        """Chassis twist (v_x m/s, v_y m/s, omega rad/s), body frame."""
+        return self._twist(self._heading())
+
+    @property
     def wheel_slip(self) -> np.ndarray:
-        """Measured slip of each wheel: 1 - (J·V)_i/(R_w·theta_dot_i), 0 below 1 mm/s."""
-        surf = self._j @ self.body_velocity
-        rw = self.vehicle.wheel_radius * self.wheel_rates
+        """Measured slip of each wheel (:func:`mecanum.traction.measured_slip`)."""
         out = np.zeros(4)
-        moving = np.abs(rw) > 1e-3
-        out[moving] = 1.0 - surf[moving] / rw[moving]
+        measured_slip(
+            self._j, self.body_velocity, self.vehicle.wheel_radius, self.wheel_rates, 0, out
+        )
         return out
 
     @property
@@ -234,14 +236,7 @@ class MujocoPlant:
         q[4:] = d.qvel[self._vadr]
         th = self._heading()
         pose[0], pose[1], pose[2] = d.qpos[0], d.qpos[1], th
-        c, s = math.cos(th), math.sin(th)
-        vx, vy = d.qvel[0], d.qvel[1]
-        twist = (c * vx + s * vy, -s * vx + c * vy, d.qvel[5])
-        rw = self.vehicle.wheel_radius * q[4:]
-        surf = self._j @ twist
-        np.divide(surf, rw, out=slip, where=np.abs(rw) > 1e-3)
-        np.subtract(1.0, slip, out=slip, where=np.abs(rw) > 1e-3)
-        slip[np.abs(rw) <= 1e-3] = 0.0
+        measured_slip(self._j, self._twist(th), self.vehicle.wheel_radius, q, 4, slip)
 
     def step(self, torques: object, dt: float) -> None:
         """Hold ``torques`` (4,) N·m for ``dt`` s (must equal the plant's period)."""

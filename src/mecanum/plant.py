@@ -263,12 +263,10 @@ def plant_slip(plant, table, t, out):
     """The slip of the step starting at t (s) into ``out`` (4,): the floor's (profile,
     reverse, patches) on the kinematic plant; the traction plant's measured slip of the last
     step (its slip comes from friction, not from the table)."""
-    st = plant.state[0]
-    if not isinstance(plant, KinematicPlantRecord):
-        for i in range(4):
-            out[i] = st["slip"][i]
+    if isinstance(plant, KinematicPlantRecord):
+        _floor_slip(plant, table, t, out)
     else:
-        floor_slip(table, t, st["pose"], plant.cfg[0]["wheel_xy"], st["q"], 4, out)
+        _measured_slip(plant, out)
 
 
 @overload(plant_step)

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -97,11 +98,13 @@ class Scenario:
         return registry.rectification_for(registry.spec(self.estimator), self.rectification)
 
 
+@functools.lru_cache(maxsize=64)
 def reference_beyond_limits(
     trajectory: Trajectory, position: PositionParams, timing: TimingParams
-) -> list[str]:
+) -> tuple[str, ...]:
     """One line for each position-loop limit the reference's own speed exceeds (sampled at
-    the position period): the loop would silently cap it and the vehicle would lag."""
+    the position period): the loop would silently cap it and the vehicle would lag. Cached:
+    a sweep builds many scenarios around one trajectory (all three are frozen)."""
     t = np.arange(0.0, trajectory.duration + timing.position_period, timing.position_period)
     _, r_dot = trajectory.sample(t)
     speed = float(np.max(np.hypot(r_dot[:, 0], r_dot[:, 1]))) if t.size else 0.0
@@ -118,7 +121,7 @@ def reference_beyond_limits(
             f"position.yaw_rate_limit: the reference turns at {yaw:.3g} rad/s, above the limit "
             f"{position.yaw_rate_limit:g} rad/s: the vehicle will lag"
         )
-    return out
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------- scenario files

@@ -17,16 +17,20 @@ from .params import EncoderParams, FaultParams, VisionParams
 
 
 @njit
+def quantise_angle(theta, counts_per_rev):
+    """One encoder's reading of the angle theta rad: floored to whole counts (0 = ideal)."""
+    if counts_per_rev <= 0:
+        return theta
+    q = 2.0 * math.pi / counts_per_rev
+    return math.floor(theta / q) * q
+
+
+@njit
 def quantise(theta, counts_per_rev, out):
     """Encoder reading of the angles theta[0:4] rad into out (4,): floor to whole counts
     (0 = ideal). theta may be longer (the plant state [theta; theta_dot])."""
-    if counts_per_rev <= 0:
-        for i in range(4):
-            out[i] = theta[i]
-    else:
-        q = 2.0 * math.pi / counts_per_rev
-        for i in range(4):
-            out[i] = math.floor(theta[i] / q) * q
+    for i in range(4):
+        out[i] = quantise_angle(theta[i], counts_per_rev)
 
 
 class Encoders:

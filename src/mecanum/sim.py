@@ -136,21 +136,23 @@ class SimRecord(NamedTuple):
 
 
 @njit
+def _pose_error(a, b):
+    """(|a - b| of the positions m, a - b of the headings wrapped rad), world poses (3,)."""
+    dx = a[0] - b[0]
+    dy = a[1] - b[1]
+    return math.sqrt(dx * dx + dy * dy), wrap_angle(a[2] - b[2])
+
+
+@njit
 def _metrics_sample(m, r, pose, est):
-    ex = pose[0] - r[0]
-    ey = pose[1] - r[1]
-    e = math.sqrt(ex * ex + ey * ey)
-    eth = wrap_angle(pose[2] - r[2])
+    e, eth = _pose_error(pose, r)
     m.tracking_pos_sq += e * e
     m.tracking_pos_max = max(m.tracking_pos_max, e)
     m.tracking_pos_final = e
     m.tracking_heading_sq += eth * eth
     m.tracking_heading_max = max(m.tracking_heading_max, abs(eth))
     m.tracking_heading_final = eth
-    dx = est[0] - pose[0]
-    dy = est[1] - pose[1]
-    d = math.sqrt(dx * dx + dy * dy)
-    dth = wrap_angle(est[2] - pose[2])
+    d, dth = _pose_error(est, pose)
     m.estimation_pos_sq += d * d
     m.estimation_pos_max = max(m.estimation_pos_max, d)
     m.estimation_pos_final = d

@@ -193,10 +193,18 @@ def traction_step(plant, tau, locked):
         twist[1] = vy + h * (ay - w * vx)
         twist[2] = w + h * mz / jz
         advance(st.pose, 0, h * twist[0], h * twist[1], h * twist[2])
+    measured_slip(j, twist, r, q, 4, st.slip)
+
+
+@njit
+def measured_slip(j, twist, wheel_radius, q, q0, out):
+    """Each wheel's slip into ``out`` (4,): s_i = 1 - (J·V)_i/(R_w·q[q0 + i]) for the body
+    twist V (3,) and the wheel rates q[q0 : q0 + 4] rad/s; 0 while |R_w·rate| < 1 mm/s.
+    The definition every physics plant reports (the kinematic plant's s)."""
     for i in range(4):
-        rw = r * q[4 + i]
+        rw = wheel_radius * q[q0 + i]
         surf = j[i, 0] * twist[0] + j[i, 1] * twist[1] + j[i, 2] * twist[2]
-        st.slip[i] = 1.0 - surf / rw if abs(rw) > 1e-3 else 0.0
+        out[i] = 1.0 - surf / rw if abs(rw) > 1e-3 else 0.0
 
 
 class TractionPlant:

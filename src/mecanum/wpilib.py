@@ -36,20 +36,10 @@ from .estimation.kalman import (
     kalman_heading,
     make_kalman,
 )
+from .estimation.wpilib import wpimath_modules
 from .kinematics import jacobian_pinv
-from .layout import FIX_SIZE, Fix, record_dict
+from .layout import FIX_SIZE, put_fix, record_dict
 from .params import KalmanParams, VehicleParams
-
-
-def _wpimath():
-    try:
-        from wpimath import geometry
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise MecanumError(
-            "SlipAwareMecanumDrivePoseEstimator needs robotpy-wpimath: "
-            "pip install 'mecanum[wpilib]'"
-        ) from exc
-    return geometry
 
 
 class SlipAwareMecanumDrivePoseEstimator:
@@ -75,7 +65,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         history_s: float = 1.5,
         kalman: KalmanParams | None = None,
     ) -> None:
-        self._geo = _wpimath()
+        self._geo = wpimath_modules("SlipAwareMecanumDrivePoseEstimator")[1]
         fl = kinematics.getFrontLeft()
         L, l = abs(fl.X()), abs(fl.Y())
         for name, m, sx, sy in (
@@ -146,13 +136,10 @@ class SlipAwareMecanumDrivePoseEstimator:
             cfg["r_heading"] = s[2] ** 2
         if self._t is None:
             return
-        rec = self._fix
-        rec[Fix.ARRIVED] = 1.0
-        rec[Fix.T] = float(timestamp) - self._t0 + 1e-3
-        rec[Fix.X] = visionRobotPose.X()
-        rec[Fix.Y] = visionRobotPose.Y()
-        rec[Fix.THETA] = visionRobotPose.rotation().radians()
-        kalman_fix(self._est, self._jp, rec)
+        p = visionRobotPose
+        t = float(timestamp) - self._t0 + 1e-3
+        put_fix(self._fix, t, p.X(), p.Y(), p.rotation().radians())
+        kalman_fix(self._est, self._jp, self._fix)
 
     def getEstimatedPosition(self):
         """The estimated ``Pose2d`` (metres, heading as a ``Rotation2d``)."""

@@ -38,7 +38,7 @@ from ..estimation.family import (
 )
 from ..estimation.ring import Ring
 from ..kinematics import jacobian_pinv
-from ..layout import FIX_SIZE, Fix, new_record, record_dict, record_dtype
+from ..layout import FIX_SIZE, Fix, new_record, put_fix, record_dict, record_dtype
 from ..params import (
     KalmanParams,
     PositionParams,
@@ -397,6 +397,8 @@ class Controller:
 
     @staticmethod
     def _vector(name: str, value: object, n: int) -> np.ndarray:
+        """An (n,) reading; non-finite values pass (the guard holds them). Not
+        :func:`mecanum._checks.array`: this runs four times a tick and must stay cheap."""
         try:
             a = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
@@ -424,9 +426,7 @@ class Controller:
         if tc > self.time + self._period:
             self._extra["future_fixes"] += 1
             return
-        rec = self._fix
-        rec[Fix.ARRIVED], rec[Fix.T] = 1.0, tc
-        rec[Fix.X : Fix.THETA + 1] = fp
+        put_fix(self._fix, tc, fp[0], fp[1], fp[2])
 
     def tick(self, wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None, t=None) -> np.ndarray:
         """Run one servo period; see the class docstring. Returns torques (4,) N·m, or the

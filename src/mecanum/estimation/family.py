@@ -116,7 +116,8 @@ def _given_estimate(est, given, out):
 
 
 @njit
-def _given_kappa(est):
+def _state_kappa(est):
+    """kappa held in the family's state (GIVEN, RECTIFIER)."""
     return est.state[0].kappa, 0
 
 
@@ -131,11 +132,6 @@ def _rect_estimate(est, given, out):
 
 
 @njit
-def _rect_kappa(est):
-    return est.state[0].kappa, 0
-
-
-@njit
 def _kalman_estimate(est, given, out):
     kalman_estimate(est, out)
 
@@ -146,8 +142,8 @@ def _kalman_kappa(est):
 
 
 _KERNELS = {
-    Given: (_given_encoder, _given_fix, _given_estimate, _given_kappa),
-    Rectifier: (rectifier_encoder, _rect_fix, _rect_estimate, _rect_kappa),
+    Given: (_given_encoder, _given_fix, _given_estimate, _state_kappa),
+    Rectifier: (rectifier_encoder, _rect_fix, _rect_estimate, _state_kappa),
     Kalman: (kalman_encoder, kalman_fix, _kalman_estimate, _kalman_kappa),
 }
 """The kernels (encoder, fix, estimate, kappa) of each family, by record type."""

@@ -162,12 +162,8 @@ def make_kalman(
 def _push(ring, st, t, d):
     """Append (x, P, d, skid count) stamped t to the history."""
     k = ring_advance(ring, t)
+    _store(ring, k, st.x, st.P)
     v = ring.v
-    x, p = st.x, st.P
-    for i in range(7):
-        v[k, KRow.X + i] = x[i]
-        for j in range(7):
-            v[k, KRow.P + 7 * i + j] = p[i, j]
     for c in range(4):
         v[k, KRow.D + c] = d[c]
     v[k, KRow.SKID] = st.skid_count
@@ -341,9 +337,7 @@ def kalman_heading(est, heading, var):
     for r in range(7):
         for c in range(7):
             fp[r, c] = p[r, c] - g[r] * p[2, c]
-    for r in range(7):
-        for c in range(7):
-            p[r, c] = fp[r, c]
+    copy_mat(fp, p)
     symmetrize(p)
     cfg = est.cfg[0]
     clip_kappa(x, 3, cfg.kappa_min, cfg.kappa_max)

@@ -19,16 +19,6 @@ from .ring import new_ring, ring_capacity, ring_interpolate, ring_push
 
 
 @njit
-def odometry_increment(jp_r, kappa, dtheta, pose):
-    """Advance ``pose`` (3,) in place by one encoder increment ``dtheta`` (4,) rad.
-
-    jp_r (3, 4) = R_w·J^+; kappa (4,) effective-radius factors. Returns the body
-    displacement (dx m, dy m, dth rad) of the step (see :func:`mecanum.kinematics.wheel_step`).
-    """
-    return wheel_step(jp_r, kappa, 0, dtheta, pose, 0)
-
-
-@njit
 def clip_kappa(kappa, k0, lo, hi):
     """Keep the factors kappa[k0 : k0 + 4] in [lo, hi] (the physical range), in place."""
     for c in range(4):
@@ -75,7 +65,7 @@ class Odometry:
         if t <= self._t:
             raise MecanumError(f"t: expected a time after {self._t} s, got {t} s")
         theta = _checks.array("wheel_angles", wheel_angles, (4,))
-        odometry_increment(self._jp_r, self.kappa, theta - self._prev, self._pose)
+        wheel_step(self._jp_r, self.kappa, 0, theta - self._prev, self._pose, 0)
         self._prev = theta.copy()
         self._t = t
         ring_push(self._ring, t, self._pose)

@@ -60,6 +60,7 @@ from ..layout import (
     Fix,
     Preventive,
     new_record,
+    put_fix,
     record_dict,
     record_dtype,
 )
@@ -360,9 +361,8 @@ class RectifiedOdometry:
         if capture_time is None:
             return False
         rec = np.empty(FIX_SIZE)
-        rec[Fix.ARRIVED] = 1.0
-        rec[Fix.T] = _checks.finite("capture_time", capture_time)
-        rec[Fix.X : Fix.THETA + 1] = _checks.array("pose", pose, (3,))
+        p = _checks.array("pose", pose, (3,))
+        put_fix(rec, _checks.finite("capture_time", capture_time), p[0], p[1], p[2])
         return rectifier_fix(self.record, rec) == 0
 
     @property

@@ -30,12 +30,14 @@ __all__ = ["WPILIB_HISTORY_S", "WpilibEstimator", "WpilibParams"]
 WPILIB_HISTORY_S = 1.5
 
 
-def _wpimath():
+def wpimath_modules(what: str = f"estimator.kind: {WPILIB!r}"):
+    """(estimator, geometry, kinematics) of robotpy-wpimath; without it a MecanumError says
+    that ``what`` needs it and how to install it."""
     try:
         from wpimath import estimator, geometry, kinematics
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise MecanumError(
-            f"estimator.kind: {WPILIB!r} needs robotpy-wpimath: pip install 'mecanum[{WPILIB}]'"
+            f"{what} needs robotpy-wpimath: pip install 'mecanum[{WPILIB}]'"
         ) from exc
     return estimator, geometry, kinematics
 
@@ -51,7 +53,7 @@ class WpilibEstimator:
         sample_period_s: float = 1e-3,
         initial_pose: object = (0.0, 0.0, 0.0),
     ) -> None:
-        est_mod, geo, kin = _wpimath()
+        est_mod, geo, kin = wpimath_modules()
         self._geo = geo
         self._kin_mod = kin
         self.params = params or WpilibParams()
