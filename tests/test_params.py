@@ -56,9 +56,27 @@ def test_vehicle_rejects_bad_values_naming_field(field: str, bad: object) -> Non
         VehicleParams(**{field: bad})
 
 
-def test_vehicle_accepts_ints_and_small_positives() -> None:
-    p = VehicleParams(mass=50, wheel_radius=1e-6)
-    assert p.mass == 50 and p.wheel_radius == 1e-6
+def test_vehicle_accepts_ints_and_the_edges_of_its_ranges() -> None:
+    p = VehicleParams(mass=50, wheel_radius=1e-3)
+    assert p.mass == 50 and p.wheel_radius == 1e-3
+    assert VehicleParams(mass=1e5).mass == 1e5
+
+
+@pytest.mark.parametrize(
+    ("field", "bad", "text"),
+    [
+        ("wheel_radius", 1e-6, "[0.001, 10] m"),
+        ("mass", 1e300, "[0.001, 100000] kg"),
+        ("yaw_inertia", 1e300, "[1e-06, 100000] kg·m²"),
+        ("wheel_inertia", 1e-300, "[1e-08, 1000] kg·m²"),
+    ],
+)
+def test_vehicle_refuses_values_outside_their_physical_range(
+    field: str, bad: float, text: str
+) -> None:
+    with pytest.raises(MecanumError) as info:
+        VehicleParams(**{field: bad})
+    assert str(info.value) == f"vehicle.{field}: expected a value in {text}, got {bad!r}"
 
 
 def test_mecanum_error_is_value_error() -> None:

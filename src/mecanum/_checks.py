@@ -9,12 +9,62 @@ import numpy as np
 
 from .errors import MecanumError
 
+SHOWN_CHARS = 80
+"""A value quoted in a message is cut to about this many characters."""
+
+
+def show(value: object) -> str:
+    """``repr(value)`` cut to about :data:`SHOWN_CHARS` characters (a message never echoes a
+    whole huge value): ``'xxxx...' (1000000 characters)``."""
+    try:
+        text = repr(value)
+    except Exception:  # pragma: no cover - a repr that fails
+        text = f"<{type(value).__name__}>"
+    if len(text) <= SHOWN_CHARS:
+        return text
+    return f"{text[: SHOWN_CHARS - 20]}... ({len(text)} characters)"
+
+
+def _num(x: float) -> str:
+    """A range limit as short as it stays exact: 0.001, 1e+09, 2147483648."""
+    text = f"{x:g}"
+    if float(text) != x:
+        text = str(int(x)) if float(x).is_integer() else repr(float(x))
+    return text
+
+
+def bounded(name: str, value: object, lo: float, hi: float, unit: str = "") -> float:
+    """Return ``value`` as a finite float in the physical range [lo, hi], or raise naming
+    ``name`` (a sign error first: ``expected a positive number`` when ``lo > 0``, ``expected
+    a number >= 0`` when ``lo == 0``, as :func:`positive` and :func:`nonnegative`)."""
+    v = finite(name, value)
+    if lo > 0.0 and v <= 0.0:
+        raise MecanumError(f"{name}: expected a positive number, got {show(value)}")
+    if lo == 0.0 and v < 0.0:
+        raise MecanumError(f"{name}: expected a number >= 0, got {show(value)}")
+    if not lo <= v <= hi:
+        u = f" {unit}" if unit else ""
+        raise MecanumError(
+            f"{name}: expected a value in [{_num(lo)}, {_num(hi)}]{u}, got {show(value)}"
+        )
+    return v
+
+
+def integer(name: str, value: object, lo: int, hi: int) -> int:
+    """Return ``value`` as an int in [lo, hi] (booleans are not integers), or raise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise MecanumError(f"{name}: expected an integer, got {show(value)}")
+    v = int(value)
+    if not lo <= v <= hi:
+        raise MecanumError(f"{name}: expected an integer in [{lo}, {hi}], got {show(value)}")
+    return v
+
 
 def positive(name: str, value: object) -> float:
     """Return ``value`` as a finite float > 0, or raise naming ``name``."""
     v = finite(name, value)
     if v <= 0.0:
-        raise MecanumError(f"{name}: expected a positive number, got {value!r}")
+        raise MecanumError(f"{name}: expected a positive number, got {show(value)}")
     return v
 
 
@@ -22,17 +72,17 @@ def nonnegative(name: str, value: object) -> float:
     """Return ``value`` as a finite float >= 0, or raise naming ``name``."""
     v = finite(name, value)
     if v < 0.0:
-        raise MecanumError(f"{name}: expected a number >= 0, got {value!r}")
+        raise MecanumError(f"{name}: expected a number >= 0, got {show(value)}")
     return v
 
 
 def finite(name: str, value: object) -> float:
     """Return ``value`` as a finite float, or raise naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise MecanumError(f"{name}: expected a number, got {value!r}")
+        raise MecanumError(f"{name}: expected a number, got {show(value)}")
     v = float(value)
     if not math.isfinite(v):
-        raise MecanumError(f"{name}: expected a finite number, got {value!r}")
+        raise MecanumError(f"{name}: expected a finite number, got {show(value)}")
     return v
 
 
@@ -42,7 +92,9 @@ def in_range(name: str, value: object, lo: float, hi: float, *, closed: bool = T
     ok = (lo <= v <= hi) if closed else (lo < v < hi)
     if not ok:
         br = ("[", "]") if closed else ("(", ")")
-        raise MecanumError(f"{name}: expected a value in {br[0]}{lo}, {hi}{br[1]}, got {value!r}")
+        raise MecanumError(
+            f"{name}: expected a value in {br[0]}{lo}, {hi}{br[1]}, got {show(value)}"
+        )
     return v
 
 
@@ -52,14 +104,14 @@ def array(name: str, value: object, shape: Sequence[int | None]) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise MecanumError(f"{name}: expected an array of numbers, got {value!r}") from exc
+        raise MecanumError(f"{name}: expected an array of numbers, got {show(value)}") from exc
     if a.ndim != len(shape) or any(
         s is not None and s != n for s, n in zip(shape, a.shape, strict=False)
     ):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise MecanumError(f"{name}: expected shape {want}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise MecanumError(f"{name}: expected finite values, got {a.tolist()}")
+        raise MecanumError(f"{name}: expected finite values, got {show(a.tolist())}")
     return a
 
 
@@ -71,7 +123,7 @@ def trailing(name: str, value: object, n: int) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise MecanumError(f"{name}: expected an array of numbers, got {value!r}") from exc
+        raise MecanumError(f"{name}: expected an array of numbers, got {show(value)}") from exc
     if a.ndim == 0 or a.shape[-1] != n:
         raise MecanumError(f"{name}: expected a last axis of length {n}, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -82,6 +134,10 @@ def trailing(name: str, value: object, n: int) -> np.ndarray:
 def multiple_of(name: str, period_s: float, base_s: float, base_name: str) -> int:
     """Return period_s / base_s as an int >= 1, or raise if it is not an integer multiple."""
     ratio = period_s / base_s
+    if not math.isfinite(ratio):
+        raise MecanumError(
+            f"{name}: expected an integer multiple of {base_name} ({base_s} s), got {period_s} s"
+        )
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
         raise MecanumError(
@@ -98,3 +154,5 @@ def kappa_bounds(section: str, kappa_min: object, kappa_max: object) -> None:
         raise MecanumError(
             f"{section}.kappa_min/kappa_max: expected kappa_min < 1 < kappa_max, got {lo}, {hi}"
         )
+    bounded(f"{section}.kappa_min", lo, 0.01, 1.0)
+    bounded(f"{section}.kappa_max", hi, 1.0, 100.0)

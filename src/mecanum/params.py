@@ -20,10 +20,111 @@ from . import _checks
 from .errors import MecanumError
 from .layout import Preventive
 
+MAX_COUNTS_PER_REV = 2**31
+"""Largest encoder resolution, counts per revolution (the quantiser's integer range)."""
+
+RANGES: dict[str, tuple[float, float, str]] = {
+    "vehicle.mass": (1e-3, 1e5, "kg"),
+    "vehicle.yaw_inertia": (1e-6, 1e5, "kg·m²"),
+    "vehicle.wheel_inertia": (1e-8, 1e3, "kg·m²"),
+    "vehicle.wheel_radius": (1e-3, 10.0, "m"),
+    "vehicle.half_wheelbase": (1e-3, 100.0, "m"),
+    "vehicle.half_track": (1e-3, 100.0, "m"),
+    "vehicle.viscous_friction": (1e-9, 1e4, "N·m·s/rad"),
+    "vehicle.torque_limit": (1e-6, 1e6, "N·m"),
+    "vehicle.wheel_speed_limit": (1e-3, 1e4, "rad/s"),
+    "plant.friction": (1e-3, 10.0, ""),
+    "plant.cog_height": (0.0, 10.0, "m"),
+    "plant.creep_speed": (1e-6, 10.0, "m/s"),
+    "timing.servo_period": (1e-5, 1.0, "s"),
+    "timing.position_period": (1e-5, 100.0, "s"),
+    "timing.encoder_period": (1e-5, 100.0, "s"),
+    "timing.duration": (1e-6, 86400.0, "s"),
+    "servo.q_velocity": (1e-9, 1e9, "(rad/s)⁻²"),
+    "servo.q_integral": (1e-12, 1e9, "rad⁻²"),
+    "servo.r_torque": (1e-12, 1e9, "(N·m)⁻²"),
+    "position.kp": (0.0, 1e3, "1/s"),
+    "position.speed_limit": (1e-6, 100.0, "m/s"),
+    "position.yaw_rate_limit": (1e-6, 1e3, "rad/s"),
+    "encoder.counts_per_rev": (0.0, MAX_COUNTS_PER_REV, "counts"),
+    "encoder.noise_rad": (0.0, 10.0, "rad"),
+    "vision.period": (1e-5, 1e4, "s"),
+    "vision.latency": (0.0, 1e4, "s"),
+    "vision.noise_xy": (0.0, 1e3, "m"),
+    "vision.noise_heading": (0.0, 10.0, "rad"),
+    "vision.dropout": (0.0, 1.0, ""),
+    "vision.outliers": (0.0, 1.0, ""),
+    "vision.outlier_size": (0.0, 1e3, "m"),
+    "vision.outlier_heading": (0.0, 10.0, "rad"),
+    "rectification.lowpass_time_constant": (1e-6, 1e4, "s"),
+    "rectification.min_travel": (0.0, 1e3, "m"),
+    "rectification.smoothing": (0.0, 1.0, ""),
+    "rectification.forgetting": (0.0, 1.0, ""),
+    "rectification.initial_covariance": (1e-12, 1e3, ""),
+    "rectification.covariance_limit": (1e-12, 1e3, ""),
+    "rectification.heading_weight": (1e-6, 1e3, "m/rad"),
+    "rectification.measurement_sigma": (1e-9, 1e3, "m"),
+    "rectification.skid_threshold": (1e-6, 1e3, ""),
+    "rectification.skid_floor": (0.0, 1e3, "rad/s"),
+    "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
+    "kalman.kappa_walk": (1e-9, 10.0, "1/√m"),
+    "kalman.kappa_initial_std": (1e-9, 10.0, ""),
+    "kalman.fix_sigma_xy": (1e-9, 1e3, "m"),
+    "kalman.fix_sigma_heading": (1e-9, 10.0, "rad"),
+    "kalman.gate_chi2": (1e-3, 1e6, ""),
+    "kalman.output_time_constant": (0.0, 1e4, "s"),
+    "kalman.skid_threshold": (1e-6, 1e3, ""),
+    "kalman.skid_floor": (0.0, 1e3, "rad/s"),
+    "wpilib.state_std": (1e-9, 1e3, "m, m, rad"),
+    "wpilib.vision_std": (1e-9, 1e3, "m, m, rad"),
+    "faults.torque_limits": (0.0, 1e6, "N·m"),
+    "faults.actuator_lag": (0.0, 1e4, "s"),
+    "faults.counts_per_rev": (0.0, MAX_COUNTS_PER_REV, "counts"),
+    "faults.glitch_rate": (0.0, 1e3, "1/s"),
+    "faults.glitch_counts": (-MAX_COUNTS_PER_REV, MAX_COUNTS_PER_REV, "counts"),
+    "faults.rate_noise": (0.0, 1e3, "rad/s"),
+    "faults.fix_latency_jitter": (0.0, 1e4, "s"),
+    "faults.stale_fraction": (0.0, 1.0, ""),
+    "faults.stale_delay": (1e-6, 1e5, "s"),
+    "faults.future_fraction": (0.0, 1.0, ""),
+    "faults.future_offset": (1e-6, 1e5, "s"),
+    "faults.burst_length": (1.0, 1e6, "fixes"),
+    "trajectory.v_max": (1e-6, 1e3, "m/s"),
+    "trajectory.a_max": (1e-6, 1e4, "m/s²"),
+    "trajectory.omega_max": (1e-6, 1e3, "rad/s"),
+    "trajectory.alpha_max": (1e-6, 1e4, "rad/s²"),
+    "slip.period": (1e-5, 1e7, "s"),
+    "slip.time_constant": (1e-5, 1e7, "s"),
+    "slip.sample_period": (1e-5, 1e4, "s"),
+    "slip.time": (0.0, 1e7, "s"),
+}
+"""The physical range [low, high] (and unit) of every number of a scenario, by
+``section.key`` (a list: each of its values); documented in ``docs/scenario.md``. Values
+outside are refused when the parameters are built, naming the field and the range."""
+
+
+def check_ranges(obj: object, section: str, prefix: str | None = None) -> None:
+    """Check every field of the dataclass ``obj`` that has a :data:`RANGES` entry under
+    ``section`` (None values are left to the dataclass: they mean "automatic"); messages
+    name ``prefix.field`` (default: ``section.field``)."""
+    where = section if prefix is None else prefix
+    for f in fields(obj):  # type: ignore[arg-type]
+        r = RANGES.get(f"{section}.{f.name}")
+        value = getattr(obj, f.name)
+        if r is None or (value is None and f.default is None):
+            continue
+        if isinstance(value, (tuple, list)):
+            for i, v in enumerate(value):
+                _checks.bounded(f"{where}.{f.name}[{i}]", v, *r)
+        else:
+            _checks.bounded(f"{where}.{f.name}", value, *r)
+
 
 def _check_seed(name: str, seed: object) -> None:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise MecanumError(f"{name}: expected a non-negative integer seed, got {seed!r}")
+        raise MecanumError(
+            f"{name}: expected a non-negative integer seed, got {_checks.show(seed)}"
+        )
 
 
 @dataclass(frozen=True)
@@ -55,8 +156,7 @@ class VehicleParams:
     """Largest commanded wheel rate, rad/s; references are scaled down together above it."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            _checks.positive(f"vehicle.{f.name}", getattr(self, f.name))
+        check_ranges(self, "vehicle")
 
     @property
     def lever(self) -> float:
@@ -82,6 +182,7 @@ class TimingParams:
     """Simulated time, s; None means the trajectory's end plus 5 s."""
 
     def __post_init__(self) -> None:
+        check_ranges(self, "timing")
         _checks.positive("timing.servo_period", self.servo_period)
         _checks.positive("timing.position_period", self.position_period)
         _checks.positive("timing.encoder_period", self.encoder_period)
@@ -132,7 +233,10 @@ class ServoParams:
 
     def __post_init__(self) -> None:
         if self.design not in ("lq", "poles"):
-            raise MecanumError(f"servo.design: expected 'lq' or 'poles', got {self.design!r}")
+            raise MecanumError(
+                f"servo.design: expected 'lq' or 'poles', got {_checks.show(self.design)}"
+            )
+        check_ranges(self, "servo")
         _checks.positive("servo.q_velocity", self.q_velocity)
         _checks.positive("servo.q_integral", self.q_integral)
         if self.r_torque is not None:
@@ -163,7 +267,10 @@ class PositionParams:
 
     def __post_init__(self) -> None:
         if len(self.kp) != 3:
-            raise MecanumError(f"position.kp: expected 3 gains [kx, ky, kth], got {self.kp!r}")
+            raise MecanumError(
+                f"position.kp: expected 3 gains [kx, ky, kth], got {_checks.show(self.kp)}"
+            )
+        check_ranges(self, "position")
         for i, k in enumerate(self.kp):
             _checks.nonnegative(f"position.kp[{i}]", k)
         _checks.positive("position.speed_limit", self.speed_limit)
@@ -187,9 +294,11 @@ class EncoderParams:
             self.counts_per_rev, (int, np.integer)
         ):
             raise MecanumError(
-                f"encoder.counts_per_rev: expected an integer, got {self.counts_per_rev!r}"
+                "encoder.counts_per_rev: expected an integer, got "
+                f"{_checks.show(self.counts_per_rev)}"
             )
         object.__setattr__(self, "counts_per_rev", int(self.counts_per_rev))
+        check_ranges(self, "encoder")
         if self.counts_per_rev < 0:
             raise MecanumError(
                 f"encoder.counts_per_rev: expected >= 0, got {self.counts_per_rev!r}"
@@ -222,8 +331,11 @@ class VisionParams:
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
-            raise MecanumError(f"vision.enabled: expected true or false, got {self.enabled!r}")
+            raise MecanumError(
+                f"vision.enabled: expected true or false, got {_checks.show(self.enabled)}"
+            )
         _check_seed("vision.seed", self.seed)
+        check_ranges(self, "vision")
         _checks.positive("vision.period", self.period)
         _checks.nonnegative("vision.latency", self.latency)
         if self.latency >= self.period:
@@ -283,13 +395,15 @@ class RectificationParams:
     def __post_init__(self) -> None:
         if not isinstance(self.symptomatic, bool):
             raise MecanumError(
-                f"rectification.symptomatic: expected true or false, got {self.symptomatic!r}"
+                "rectification.symptomatic: expected true or false, got "
+                f"{_checks.show(self.symptomatic)}"
             )
+        check_ranges(self, "rectification")
         _checks.positive("rectification.lowpass_time_constant", self.lowpass_time_constant)
         if self.preventive not in PREVENTIVE_MODES:
             raise MecanumError(
                 "rectification.preventive: expected one of "
-                f"{', '.join(PREVENTIVE_MODES)}, got {self.preventive!r}"
+                f"{', '.join(PREVENTIVE_MODES)}, got {_checks.show(self.preventive)}"
             )
         _checks.nonnegative("rectification.min_travel", self.min_travel)
         _checks.in_range("rectification.smoothing", self.smoothing, 0.0, 1.0)
@@ -336,6 +450,7 @@ class KalmanParams:
     skid_floor: float = 0.5
 
     def __post_init__(self) -> None:
+        check_ranges(self, "kalman")
         for name in (
             "travel_noise",
             "kappa_walk",
@@ -373,12 +488,13 @@ class WpilibParams:
         for name in ("state_std", "vision_std"):
             v = getattr(self, name)
             if len(v) != 3:
-                raise MecanumError(f"wpilib.{name}: expected 3 values (x, y, heading), got {v!r}")
-            for i, s in enumerate(v):
-                _checks.positive(f"wpilib.{name}[{i}]", s)
+                raise MecanumError(
+                    f"wpilib.{name}: expected 3 values (x, y, heading), got {_checks.show(v)}"
+                )
+        check_ranges(self, "wpilib")
         if not isinstance(self.ideal_gyro, bool):
             raise MecanumError(
-                f"wpilib.ideal_gyro: expected true or false, got {self.ideal_gyro!r}"
+                f"wpilib.ideal_gyro: expected true or false, got {_checks.show(self.ideal_gyro)}"
             )
 
 
@@ -405,8 +521,10 @@ class PlantParams:
     def __post_init__(self) -> None:
         if self.kind not in PLANT_KINDS:
             raise MecanumError(
-                f"plant.kind: expected one of {', '.join(PLANT_KINDS)}, got {str(self.kind)[:80]!r}"
+                f"plant.kind: expected one of {', '.join(PLANT_KINDS)}, got "
+                f"{_checks.show(self.kind)}"
             )
+        check_ranges(self, "plant")
         _checks.positive("plant.friction", self.friction)
         _checks.nonnegative("plant.cog_height", self.cog_height)
         _checks.positive("plant.creep_speed", self.creep_speed)
@@ -427,14 +545,18 @@ class PlantParams:
 
 def _wheel(name: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 4:
-        raise MecanumError(f"{name}: expected a wheel 1-4 (0: none), got {value!r}")
+        raise MecanumError(f"{name}: expected a wheel 1-4 (0: none), got {_checks.show(value)}")
     return int(value)
 
 
 def _window(name: str, start: float, end: float) -> None:
     _checks.nonnegative(f"{name}_start", start)
+    if isinstance(end, bool) or not isinstance(end, (int, float, np.integer, np.floating)):
+        raise MecanumError(f"{name}_end: expected a number, got {_checks.show(end)}")
     if not end > start:
-        raise MecanumError(f"{name}_end: expected after {name}_start ({start} s), got {end!r} s")
+        raise MecanumError(
+            f"{name}_end: expected after {name}_start ({start} s), got {_checks.show(end)} s"
+        )
 
 
 @dataclass(frozen=True)
@@ -482,13 +604,19 @@ class FaultParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        for name in ("torque_limits", "counts_per_rev"):
+            v = getattr(self, name)
+            if v and len(v) != 4:
+                raise MecanumError(f"faults.{name}: expected 4 values, got {_checks.show(v)}")
+        check_ranges(self, "faults")
         for name in ("dead", "locked", "stuck"):
             _wheel(f"faults.{name}_wheel", getattr(self, f"{name}_wheel"))
             _window(f"faults.{name}", getattr(self, f"{name}_start"), getattr(self, f"{name}_end"))
         if self.torque_limits:
             if len(self.torque_limits) != 4:
                 raise MecanumError(
-                    f"faults.torque_limits: expected 4 values (N·m), got {self.torque_limits!r}"
+                    "faults.torque_limits: expected 4 values (N·m), got "
+                    f"{_checks.show(self.torque_limits)}"
                 )
             for i, v in enumerate(self.torque_limits):
                 _checks.nonnegative(f"faults.torque_limits[{i}]", v)
@@ -496,7 +624,8 @@ class FaultParams:
         if self.counts_per_rev:
             if len(self.counts_per_rev) != 4:
                 raise MecanumError(
-                    f"faults.counts_per_rev: expected 4 values, got {self.counts_per_rev!r}"
+                    "faults.counts_per_rev: expected 4 values, got "
+                    f"{_checks.show(self.counts_per_rev)}"
                 )
             for i, v in enumerate(self.counts_per_rev):
                 if not (float(v) == int(v) and 0 <= v <= 2**31):
@@ -506,7 +635,7 @@ class FaultParams:
         _checks.nonnegative("faults.glitch_rate", self.glitch_rate)
         if isinstance(self.glitch_counts, bool) or not isinstance(self.glitch_counts, int):
             raise MecanumError(
-                f"faults.glitch_counts: expected an integer, got {self.glitch_counts!r}"
+                f"faults.glitch_counts: expected an integer, got {_checks.show(self.glitch_counts)}"
             )
         _checks.nonnegative("faults.rate_noise", self.rate_noise)
         _checks.nonnegative("faults.fix_latency_jitter", self.fix_latency_jitter)

@@ -26,7 +26,9 @@ from . import trajectory as trajectory_module
 from .control.servo_design import design
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
+from .layout import LOG_WIDTH
 from .params import (
+    RANGES,
     EncoderParams,
     FaultParams,
     KalmanParams,
@@ -79,10 +81,24 @@ class Scenario:
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
             raise MecanumError(
-                f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got {self.estimator!r}"
+                f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got "
+                f"{_checks.show(self.estimator)}"
             )
         if not (self.log_period >= 0.0):
-            raise MecanumError(f"output.log_period: expected >= 0 s, got {self.log_period!r}")
+            raise MecanumError(
+                f"output.log_period: expected >= 0 s, got {_checks.show(self.log_period)}"
+            )
+        problems = log_period_problems(self.log_period)
+        problems += size_problems(
+            self.duration,
+            self.trajectory.duration,
+            self.timing,
+            self.vision,
+            self.log_period,
+            self.faults,
+        )
+        if problems:
+            raise MecanumError("\n".join(problems))
         for message in reference_beyond_limits(self.trajectory, self.position, self.timing):
             warnings.warn(MecanumWarning(message), stacklevel=3)
 
@@ -96,6 +112,110 @@ class Scenario:
     def effective_rectification(self) -> RectificationParams:
         """The rectification settings the estimator name implies (its registry preset)."""
         return registry.rectification_for(registry.spec(self.estimator), self.rectification)
+
+
+MAX_DURATION_S = 86400.0
+"""Longest simulated run, s (24 h): the scenario's duration and the trajectory's own."""
+MAX_TICKS = 1_000_000_000
+"""Most servo ticks of one run (duration / timing.servo_period)."""
+MAX_LOG_ROWS = 10_000_000
+"""Most rows of log.csv (duration / output.log_period + 1)."""
+MAX_FIXES = 10_000_000
+"""Most vision fixes planned for one run (duration / vision.period)."""
+MAX_GLITCHES = 1_000_000
+"""Most encoder glitches drawn for one run (4 wheels x faults.glitch_rate x duration)."""
+MAX_SLIP_SAMPLES = 10_000_000
+"""Most samples of a ``random`` slip profile (duration / slip.sample_period)."""
+MAX_MEMORY_BYTES = 4 * 2**30
+"""Largest estimate of the memory one run holds (log kept in memory, fix plan, glitches,
+one chunk of reference and noise), bytes."""
+LOG_PERIOD_RANGE = (1e-5, 1e4)
+"""The range of a non-zero ``output.log_period``, s."""
+
+_FIX_BYTES = 8 * 24  # the fix plan's arrays per fix (capture, arrival, offsets, stamps, ...)
+_CHUNK_S = 60.0  # simulated seconds per chunk of the loop (mecanum.sim.CHUNK_S)
+
+
+def log_period_problems(log_period: float) -> list[str]:
+    """``output.log_period``: 0 (no log) or in its physical range."""
+    lo, hi = LOG_PERIOD_RANGE
+    if log_period == 0.0 or lo <= log_period <= hi:
+        return []
+    return [
+        f"output.log_period: expected 0 (no log) or a value in [{lo:g}, {hi:g}] s, got "
+        f"{_checks.show(log_period)}"
+    ]
+
+
+def size_problems(
+    duration: float,
+    trajectory_duration: float,
+    timing: TimingParams,
+    vision: VisionParams,
+    log_period: float,
+    faults: FaultParams,
+    trajectory_field: str = "trajectory",
+) -> list[str]:
+    """What a run of these settings would need, checked against the limits above before
+    anything runs: one line per limit exceeded, naming the field to change."""
+    if not math.isfinite(trajectory_duration) or trajectory_duration > MAX_DURATION_S:
+        return [
+            f"{trajectory_field}: the reference lasts {trajectory_duration:.4g} s, above the "
+            f"limit of {MAX_DURATION_S:g} s (24 h) of simulated time: shorten the moves or "
+            "raise the trajectory's speed limits"
+        ]
+    if duration > MAX_DURATION_S:
+        where = "timing.duration" if timing.duration is not None else trajectory_field
+        return [
+            f"{where}: the run lasts {duration:.4g} s, above the limit of {MAX_DURATION_S:g} s "
+            "(24 h) of simulated time"
+        ]
+    out = []
+    ts = timing.servo_period
+    ticks = duration / ts
+    if ticks > MAX_TICKS:
+        out.append(
+            f"timing.servo_period: the run needs {ticks:.3g} servo ticks ({duration:g} s / "
+            f"{ts:g} s), above the limit of {MAX_TICKS:.0e}: shorten the run or lengthen "
+            "timing.servo_period"
+        )
+    rows = duration / log_period + 1 if log_period > 0.0 else 0.0
+    if rows > MAX_LOG_ROWS:
+        out.append(
+            f"output.log_period: the log would have {rows:.3g} rows ({duration:g} s / "
+            f"{log_period:g} s), above the limit of {MAX_LOG_ROWS:.0e}: lengthen "
+            "output.log_period (or 0: no log)"
+        )
+    fixes = duration / vision.period if vision.enabled else 0.0
+    if fixes > MAX_FIXES:
+        out.append(
+            f"vision.period: the run would plan {fixes:.3g} fixes ({duration:g} s / "
+            f"{vision.period:g} s), above the limit of {MAX_FIXES:.0e}: lengthen vision.period"
+        )
+    glitches = 4.0 * faults.glitch_rate * duration
+    if glitches > MAX_GLITCHES:
+        out.append(
+            f"faults.glitch_rate: the run would draw about {glitches:.3g} encoder glitches, "
+            f"above the limit of {MAX_GLITCHES:.0e}: lower faults.glitch_rate"
+        )
+    if out:
+        return out
+    chunk = min(duration, _CHUNK_S)
+    log_bytes = rows * LOG_WIDTH * 8
+    memory = (
+        log_bytes
+        + fixes * _FIX_BYTES
+        + glitches * 24
+        + chunk / timing.position_period * 6 * 8  # the chunk's reference and its rate
+        + chunk / ts * 4 * 8 * 2  # the chunk's encoder and wheel-rate noise
+    )
+    if memory > MAX_MEMORY_BYTES:
+        out.append(
+            f"timing.duration: the run would hold about {memory / 2**30:.3g} GiB in memory "
+            f"(log {log_bytes / 2**30:.3g} GiB), above the limit of "
+            f"{MAX_MEMORY_BYTES / 2**30:g} GiB: shorten the run or lengthen output.log_period"
+        )
+    return out
 
 
 @functools.lru_cache(maxsize=64)
@@ -157,7 +277,7 @@ def _is_number(value: object) -> bool:
 
 def _number(where: str, value: object) -> float:
     if not _is_number(value):
-        raise _TypeProblem(f"{where}: expected a number, got {value!r}")
+        raise _TypeProblem(f"{where}: expected a number, got {_checks.show(value)}")
     return float(value)
 
 
@@ -167,46 +287,48 @@ def _optional_number(where: str, value: object) -> float | None:
 
 def _integer(where: str, value: object) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
-        raise _TypeProblem(f"{where}: expected an integer, got {value!r}")
+        raise _TypeProblem(f"{where}: expected an integer, got {_checks.show(value)}")
     return int(value)
 
 
 def _boolean(where: str, value: object) -> bool:
     if not isinstance(value, bool):
-        raise _TypeProblem(f"{where}: expected true or false, got {value!r}")
+        raise _TypeProblem(f"{where}: expected true or false, got {_checks.show(value)}")
     return value
 
 
 def _string(where: str, value: object) -> str:
     if not isinstance(value, str):
-        raise _TypeProblem(f"{where}: expected a string, got {value!r}")
+        raise _TypeProblem(f"{where}: expected a string, got {_checks.show(value)}")
     return value
 
 
 def _number_list(where: str, value: object) -> tuple[float, ...]:
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
-        raise _TypeProblem(f"{where}: expected a list of numbers, got {value!r}")
+        raise _TypeProblem(f"{where}: expected a list of numbers, got {_checks.show(value)}")
     return tuple(_number(f"{where}[{i}]", v) for i, v in enumerate(value))
 
 
 def _integer_list(where: str, value: object) -> tuple[int, ...]:
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
-        raise _TypeProblem(f"{where}: expected a list of integers, got {value!r}")
+        raise _TypeProblem(f"{where}: expected a list of integers, got {_checks.show(value)}")
     return tuple(_integer(f"{where}[{i}]", v) for i, v in enumerate(value))
 
 
 def _number_rows(where: str, value: object) -> tuple[tuple[float, ...], ...]:
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
-        raise _TypeProblem(f"{where}: expected a list of rows of numbers, got {value!r}")
+        raise _TypeProblem(
+            f"{where}: expected a list of rows of numbers, got {_checks.show(value)}"
+        )
     return tuple(_number_list(f"{where}[{i}]", row) for i, row in enumerate(value))
 
 
 def _table_list(where: str, value: object) -> list[dict[str, Any]]:
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence):
-        raise _TypeProblem(f"{where}: expected a list of tables, got {value!r}")
+        raise _TypeProblem(f"{where}: expected a list of tables, got {_checks.show(value)}")
     for i, item in enumerate(value):
         if not isinstance(item, Mapping):
-            raise _TypeProblem(f"{where}[{i}]: expected a table, got {item!r}")
+            raise _TypeProblem(f"{where}[{i}]: expected a table, got {_checks.show(item)}")
     return [dict(item) for item in value]
 
 
@@ -341,6 +463,14 @@ SECTIONS = (
 """Top-level keys of a scenario file: ``name`` and the sections, in the documented order."""
 
 
+def _key_text(key: object) -> str:
+    """A key as a message names it: as written, cut to about 80 characters."""
+    text = str(key)
+    if len(text) > _checks.SHOWN_CHARS:
+        text = f"{text[: _checks.SHOWN_CHARS - 20]}... ({len(text)} characters)"
+    return text
+
+
 class _Collector:
     """Problems found so far, one line each."""
 
@@ -350,6 +480,10 @@ class _Collector:
     def add(self, message: str) -> None:
         for line in str(message).splitlines() or [""]:
             self.problems.append(line)
+
+    def extend(self, messages: Iterable[str]) -> None:
+        for message in messages:
+            self.add(message)
 
 
 def _read_keys(
@@ -377,7 +511,7 @@ def _read_keys(
             continue
         spec = keys.get(key)
         if spec is None:
-            out.add(f"{where}.{key}: unknown key (expected one of: {expected})")
+            out.add(f"{where}.{_key_text(key)}: unknown key (expected one of: {expected})")
             failed.add(str(key))
             continue
         try:
@@ -445,7 +579,7 @@ def _construct(
 def _section_table(name: str, data: Mapping[str, Any], out: _Collector) -> Mapping[str, Any]:
     table = data.get(name, {})
     if not isinstance(table, Mapping):
-        out.add(f"{name}: expected a table ([{name}]), got {table!r}")
+        out.add(f"{name}: expected a table ([{name}]), got {_checks.show(table)}")
         return {}
     return table
 
@@ -463,7 +597,7 @@ def _kind(
         out.add(f"{where}.kind: missing key (expected one of: {', '.join(kinds)})")
         return None
     if kind not in kinds:
-        out.add(f"{where}.kind: expected one of {', '.join(kinds)}, got {kind!r}")
+        out.add(f"{where}.kind: expected one of {', '.join(kinds)}, got {_checks.show(kind)}")
         return None
     return kind
 
@@ -518,7 +652,30 @@ def _read_trajectory(data: Mapping[str, Any], out: _Collector) -> Trajectory | N
     except MecanumError as exc:
         out.add(_trajectory_message(str(exc)))
         return None
-    return traj if limits is not None else None
+    if limits is None:
+        return None
+    if not traj.duration <= MAX_DURATION_S:  # the reference alone is too long to run
+        out.extend(
+            size_problems(
+                0.0,
+                traj.duration,
+                TimingParams(),
+                VisionParams(),
+                0.0,
+                FaultParams(),
+                trajectory_field=TRAJECTORY_FIELD[kind],
+            )
+        )
+        return None
+    return traj
+
+
+TRAJECTORY_FIELD = {
+    "benchmark": "trajectory.v_max/a_max/omega_max/alpha_max",
+    "step": "trajectory.target",
+    "moves": "trajectory.moves",
+}
+"""The field a too-long reference of each kind is reported on."""
 
 
 def _read_slip(
@@ -531,6 +688,30 @@ def _read_slip(
     keys = {**SLIP_KINDS[kind], **SLIP_FIELD_KEYS}
     raw, v, failed = _read_keys("slip", table, keys, out, skip=("kind",), kind=kind)
     if failed & keys.keys():
+        return None
+    bad = False
+    for key in ("period", "time_constant", "sample_period", "time"):
+        r = RANGES.get(f"slip.{key}")
+        if key not in v or r is None:
+            continue
+        values = v[key] if isinstance(v[key], tuple) else (v[key],)
+        for i, x in enumerate(values):
+            name = f"slip.{key}[{i}]" if isinstance(v[key], tuple) else f"slip.{key}"
+            try:
+                _checks.bounded(name, x, *r)
+            except MecanumError as exc:
+                out.add(str(exc))
+                bad = True
+    if kind == "random" and not bad:
+        samples = duration / v.get("sample_period", 0.01)
+        if samples > MAX_SLIP_SAMPLES:
+            out.add(
+                f"slip.sample_period: the profile would have {samples:.3g} samples "
+                f"({duration:g} s / {v.get('sample_period', 0.01):g} s), above the limit of "
+                f"{MAX_SLIP_SAMPLES:.0e}: lengthen slip.sample_period"
+            )
+            bad = True
+    if bad:
         return None
     field_args = {k: v[k] for k in ("lateral", "yaw", "reverse") if k in v}
     patches = []
@@ -599,10 +780,10 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     """
     out = _Collector()
     if not isinstance(data, Mapping):
-        raise ScenarioError([f"expected a table of sections, got {data!r}"], source)
+        raise ScenarioError([f"expected a table of sections, got {_checks.show(data)}"], source)
     for key in data:
         if key not in SECTIONS:
-            out.add(f"{key}: unknown section (expected one of: {', '.join(SECTIONS)})")
+            out.add(f"{_key_text(key)}: unknown section (expected one of: {', '.join(SECTIONS)})")
 
     name = "scenario"
     if "name" in data:
@@ -627,13 +808,18 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
         duration = traj.duration + 5.0
     else:
         duration = 1.0  # unknown: only the slip's own checks matter, the scenario fails anyway
+    if not duration <= MAX_DURATION_S:
+        duration = 1.0  # reported with the run's size below
     slip = _read_slip(data, duration, out)
 
     est_table = _section_table("estimator", data, out)
     _, est, _ = _read_keys("estimator", est_table, ESTIMATOR_KEYS, out)
     estimator = est.get("kind", registry.DEFAULT)
     if "kind" in est and estimator not in ESTIMATORS:
-        out.add(f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+        out.add(
+            f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got "
+            f"{_checks.show(estimator)}"
+        )
 
     out_table = _section_table("output", data, out)
     raw_out, out_value, _ = _read_keys("output", out_table, OUTPUT_KEYS, out)
@@ -641,8 +827,11 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     if "log_period" in raw_out:
         try:
             _checks.nonnegative("output.log_period", raw_out["log_period"])
+            problems = log_period_problems(log_period)
         except MecanumError as exc:
-            out.add(str(exc))
+            problems = [str(exc)]
+        if problems:
+            out.extend(problems)
             log_period = None
 
     if timing is not None:  # periods the simulator schedules on whole servo ticks
@@ -675,6 +864,32 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             design(params["vehicle"], servo, timing.servo_period)
         except MecanumError as exc:
             out.add(str(exc))
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            out.add(
+                f"servo.design: no servo can be designed for this vehicle at timing.servo_period "
+                f"= {timing.servo_period:g} s ({type(exc).__name__}: {_checks.show(str(exc))})"
+            )
+
+    vision_p: VisionParams | None = params["vision"]
+    faults_p: FaultParams | None = params["faults"]
+    if (
+        timing is not None
+        and traj is not None
+        and vision_p is not None
+        and faults_p is not None
+        and log_period is not None
+    ):
+        out.extend(
+            size_problems(
+                timing.duration if timing.duration is not None else traj.duration + 5.0,
+                traj.duration,
+                timing,
+                vision_p,
+                log_period,
+                faults_p,
+                trajectory_field=TRAJECTORY_FIELD[data["trajectory"]["kind"]],
+            )
+        )
 
     faults: FaultParams | None = params["faults"]
     if faults is not None and faults.locked_wheel and plant is not None:

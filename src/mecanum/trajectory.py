@@ -22,13 +22,25 @@ from typing import Any
 
 import numpy as np
 
-from ._checks import array, finite, nonnegative, positive
+from ._checks import array, bounded, finite, nonnegative, positive, show
 from .errors import MecanumError
+from .params import RANGES
 
 Pose = tuple[float, float, float]
 """(x [m], y [m], theta [rad]) in the world frame."""
 
 _JOIN_TOL = 1e-9  # m: largest gap allowed between consecutive pieces / moves
+
+EXTENT = 1e6
+"""Largest coordinate (m), heading or sweep (rad) of a pose or move, in absolute value."""
+
+
+def _bounded_array(name: str, value: object, n: int, unit: str) -> np.ndarray:
+    """A finite array of ``n`` values, each within +-EXTENT."""
+    a = array(name, value, (n,))
+    for i, v in enumerate(a):
+        bounded(f"{name}[{i}]", float(v), -EXTENT, EXTENT, unit)
+    return a
 
 
 @dataclass(frozen=True)
@@ -46,7 +58,9 @@ class Limits:
 
     def __post_init__(self) -> None:
         for name in ("v_max", "a_max", "omega_max", "alpha_max"):
-            object.__setattr__(self, name, positive(f"Limits.{name}", getattr(self, name)))
+            lo, hi, unit = RANGES[f"trajectory.{name}"]
+            value = bounded(f"Limits.{name}", getattr(self, name), lo, hi, unit)
+            object.__setattr__(self, name, value)
 
 
 DEFAULT_LIMITS = Limits()
@@ -490,15 +504,16 @@ _MOVE_KEYS = {
 def _check_keys(where: str, spec: object, table: Mapping[str, set[str]]) -> str:
     """Return the kind of ``spec`` after checking it has exactly the keys of its kind."""
     if not isinstance(spec, Mapping):
-        raise MecanumError(f"{where}: expected a table (dict), got {spec!r}")
+        raise MecanumError(f"{where}: expected a table (dict), got {show(spec)}")
     kind = spec.get("kind")
-    if kind not in table:
-        raise MecanumError(f"{where}.kind: expected one of {sorted(table)}, got {kind!r}")
+    if not isinstance(kind, str) or kind not in table:
+        raise MecanumError(f"{where}.kind: expected one of {sorted(table)}, got {show(kind)}")
     allowed = table[kind]
     for key in spec:
         if key not in allowed:
             raise MecanumError(
-                f"{where}: unknown key {key!r} for kind {kind!r}; expected keys {sorted(allowed)}"
+                f"{where}: unknown key {show(key)} for kind {kind!r}; "
+                f"expected keys {sorted(allowed)}"
             )
     for key in sorted(allowed - set(spec)):
         raise MecanumError(f"{where}: missing key {key!r} for kind {kind!r}")
@@ -508,30 +523,31 @@ def _check_keys(where: str, spec: object, table: Mapping[str, set[str]]) -> str:
 def _piece(where: str, kind: str, spec: Mapping[str, Any], at: tuple[float, float]) -> Piece:
     """Build a Line or Arc starting at point ``at``."""
     if kind == "line":
-        return Line(at, tuple(array(f"{where}.to", spec["to"], (2,)).tolist()))
-    center = array(f"{where}.center", spec["center"], (2,))
+        return Line(at, tuple(_bounded_array(f"{where}.to", spec["to"], 2, "m").tolist()))
+    center = _bounded_array(f"{where}.center", spec["center"], 2, "m")
     radius = math.dist(at, center)
     if radius <= 0.0:
         raise MecanumError(
             f"{where}.center: expected a point away from {at}, got {center.tolist()}"
         )
     start_angle = math.atan2(at[1] - center[1], at[0] - center[0])
-    return Arc(tuple(center.tolist()), radius, start_angle, finite(f"{where}.sweep", spec["sweep"]))
+    sweep = bounded(f"{where}.sweep", spec["sweep"], -EXTENT, EXTENT, "rad")
+    return Arc(tuple(center.tolist()), radius, start_angle, sweep)
 
 
 def _nonempty_list(where: str, value: object) -> Sequence[Any]:
     """Return ``value`` if it is a non-empty list of tables, or raise naming ``where``."""
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) or not value:
-        raise MecanumError(f"{where}: expected a non-empty list of tables, got {value!r}")
+        raise MecanumError(f"{where}: expected a non-empty list of tables, got {show(value)}")
     return value
 
 
 def _heading(where: str, value: object) -> str | float:
     if isinstance(value, str):
         if value != "tangent":
-            raise MecanumError(f"{where}: expected 'tangent' or a number (rad), got {value!r}")
+            raise MecanumError(f"{where}: expected 'tangent' or a number (rad), got {show(value)}")
         return value
-    return finite(where, value)
+    return bounded(where, value, -EXTENT, EXTENT, "rad")
 
 
 def from_moves(
@@ -555,7 +571,7 @@ def from_moves(
     """
     if not isinstance(limits, Limits):
         raise MecanumError(f"limits: expected a Limits, got {limits!r}")
-    pose = tuple(array("start", start, (3,)).tolist())
+    pose = tuple(_bounded_array("start", start, 3, "m, m, rad").tolist())
     moves = _nonempty_list("moves", moves)
     built: list[Move] = []
     for i, spec in enumerate(moves):
@@ -563,7 +579,8 @@ def from_moves(
         kind = _check_keys(where, spec, _MOVE_KEYS)
         mv: Move
         if kind == "rotate":
-            mv = RotateMove(pose[:2], pose[2], finite(f"{where}.to", spec["to"]), limits)
+            to = bounded(f"{where}.to", spec["to"], -EXTENT, EXTENT, "rad")
+            mv = RotateMove(pose[:2], pose[2], to, limits)
         else:
             if kind == "path":
                 specs = _nonempty_list(f"{where}.pieces", spec["pieces"])
@@ -651,5 +668,5 @@ def step(target: Sequence[float], limits: Limits | None = None) -> Trajectory:
     """
     if limits is not None and not isinstance(limits, Limits):
         raise MecanumError(f"limits: expected a Limits or None, got {limits!r}")
-    end = tuple(array("target", target, (3,)).tolist())
+    end = tuple(_bounded_array("target", target, 3, "m, m, rad").tolist())
     return Trajectory((Jump((0.0, 0.0, 0.0), end),))
