@@ -222,14 +222,17 @@ def test_interrupt_exits_130_and_writes_nothing(
     assert not out.exists()
 
 
-def test_unwritable_output_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_output_through_a_file_exits_2_before_running(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     scenario = tmp_path / "short.toml"
     scenario.write_text(SHORT)
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    assert cli.main(["simulate", str(scenario), "--out", str(blocker / "run")]) == 1
+    assert cli.main(["simulate", str(scenario), "--out", str(blocker / "run")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("mecanum: error: ") and "Traceback" not in err
+    assert err.startswith("mecanum: error: --out: ") and "Traceback" not in err
+    assert "is a file, not a directory" in err
 
 
 # --------------------------------------------------------------------------- output

@@ -5,9 +5,11 @@ gains), ``reproduce`` (the paper's figures and tables), ``compare`` (estimator c
 ``sweep`` (one scenario over a grid of parameter values, on all cores or one shard).
 
 Exit codes: 0 success; 2 bad input (each problem on its own stderr line, prefixed
-``mecanum: error:``; no output file written) or a command not available in this
-installation; 1 an output that cannot be written; 130 interrupted (Ctrl-C; files are written
-atomically, so no partial file is left behind).
+``mecanum: error:``; no output file written; ``--out`` is checked before anything runs) or a
+command not available in this installation; 3 the run diverged (its state turned non-finite:
+``diverged at t = ... s``; nothing written); 1 an output that cannot be written; 130
+interrupted (Ctrl-C), 143 terminated (SIGTERM): outputs are built in a temporary directory,
+which is removed, so no partial output is left behind.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import signal
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -23,19 +26,54 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import MecanumError, MecanumWarning
+from .errors import MecanumError, MecanumWarning, SimulationDiverged
 from .estimation import registry
 
 EXIT_OK = 0
 EXIT_IO = 1
 EXIT_USAGE = 2
+EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 _PREFIX = "mecanum: error: "
 
 
 class _CommandUnavailable(Exception):
     """A command whose implementing module is missing from this installation."""
+
+
+class _Terminated(BaseException):
+    """SIGTERM arrived: unwinds like Ctrl-C (temporary outputs are removed on the way)."""
+
+
+def _on_signal(signum, frame) -> None:
+    """SIGTERM and SIGINT: unwind (the temporary output directory is removed on the way);
+    recorded too, so a run whose exception was swallowed still never publishes."""
+    from . import output
+
+    exc: BaseException = KeyboardInterrupt() if signum == signal.SIGINT else _Terminated()
+    output.abort_with(exc)
+    raise exc
+
+
+def _install_handlers() -> dict[int, object]:
+    """Our SIGTERM/SIGINT handlers; returns the previous ones (none off the main thread)."""
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            previous[sig] = signal.signal(sig, _on_signal)
+        except ValueError:  # not the main thread: the signals keep their handlers
+            pass
+    return previous
+
+
+def _check_out(args: argparse.Namespace) -> None:
+    """``--out`` of the commands that write a directory, checked before anything runs."""
+    if getattr(args, "out", None) is not None:
+        from .output import check_out_dir
+
+        check_out_dir(args.out, "--out")
 
 
 def _err(line: str) -> None:
@@ -87,6 +125,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .sim import simulate_to_dir
 
     out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
+    if args.out is None:
+        from .output import check_out_dir
+
+        check_out_dir(out_dir, "--out (default out/<scenario name>)")
     try:
         result, paths = simulate_to_dir(scenario, out_dir)
     except ImportError as exc:
@@ -342,14 +384,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    from . import output
+
+    output.abort_with(None)
+    previous = _install_handlers()
     try:
         with np.printoptions(precision=6, suppress=True, linewidth=110), warnings.catch_warnings():
             warnings.simplefilter("default", MecanumWarning)  # printed once each, one line
             warnings.showwarning = _show_warning
-            return int(args.func(args))
+            _check_out(args)
+            code = int(args.func(args))
+            output.raise_if_aborted()  # a signal whose exception was swallowed
+            return code
     except KeyboardInterrupt:
         print("mecanum: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except _Terminated:
+        print("mecanum: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
+    except SimulationDiverged as exc:
+        source = getattr(args, "scenario", None)
+        _err(f"{source}: {exc}" if source else str(exc))
+        return EXIT_DIVERGED
     except MecanumError as exc:
         source = getattr(exc, "source", None)
         lead = f"{source}: " if source else ""
@@ -363,6 +419,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         _err(f"{where}{exc.strerror or exc}")
         return EXIT_IO
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)  # type: ignore[arg-type]
+        output.abort_with(None)
 
 
 if __name__ == "__main__":

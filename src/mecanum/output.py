@@ -2,17 +2,26 @@
 
 Every file is written to a temporary file in its own directory and moved into place with
 :func:`os.replace`, so a reader (or a run interrupted by Ctrl-C) never sees a partial file:
-either the old file, the complete new one, or none.
+either the old file, the complete new one, or none. A whole output directory is built in a
+temporary sibling directory (:func:`building`) and published by one rename; a temporary
+directory left by a killed run (its pid in its name, the process gone) is removed by the next
+run that builds beside it.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import errno
 import io
 import json
+import math
 import os
+import re
 import shutil
 import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,6 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import MecanumError, SimulationDiverged
 from .layout import LOG_COLUMNS
 
 if TYPE_CHECKING:
@@ -90,8 +100,33 @@ def metrics_dict(result: SimResult) -> dict[str, object]:
 
 
 def metrics_json(result: SimResult) -> str:
-    """:func:`metrics_dict` as JSON text (sorted keys, indent 2, trailing newline)."""
-    return json.dumps(metrics_dict(result), sort_keys=True, indent=2) + "\n"
+    """:func:`metrics_dict` as JSON text (sorted keys, indent 2, trailing newline): strict
+    JSON, every number finite (a non-finite one raises :class:`SimulationDiverged`)."""
+    data = metrics_dict(result)
+    check_finite_metrics(data, float(data.get("duration_s", 0.0)))
+    return json.dumps(data, sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def check_finite_metrics(data: dict[str, object], duration: float) -> None:
+    """Raise :class:`SimulationDiverged` naming the first non-finite number of ``data``
+    (lists and dicts included): the run's state diverged at or before ``duration`` s."""
+    for key in sorted(data):
+        value = data[key]
+        values = value.values() if isinstance(value, dict) else value
+        if not isinstance(values, (list, tuple)) and not isinstance(value, dict):
+            values = [value]
+        for v in values:  # type: ignore[union-attr]
+            if isinstance(v, float) and not math.isfinite(v):
+                raise SimulationDiverged(None, f"metric {key}", t_max=duration)
+
+
+def check_finite_rows(rows: np.ndarray) -> None:
+    """Raise :class:`SimulationDiverged` at the time (column 0) of the first log row holding
+    a non-finite value (a chunk of rows as the simulator streams them)."""
+    bad = ~np.isfinite(rows)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise SimulationDiverged(float(rows[i, 0]), f"log column {LOG_COLUMNS[j]}")
 
 
 def write_run(result: SimResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
@@ -106,39 +141,201 @@ def write_run(result: SimResult, out_dir: str | os.PathLike[str]) -> dict[str, P
     return {name: atomic_write_text(out / name, text) for name, text in files.items()}
 
 
+_TEMP_RE = re.compile(r"^\..+\.[a-z0-9_]{8}\.pid(?P<pid>[0-9]+)\.tmp$")
+"""Name of a temporary output directory: ``.<name>.<8 random>.pid<pid>.tmp``."""
+_LEGACY_RE = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+"""Name of a temporary directory of earlier versions (no pid): removed when a day old."""
+LEGACY_AGE_S = 86400.0
+
+
+_abort: list[BaseException] = []
+"""The exception of a signal that asked the run to stop (see :func:`abort_with`)."""
+
+
+def abort_with(exc: BaseException | None) -> None:
+    """Record that a signal asked the run to stop with ``exc`` (None: clear). The signal
+    handler also raises it, but code that swallows exceptions (a compiler callback) may eat
+    it: :func:`building` raises it again before publishing, so a stopped run never
+    publishes."""
+    _abort.clear()
+    if exc is not None:
+        _abort.append(exc)
+
+
+def raise_if_aborted() -> None:
+    """Raise the exception recorded by :func:`abort_with`, if any."""
+    if _abort:
+        raise _abort[0]
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+def remove_stale(directory: str | os.PathLike[str], before: float | None = None) -> list[Path]:
+    """Remove the temporary output directories in ``directory`` that killed runs left: named
+    ``.<name>.<random>.pid<pid>.tmp``, last modified before ``before`` (default: now) and
+    whose process is gone (plus those of earlier versions, without a pid, a day old).
+    Returns the removed paths."""
+    now = time.time() if before is None else before
+    removed = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _TEMP_RE.match(entry.name)
+        legacy = m is None and _LEGACY_RE.match(entry.name) is not None
+        if m is None and not legacy:
+            continue
+        try:
+            if not entry.is_dir(follow_symlinks=False):
+                continue
+            mtime = entry.stat(follow_symlinks=False).st_mtime
+        except OSError:
+            continue
+        if legacy:
+            if mtime > now - LEGACY_AGE_S:
+                continue
+        elif mtime >= now or _pid_alive(int(m.group("pid"))):
+            continue
+        shutil.rmtree(entry.path, ignore_errors=True)
+        removed.append(Path(entry.path))
+    return removed
+
+
+def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Path:
+    """Check an output directory before anything runs; returns it as an absolute path.
+
+    Refused (a :class:`MecanumError` naming ``option``): an empty path, an existing file, a
+    path through a file, a directory that cannot be written in, the working directory or
+    one of its parents."""
+    text = os.fspath(out_dir)
+    if text == "":
+        raise MecanumError(f"{option}: expected a directory path, got an empty string")
+    out = Path(os.path.abspath(text))
+    if out.exists() and not out.is_dir():
+        raise MecanumError(f"{option}: {text} is an existing file, expected a directory")
+    cwd = Path(os.path.abspath(os.getcwd()))
+    if out == cwd or out in cwd.parents or out.parent == out:
+        raise MecanumError(
+            f"{option}: {text} is the working directory or one of its parents; expected a "
+            "directory of its own"
+        )
+    base = out.parent
+    while not base.exists() and base.parent != base:
+        base = base.parent
+    if not base.is_dir():
+        raise MecanumError(f"{option}: {text}: {base} is a file, not a directory")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise MecanumError(f"{option}: {text}: cannot write in {base} (permission denied)")
+    return out
+
+
 @contextmanager
-def building(out_dir: str | os.PathLike[str]) -> Iterator[Path]:
+def building(out_dir: str | os.PathLike[str], option: str = "--out") -> Iterator[Path]:
     """Build an output directory whole: ``with building(out) as tmp:`` writes into ``tmp``, a
-    temporary directory beside ``out`` (in its nearest existing ancestor); when the block
-    succeeds every file is moved into ``out`` (created with its parents), one
-    :func:`os.replace` each. On any exception, Ctrl-C included, the temporary directory is
-    removed and ``out`` is left as it was (no directory is created)."""
-    out = Path(out_dir)
-    base = out.absolute().parent
+    temporary directory beside ``out`` (in its nearest existing ancestor), named
+    ``.<name>.<random>.pid<pid>.tmp``; when the block succeeds ``tmp`` becomes ``out`` by one
+    rename (:func:`publish`). On any exception, Ctrl-C included (and SIGTERM through the
+    command line's handler), the temporary directory is removed and ``out`` is left as it
+    was (no directory is created). Leftovers of killed runs beside it are removed first
+    (:func:`remove_stale`); ``out`` is checked first (:func:`check_out_dir`)."""
+    started = time.time()
+    out = check_out_dir(out_dir, option)
+    base = out.parent
     while not base.exists():
         base = base.parent
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=base))
+    remove_stale(base, started)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=f".pid{os.getpid()}.tmp", dir=base))
     try:
         yield tmp
-        install_tree(tmp, out)
+        raise_if_aborted()
+        publish(tmp, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2 RENAME_EXCHANGE); False where unavailable."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    renameat2.argtypes = [
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_uint,
+    ]
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _link_tree(src: Path, dst: Path) -> None:
+    """Recreate ``src`` at ``dst`` with hard links (copies where links fail)."""
+    if src.is_symlink():
+        os.symlink(os.readlink(src), dst)
+    elif src.is_dir():
+        dst.mkdir()
+        for child in src.iterdir():
+            _link_tree(child, dst / child.name)
+        shutil.copystat(src, dst)
+    else:
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copy2(src, dst)
+
+
+def publish(tmp: str | os.PathLike[str], out: str | os.PathLike[str]) -> None:
+    """Make the directory ``tmp`` the directory ``out`` by one rename (the last step of
+    :func:`building`): onto a missing or empty ``out`` directly; onto a non-empty one, the
+    entries of ``out`` the new tree does not have are carried into it first (hard links),
+    then the two are swapped atomically (renameat2 where the system has it, else ``out`` is
+    moved aside and ``tmp`` renamed) and the old tree is left at ``tmp`` to be removed. A
+    reader sees the old directory or the new one, never a mix of files of both runs."""
+    tmp, out = Path(tmp), Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.rename(tmp, out)
+        return
+    except OSError as exc:
+        if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+            raise
+    for entry in sorted(out.iterdir()):
+        if not (tmp / entry.name).exists() and not (tmp / entry.name).is_symlink():
+            _link_tree(entry, tmp / entry.name)
+    if _exchange(tmp, out):
+        return
+    aside = out.parent / f".{out.name}.{os.urandom(4).hex()}.pid{os.getpid()}.tmp"
+    os.rename(out, aside)
+    os.rename(tmp, out)
+    shutil.rmtree(aside, ignore_errors=True)
 
 
 def write_text(path: Path, text: str) -> None:
     """UTF-8 text with \\n newlines (a file inside a directory being built)."""
     path.write_text(text, encoding="utf-8", newline="\n")
-
-
-def install_tree(tmp: str | os.PathLike[str], out: str | os.PathLike[str]) -> None:
-    """Move every file of the directory ``tmp`` into ``out`` (same relative paths), one
-    :func:`os.replace` each: the last step of :func:`building`."""
-    tmp, out = Path(tmp), Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    for src in sorted(p for p in tmp.rglob("*") if p.is_file()):
-        dst = out / src.relative_to(tmp)
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(src, dst)
 
 
 def print_progress(line: str) -> None:

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import difflib
 import functools
 import math
 import os
@@ -124,7 +125,7 @@ MAX_FIXES = 10_000_000
 """Most vision fixes planned for one run (duration / vision.period)."""
 MAX_GLITCHES = 1_000_000
 """Most encoder glitches drawn for one run (4 wheels x faults.glitch_rate x duration)."""
-MAX_SLIP_SAMPLES = 10_000_000
+MAX_SLIP_SAMPLES = 1_000_000
 """Most samples of a ``random`` slip profile (duration / slip.sample_period)."""
 MAX_MEMORY_BYTES = 4 * 2**30
 """Largest estimate of the memory one run holds (log kept in memory, fix plan, glitches,
@@ -463,12 +464,29 @@ SECTIONS = (
 """Top-level keys of a scenario file: ``name`` and the sections, in the documented order."""
 
 
+_KEY_CHARS = 40
+"""An unknown key or section is named in a message cut to about this many characters."""
+_LIST_CHARS = 160
+"""Longest list of valid keys spelled out in an unknown-key message (else the closest)."""
+
+
 def _key_text(key: object) -> str:
-    """A key as a message names it: as written, cut to about 80 characters."""
+    """A key as a message names it: as written, cut to about 40 characters."""
     text = str(key)
-    if len(text) > _checks.SHOWN_CHARS:
-        text = f"{text[: _checks.SHOWN_CHARS - 20]}... ({len(text)} characters)"
+    if len(text) > _KEY_CHARS:
+        text = f"{text[:_KEY_CHARS]}... ({len(text)} characters)"
     return text
+
+
+def _unknown(what: str, key: object, valid: Sequence[str], where: str) -> str:
+    """``unknown key (expected one of: a, b, c)``, or for a long list the closest names and
+    where the full list is: one short line either way."""
+    listed = ", ".join(valid)
+    if len(listed) <= _LIST_CHARS:
+        return f"unknown {what} (expected one of: {listed})"
+    close = difflib.get_close_matches(str(key)[:_KEY_CHARS], valid, n=3, cutoff=0.5)
+    hint = f"; closest: {', '.join(close)}" if close else ""
+    return f"unknown {what} (one of the {len(valid)} keys of {where} in docs/scenario.md{hint})"
 
 
 class _Collector:
@@ -505,13 +523,13 @@ def _read_keys(
     raw: dict[str, Any] = {}
     value: dict[str, Any] = {}
     failed: set[str] = set()
-    expected = ", ".join([*sorted(skip), *keys])
+    expected = [*sorted(skip), *keys]
     for key, v in table.items():
         if key in skip:
             continue
         spec = keys.get(key)
         if spec is None:
-            out.add(f"{where}.{_key_text(key)}: unknown key (expected one of: {expected})")
+            out.add(f"{where}.{_key_text(key)}: {_unknown('key', key, expected, f'[{where}]')}")
             failed.add(str(key))
             continue
         try:
@@ -783,7 +801,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
         raise ScenarioError([f"expected a table of sections, got {_checks.show(data)}"], source)
     for key in data:
         if key not in SECTIONS:
-            out.add(f"{_key_text(key)}: unknown section (expected one of: {', '.join(SECTIONS)})")
+            out.add(f"{_key_text(key)}: {_unknown('section', key, SECTIONS, 'a scenario')}")
 
     name = "scenario"
     if "name" in data:
@@ -827,7 +845,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     if "log_period" in raw_out:
         try:
             _checks.nonnegative("output.log_period", raw_out["log_period"])
-            problems = log_period_problems(log_period)
+            problems = log_period_problems(raw_out["log_period"])
         except MecanumError as exc:
             problems = [str(exc)]
         if problems:

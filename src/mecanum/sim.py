@@ -51,7 +51,14 @@ from .layout import (
     record_dict,
     record_dtype,
 )
-from .output import LOG_NAME, METRICS_NAME, building, metrics_json, write_text
+from .output import (
+    LOG_NAME,
+    METRICS_NAME,
+    building,
+    check_finite_rows,
+    metrics_json,
+    write_text,
+)
 from .plant import PlantRecord, make_plant, mirror_plant, plant_slip, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes
@@ -609,6 +616,7 @@ def simulate_to_dir(
             fh.write(",".join(LOG_COLUMNS) + "\n")
 
             def sink(rows: np.ndarray) -> None:
+                check_finite_rows(rows)  # a diverged run stops here, writing nothing
                 np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
 
             result = simulate(scenario, log_sink=sink)
