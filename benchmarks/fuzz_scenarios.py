@@ -344,7 +344,12 @@ def mutate(rng: random.Random, data: dict[str, Any]) -> dict[str, Any]:
         if not isinstance(traj, dict) or traj.get("kind") != "moves":
             traj = copy.deepcopy(_bases()[2]["trajectory"])
             d["trajectory"] = traj
-        mv = rng.choice(traj["moves"])
+        if not isinstance(traj.get("moves"), list) or not traj["moves"]:
+            traj["moves"] = copy.deepcopy(_bases()[2]["trajectory"]["moves"])
+        i = rng.randrange(len(traj["moves"]))
+        if not isinstance(traj["moves"][i], dict):
+            traj["moves"][i] = {"kind": "rotate", "to": 0.1}
+        mv = traj["moves"][i]
         key = rng.choice(sorted(schema()["trajectory.moves"]))
         mv[key] = rng.choice([*NASTY, 1e6, -1e6, 1e5, "tangent", [1e6, 1e6]])
     else:  # slip keys, any kind

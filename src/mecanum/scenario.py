@@ -466,7 +466,7 @@ SECTIONS = (
 
 _KEY_CHARS = 40
 """An unknown key or section is named in a message cut to about this many characters."""
-_LIST_CHARS = 160
+_LIST_CHARS = 130
 """Longest list of valid keys spelled out in an unknown-key message (else the closest)."""
 
 
@@ -478,11 +478,13 @@ def _key_text(key: object) -> str:
     return text
 
 
-def _unknown(what: str, key: object, valid: Sequence[str], where: str) -> str:
+def _unknown(
+    what: str, key: object, valid: Sequence[str], where: str, limit: int = _LIST_CHARS
+) -> str:
     """``unknown key (expected one of: a, b, c)``, or for a long list the closest names and
     where the full list is: one short line either way."""
     listed = ", ".join(valid)
-    if len(listed) <= _LIST_CHARS:
+    if len(listed) <= limit:
         return f"unknown {what} (expected one of: {listed})"
     close = difflib.get_close_matches(str(key)[:_KEY_CHARS], valid, n=3, cutoff=0.5)
     hint = f"; closest: {', '.join(close)}" if close else ""
@@ -801,7 +803,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
         raise ScenarioError([f"expected a table of sections, got {_checks.show(data)}"], source)
     for key in data:
         if key not in SECTIONS:
-            out.add(f"{_key_text(key)}: {_unknown('section', key, SECTIONS, 'a scenario')}")
+            out.add(f"{_key_text(key)}: {_unknown('section', key, SECTIONS, 'a scenario', 200)}")
 
     name = "scenario"
     if "name" in data:
