@@ -70,9 +70,12 @@ def test_counters_are_named_and_count_fixes() -> None:
         "skid_skips",
         "short_skips",
         "late_fixes",
+        "reanchors",
+        "refused_updates",
+        "kappa_resets",
+        "future_fixes",
         "bad_samples",
         "bad_fixes",
-        "future_fixes",
     }
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from mecanum.estimation.doubt import Doubt
 from mecanum.estimation.kalman import (
     KALMAN_STATE_DTYPE,
     SCRATCH_FIELDS,
@@ -193,15 +194,16 @@ def test_gate_rejects_a_1_m_outlier_and_leaves_the_state_unchanged() -> None:
     assert st.counters["fixes_rejected"] == 1 and st.counters["fixes_used"] == 0
     after = _snapshot(est)
     for name, value in before.items():
-        if name not in SCRATCH_FIELDS:
+        if name not in SCRATCH_FIELDS and name != "doubt":
             np.testing.assert_array_equal(after[name], value, err_msg=name)
+    assert after["doubt"][Doubt.REJECTED] == 1  # the doubt test remembers the rejection
     # a fix near the prediction passes the same gate
     assert _fix(est, t, st.x[:3] + np.array([0.002, 0.0, 0.0])) == 0
 
 
 @pytest.mark.parametrize("target_x, bound", [(1.5, "kappa_max"), (0.05, "kappa_min")])
 def test_kappa_is_clipped_to_its_bounds(target_x: float, bound: str) -> None:
-    params = KalmanParams(kappa_initial_std=1.0, gate_chi2=1e12, fix_sigma_xy=1e-3)
+    params = KalmanParams(kappa_initial_std=1.0, gate_chi2=1e6, fix_sigma_xy=1e-3)
     est, st = _filter(params)
     t = _drive(est, _Drive(), 1000, twist=(0.5, 0.0, 0.0))  # 0.5 m straight ahead
     assert st.x[0] == pytest.approx(0.5)
@@ -212,7 +214,7 @@ def test_kappa_is_clipped_to_its_bounds(target_x: float, bound: str) -> None:
 
 
 def _skid_run(skid: bool):
-    params = KalmanParams(gate_chi2=1e12)
+    params = KalmanParams(gate_chi2=1e6)
     est, st = _filter(params)
     drive = _Drive()
     t = _drive(est, drive, 1000, twist=(0.4, 0.0, 0.0))

@@ -28,13 +28,21 @@ SLIPS = ("constant", "uneven", "varying")
 
 
 @functools.cache
-def bench(estimator: str, slip_name: str, tf: float = 4.0, period: float = 3.0):
+def bench(
+    estimator: str,
+    slip_name: str,
+    tf: float = 4.0,
+    period: float = 3.0,
+    heading_feedback: bool = True,
+):
     return simulate(
         Scenario(
             trajectory=trajectory.benchmark(),
             estimator=estimator,
             slip=slip.scenario(slip_name),
-            rectification=RectificationParams(lowpass_time_constant=tf),
+            rectification=RectificationParams(
+                lowpass_time_constant=tf, heading_feedback=heading_feedback
+            ),
             vision=VisionParams(period=period),
             log_period=0.01,
         )
@@ -138,17 +146,21 @@ def test_kappa_is_logged_and_used():
 def test_best_lowpass_time_constant_moves_with_the_vision_period():
     """The paper's closing remark: good T_f depend heavily on the vision period.
 
-    Both rectifications, varying slip, ideal fixes; the T_f with the lowest tracking RMS.
+    Both rectifications in the paper's form (p_odo + c, no heading feedback), varying slip,
+    ideal fixes; the T_f with the lowest tracking RMS. (With heading feedback, the default,
+    the correction no longer fights a turned odometry and 0.25 s is best at both periods.)
     """
     grid = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
-    def best(period):
+    def best(period, feedback=False):
         rms = [
-            bench("both", "varying", tf, period).metrics["tracking_position_rms_m"] for tf in grid
+            bench("both", "varying", tf, period, feedback).metrics["tracking_position_rms_m"]
+            for tf in grid
         ]
         return grid[int(np.argmin(rms))]
 
     assert best(6.0) > best(1.0)  # measured: 2 s against 0.25 s
+    assert best(6.0, True) == best(1.0, True) == 0.25
 
 
 def test_smooth_correction_needs_a_longer_time_constant_for_a_longer_vision_period():
@@ -191,15 +203,30 @@ def test_step_response_with_both_settles_faster_than_symptomatic():
 
 
 def test_skid_detector_ignores_rigid_motion_and_flags_a_spinning_wheel():
-    from mecanum.kinematics import skid_detected
+    from mecanum.estimation.skid import skid_step
 
     v = VehicleParams()
     for twist in ((0.4, 0.0, 0.0), (0.0, 0.3, 0.0), (0.2, -0.1, 0.5), (0.0, 0.0, -0.5)):
         d = inverse(v, twist) * 1e-3
-        assert not skid_detected(d, 0.2, 0.5e-3)
+        acc = np.zeros(3)
+        assert not any(skid_step(acc, d, 0.2, 0.0, 10) for _ in range(50))
     d = inverse(v, (0.4, 0.0, 0.0)) * 1e-3
     d[0] *= 3.0  # front-left spins on the floor
-    assert skid_detected(d, 0.2, 0.5e-3)
+    acc = np.zeros(3)
+    flags = [skid_step(acc, d, 0.2, 0.0, 10) for _ in range(50)]
+    assert flags == [i % 10 == 9 for i in range(50)]  # one verdict per block of 10
+
+
+def test_skid_noise_bound_by_hand():
+    """Quantisation: sum of half a count per wheel; noise: z(1e-6 two-sided) = 4.8916."""
+    from mecanum.estimation.skid import noise_bound
+
+    q = 2 * np.pi / 256
+    assert noise_bound((256,) * 4, 0.0, 1e-6) == pytest.approx(2 * q)
+    assert noise_bound((0, 0, 0, 0), 1e-3, 1e-6) == pytest.approx(
+        4.8916 * np.sqrt(2) * 1e-3, rel=1e-4
+    )
+    assert noise_bound((0, 4096, 0, 0), 0.0, 1e-6) == pytest.approx(np.pi / 4096)
 
 
 @pytest.mark.parametrize("mode", ["paper", "per-wheel"])
@@ -228,5 +255,5 @@ def test_a_skid_teaches_nothing(mode):
     kappa, counters = run(0.2)
     assert counters["skid_skips"] == 1  # one skid skip
     np.testing.assert_array_equal(kappa, 1.0)
-    kappa_unguarded, _ = run(1e9)
+    kappa_unguarded, _ = run(1e3)
     assert kappa_unguarded.min() < 0.95  # the spin is read as a radius change

@@ -75,6 +75,12 @@ def _ticks(t: float, ts: float) -> int:
     return NO_WINDOW if math.isinf(t) else round(t / ts)
 
 
+def encoder_counts(faults: FaultParams, encoder: EncoderParams) -> tuple[int, ...]:
+    """Each wheel's encoder resolution, counts/rev (0: ideal): the faults' per-wheel
+    ``counts_per_rev`` where given, else the ``[encoder]`` section's for all four."""
+    return tuple(int(v) for v in (faults.counts_per_rev or (encoder.counts_per_rev,) * 4))
+
+
 def make_faults(
     faults: FaultParams,
     encoder: EncoderParams,
@@ -97,8 +103,7 @@ def make_faults(
     c["torque_limit"] = faults.torque_limits or (vehicle.torque_limit,) * 4
     lag = faults.actuator_lag
     c["lag_alpha"] = -math.expm1(-ts / lag) if lag > 0.0 else 1.0
-    cpr = faults.counts_per_rev or (encoder.counts_per_rev,) * 4
-    c["counts_per_rev"] = [int(v) for v in cpr]
+    c["counts_per_rev"] = encoder_counts(faults, encoder)
     ticks, wheels, deltas = [], [], []
     if faults.glitch_rate > 0.0:
         for w in range(4):

@@ -93,23 +93,6 @@ def redundancy_residual(wheel_rates: object) -> np.ndarray:
 
 
 @njit
-def skid_detected(dtheta, threshold, floor_step):
-    """True when the redundancy residual of one encoder increment flags a skid.
-
-    dtheta (4,) rad; the residual n·dtheta (n = NULL_DIRECTION) is zero for every rigid
-    motion; a skid is |n·dtheta| > threshold·mean|dtheta| + floor_step (floor_step in rad:
-    the residual floor times the sample period). Shared by every estimator that gates its
-    learning on skids.
-    """
-    resid = 0.0
-    mean_abs = 0.0
-    for c in range(4):
-        resid += NULL_DIRECTION[c] * dtheta[c]
-        mean_abs += 0.25 * abs(dtheta[c])
-    return abs(resid) > threshold * mean_abs + floor_step
-
-
-@njit
 def body_increment(jp_r, factor, f0, dtheta):
     """The body displacement (dx m, dy m, dth rad) of one wheel increment: R_w·J^+·diag(
     factor[f0 : f0 + 4])·dtheta (dtheta (4,) rad; the factors are the contact-speed ratios:

@@ -97,11 +97,20 @@ COUNTERS_DTYPE = record_dtype(
         ("skid_skips", np.int64),
         ("short_skips", np.int64),
         ("late_fixes", np.int64),
+        ("reanchors", np.int64),
+        ("refused_updates", np.int64),
+        ("kappa_resets", np.int64),
+        ("future_fixes", np.int64),
     ]
 )
 """Decisions of an estimator, the same record for every family: fixes used, fixes rejected
 (by a consistency gate), kappa updates, updates skipped for a skid, for too short a travel,
-and fixes older than the estimator's history."""
+fixes older than the estimator's history, re-anchors (a rejected fix accepted because it
+agreed with the one rejected before it: the estimator, not the fixes, was lost), kappa
+updates refused (the kappa in use fitted the next interval worse than the one before its
+last update), changes detected (the kappa covariance inflated after an inconsistent
+innovation), and fixes stamped after the estimator's newest sample (by more than one sample
+period: a clock error)."""
 
 METRICS_DTYPE = record_dtype(
     [
@@ -120,12 +129,17 @@ METRICS_DTYPE = record_dtype(
         ("jump_max", np.float64),
         ("prev_est", np.float64, (3,)),
         ("prev_true", np.float64, (3,)),
+        ("fix_seen", np.bool_),  # a fix has arrived (for any estimator)
+        ("after_fix_pos_sq", np.float64),  # tracking sums from the first arrival on
+        ("after_fix_samples", np.float64),
     ]
 )
 """Running figures of merit of a run: sums of squares (m², rad²), maxima and final values of
 the tracking error (true - reference) and the estimation error (estimate - true) at every
 position-loop sample; the largest estimate jump (m) between servo samples, with the previous
-estimate and true pose it is measured from."""
+estimate and true pose it is measured from; the tracking sums from the first fix arrival on
+(whatever the estimator does with it: the same window for every estimator; 0 when no fix
+arrives)."""
 
 
 # --------------------------------------------------------------------------- the log

@@ -66,15 +66,27 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "rectification.measurement_sigma": (1e-9, 1e3, "m"),
     "rectification.skid_threshold": (1e-6, 1e12, ""),
     "rectification.skid_floor": (0.0, 1e3, "rad/s"),
+    "rectification.fix_sigma_xy": (1e-9, 1e3, "m"),
+    "rectification.fix_sigma_heading": (1e-9, 10.0, "rad"),
+    "rectification.gate_chi2": (1e-3, 1e6, ""),
+    "rectification.gate_drift": (0.0, 10.0, ""),
+    "rectification.max_rejections": (0.0, 1e6, "fixes"),
+    "rectification.skid_window": (1e-6, 1e3, "s"),
+    "rectification.skid_false_alarm": (1e-12, 0.5, ""),
     "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
     "kalman.kappa_walk": (1e-9, 10.0, "1/√m"),
     "kalman.kappa_initial_std": (1e-9, 10.0, ""),
     "kalman.fix_sigma_xy": (1e-9, 1e3, "m"),
     "kalman.fix_sigma_heading": (1e-9, 10.0, "rad"),
     "kalman.gate_chi2": (1e-3, 1e15, ""),
+    "kalman.gate_drift": (0.0, 10.0, ""),
+    "kalman.max_rejections": (0.0, 1e6, "fixes"),
+    "kalman.change_chi2": (1e-3, 1e12, ""),
     "kalman.output_time_constant": (0.0, 1e4, "s"),
     "kalman.skid_threshold": (1e-6, 1e12, ""),
     "kalman.skid_floor": (0.0, 1e3, "rad/s"),
+    "kalman.skid_window": (1e-6, 1e3, "s"),
+    "kalman.skid_false_alarm": (1e-12, 0.5, ""),
     "wpilib.state_std": (1e-9, 1e3, "m, m, rad"),
     "wpilib.vision_std": (1e-9, 1e3, "m, m, rad"),
     "faults.torque_limits": (0.0, 1e6, "N·m"),
@@ -118,6 +130,12 @@ def check_ranges(obj: object, section: str, prefix: str | None = None) -> None:
                 _checks.bounded(f"{where}.{f.name}[{i}]", v, *r)
         else:
             _checks.bounded(f"{where}.{f.name}", value, *r)
+
+
+def _check_count(name: str, value: object) -> None:
+    """A number of events: an integer >= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise MecanumError(f"{name}: expected an integer >= 0, got {_checks.show(value)}")
 
 
 def _check_seed(name: str, seed: object) -> None:
@@ -373,8 +391,21 @@ class RectificationParams:
     (the heading row is scaled by ``heading_weight`` m/rad). kappa stays in
     [``kappa_min``, ``kappa_max``]; ``smoothing`` in (0, 1]
     is the fraction of each paper-mode update applied. An interval whose redundancy residual
-    exceeded ``skid_threshold`` (dimensionless: residual rate over mean absolute wheel rate,
-    plus ``skid_floor`` rad/s) is a skid and teaches nothing.
+    exceeded, over a block of ``skid_window`` s, ``skid_threshold`` times the mean wheel
+    travel plus the encoders' own bound at a false-alarm probability ``skid_false_alarm`` per
+    block plus ``skid_floor`` rad/s is a skid and teaches nothing
+    (:mod:`mecanum.estimation.skid`).
+
+    Every fix is doubted (:mod:`mecanum.estimation.doubt`): the change of the odometry's error
+    since the last used fix must lie within ``gate_chi2`` (squared Mahalanobis distance, 3
+    dof) of the fix's standard deviations ``fix_sigma_xy`` (m) and ``fix_sigma_heading``
+    (rad) plus ``gate_drift`` times the motion budget since then; a rejected fix that agrees
+    with the one rejected before it re-anchors the estimate, and after ``max_rejections``
+    rejections in a row the next fix re-anchors it by force (kappa back to 1; 0: never).
+    ``heading_feedback``: the odometry turns each increment into the world at the corrected
+    heading (beyond the paper, which keeps p_odo and adds c; false: the paper's form). A
+    learned kappa that makes the next interval's fix residual larger than the kappa before
+    it did is refused (reverted) before the next update.
     """
 
     symptomatic: bool = False
@@ -390,9 +421,22 @@ class RectificationParams:
     kappa_min: float = 0.5
     kappa_max: float = 1.2
     skid_threshold: float = 0.2
-    skid_floor: float = 0.5
+    skid_floor: float = 0.0
+    skid_window: float = 0.05
+    skid_false_alarm: float = 1e-6
+    fix_sigma_xy: float = 0.01
+    fix_sigma_heading: float = 0.01
+    gate_chi2: float = 16.27
+    gate_drift: float = 0.05
+    max_rejections: int = 3
+    heading_feedback: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.heading_feedback, bool):
+            raise MecanumError(
+                "rectification.heading_feedback: expected true or false, got "
+                f"{_checks.show(self.heading_feedback)}"
+            )
         if not isinstance(self.symptomatic, bool):
             raise MecanumError(
                 "rectification.symptomatic: expected true or false, got "
@@ -417,6 +461,7 @@ class RectificationParams:
         _checks.positive("rectification.heading_weight", self.heading_weight)
         _checks.positive("rectification.measurement_sigma", self.measurement_sigma)
         _checks.kappa_bounds("rectification", self.kappa_min, self.kappa_max)
+        _check_count("rectification.max_rejections", self.max_rejections)
         _checks.positive("rectification.skid_threshold", self.skid_threshold)
         _checks.nonnegative("rectification.skid_floor", self.skid_floor)
 
@@ -442,12 +487,27 @@ class KalmanParams:
     """Standard deviation of a fix's heading, rad."""
     gate_chi2: float = 16.27
     """Innovation gate on the squared Mahalanobis distance (3 dof; 16.27 = 99.9 %)."""
+    gate_drift: float = 0.05
+    """Model allowance of the gate: the fraction of the motion budget since the last used fix
+    a consistent fix may differ by (:mod:`mecanum.estimation.doubt`)."""
+    max_rejections: int = 3
+    """After this many fixes rejected in a row the next one re-anchors the filter by force
+    and the factors return to 1 (0: never)."""
+    change_chi2: float = 11.34
+    """Change detector: a used fix whose squared Mahalanobis distance (without the allowance)
+    exceeds this (3 dof; 11.34 = 99 %) inflates the kappa covariance back to its prior."""
     output_time_constant: float = 0.1
     """Time constant of the output smoothing, s (0: hand over the raw state)."""
     kappa_min: float = 0.5
     kappa_max: float = 1.2
     skid_threshold: float = 0.2
-    skid_floor: float = 0.5
+    """Skid test: residual allowed per unit of mean wheel travel (dimensionless)."""
+    skid_floor: float = 0.0
+    """Skid test: extra allowance, rad/s of residual rate (0: the sensor's bound only)."""
+    skid_window: float = 0.05
+    """Skid test: block length, s."""
+    skid_false_alarm: float = 1e-6
+    """Skid test: probability that encoder noise alone flags a block."""
 
     def __post_init__(self) -> None:
         check_ranges(self, "kalman")
@@ -464,6 +524,7 @@ class KalmanParams:
         _checks.nonnegative("kalman.output_time_constant", self.output_time_constant)
         _checks.nonnegative("kalman.skid_floor", self.skid_floor)
         _checks.kappa_bounds("kalman", self.kappa_min, self.kappa_max)
+        _check_count("kalman.max_rejections", self.max_rejections)
 
 
 @dataclass(frozen=True)

@@ -28,10 +28,11 @@ from .control.controller import ControllerRecord, controller_tick, make_controll
 from .control.servo import ServoGains
 from .errors import MecanumError
 from .estimation import registry
-from .estimation.family import estimator_kappa, make_estimator
+from .estimation.family import estimator_kappa, estimator_truth, make_estimator
 from .faults import (
     FaultRecord,
     drive_torques,
+    encoder_counts,
     hold_stuck,
     make_faults,
     read_encoders,
@@ -166,6 +167,9 @@ def _metrics_sample(m, r, pose, est):
     m.estimation_heading_sq += dth * dth
     m.estimation_heading_final = dth
     m.samples += 1.0
+    if m.fix_seen:
+        m.after_fix_pos_sq += e * e
+        m.after_fix_samples += 1.0
 
 
 @njit
@@ -218,12 +222,15 @@ def act(i, sim, given):
     ip = i // sched.n_pos - ref.first
     ss = sim.sensors.state[0]
     r_row = ref.r[ip]
+    pst = sim.plant.state[0]
+    estimator_truth(ctl.estimator, pst.slip)  # the slip of the last step (oracle-slip)
     controller_tick(ctl, i, ss.theta_meas, ss.rate, ss.fix, r_row, ref.r_dot[ip], given)
     cs = ctl.state[0]
     est = cs.est
-    pst = sim.plant.state[0]
     pose = pst.pose
     m = sim.metrics[0]
+    if ss.fix[Fix.ARRIVED] > 0.5:
+        m.fix_seen = True
     prev_est, prev_true = m.prev_est, m.prev_true
     if i > 0:
         jx = (est[0] - prev_est[0]) - (pose[0] - prev_true[0])
@@ -422,7 +429,16 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     n_vis = _ticks("vision.period", vis.period, ts)
     n_lat = 0 if vis.latency == 0.0 else _ticks("vision.latency", vis.latency, ts)
     python_est = _python_estimator(spec, sc) if not spec.compiled else None
-    est = make_estimator(spec, sc.vehicle, timing, sc.rectification, sc.kalman, vis.latency + 0.5)
+    est = make_estimator(
+        spec,
+        sc.vehicle,
+        timing,
+        sc.rectification,
+        sc.kalman,
+        vis.latency + sc.faults.fix_latency_jitter + 0.5,
+        encoder_counts=encoder_counts(sc.faults, sc.encoder),
+        encoder_noise=sc.encoder.noise_rad,
+    )
     ctl, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est)
     plan = fix_plan(plan_fixes(vis, duration, sc.faults), n_vis, n_lat, ts, n_ticks)
     sensors = Sensors(
@@ -595,6 +611,9 @@ def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, fl
         "estimation_position_final_m": float(m["estimation_pos_final"]),
         "estimation_heading_rms_rad": float(math.sqrt(m["estimation_heading_sq"] / n)),
         "estimation_heading_final_rad": float(m["estimation_heading_final"]),
+        "tracking_position_rms_after_first_fix_m": float(
+            math.sqrt(m["after_fix_pos_sq"] / max(float(m["after_fix_samples"]), 1.0))
+        ),
         "max_estimate_jump_m": float(m["jump_max"]),
         "duration_s": float(duration),
         "servo_steps": int(n_ticks),

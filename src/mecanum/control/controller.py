@@ -40,6 +40,7 @@ from ..estimation.ring import Ring
 from ..kinematics import jacobian_pinv
 from ..layout import FIX_SIZE, Fix, new_record, put_fix, record_dict, record_dtype
 from ..params import (
+    EncoderParams,
     KalmanParams,
     PositionParams,
     RectificationParams,
@@ -228,7 +229,8 @@ class Controller:
     ``tick(wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None, t=None)`` with angles
     (4,) rad from the encoders, rates (4,) rad/s from the drives, the reference pose and rate
     (world), an optional fix ``(capture_time_s, (x, y, theta))`` and, for estimators that
-    take the pose from outside (``oracle``), the pose (3,); returns the torques (4,) N·m, or
+    take the pose from outside (``oracle``, ``oracle-slip``), the pose (3,) (and for
+    ``oracle-slip`` the true slip ``slip=`` (4,), kappa = 1 - s); returns the torques (4,) N·m, or
     with ``output="wheel_speeds"`` the kappa-corrected wheel-rate set-points (4,) rad/s for
     drives that run their own velocity loop. The same compiled tick runs inside the
     simulator, on the same records.
@@ -248,7 +250,9 @@ class Controller:
     ``max_bad_ticks`` ticks in a row with missing values (default 100: 0.1 s at 1 kHz), or at
     once with ``on_bad_input="raise"``, :class:`MecanumError` names the input. A non-finite
     fix is dropped and counted (``bad_fixes``). ``initial_angles=None`` takes the first
-    reading as the encoders' zero.
+    reading as the encoders' zero. ``encoder`` (:class:`~mecanum.params.EncoderParams`: its
+    ``counts_per_rev`` and ``noise_rad``) tells the skid test what the encoders alone can do
+    (default: ideal encoders; give it, or quantisation reads as skids).
     """
 
     def __init__(
@@ -260,6 +264,7 @@ class Controller:
         rectification: RectificationParams | None = None,
         estimator: str = registry.RECTIFIED,
         kalman: KalmanParams | None = None,
+        encoder: EncoderParams | None = None,
         history_s: float = 2.0,
         initial_pose: object = (0.0, 0.0, 0.0),
         initial_angles: object = (0.0, 0.0, 0.0, 0.0),
@@ -274,6 +279,7 @@ class Controller:
             ("position", position, PositionParams),
             ("rectification", rectification, RectificationParams),
             ("kalman", kalman, KalmanParams),
+            ("encoder", encoder, EncoderParams),
         ):
             if value is not None and not isinstance(value, cls):
                 raise MecanumError(f"{name}: expected a {cls.__name__}, got {type(value).__name__}")
@@ -304,6 +310,8 @@ class Controller:
             history_s,
             initial_pose,
             (0.0, 0.0, 0.0, 0.0) if initial_angles is None else initial_angles,
+            encoder_counts=(encoder.counts_per_rev,) * 4 if encoder else (0, 0, 0, 0),
+            encoder_noise=encoder.noise_rad if encoder else 0.0,
         )
         self.spec = spec
         rec, self.gains = make_controller(
@@ -326,7 +334,7 @@ class Controller:
         self._raise = on_bad_input == "raise"
         self._max_bad = max_bad_ticks
         self._bad_run = 0
-        self._extra = {"bad_samples": 0, "bad_fixes": 0, "future_fixes": 0}
+        self._extra = {"bad_samples": 0, "bad_fixes": 0}
         self._t0: float | None = None
 
     @property
@@ -391,8 +399,8 @@ class Controller:
 
     @property
     def counters(self) -> dict[str, int]:
-        """The estimator's decisions (:data:`~mecanum.layout.COUNTERS_DTYPE`) and the
-        controller's own: ``bad_samples``, ``bad_fixes``, ``future_fixes``."""
+        """The estimator's decisions (:data:`~mecanum.layout.COUNTERS_DTYPE`, including
+        ``future_fixes``) and the controller's own: ``bad_samples``, ``bad_fixes``."""
         return record_dict(self.record.estimator.counters) | self._extra
 
     @staticmethod
@@ -424,11 +432,13 @@ class Controller:
             self._extra["bad_fixes"] += 1
             return
         if tc > self.time + self._period:
-            self._extra["future_fixes"] += 1
+            self.record.estimator.counters[0]["future_fixes"] += 1
             return
         put_fix(self._fix, tc, fp[0], fp[1], fp[2])
 
-    def tick(self, wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None, t=None) -> np.ndarray:
+    def tick(
+        self, wheel_angles, wheel_rates, r, r_dot, fix=None, pose=None, t=None, slip=None
+    ) -> np.ndarray:
         """Run one servo period; see the class docstring. Returns torques (4,) N·m, or the
         wheel-rate set-points (4,) rad/s with ``output="wheel_speeds"``."""
         theta = self._vector("wheel_angles", wheel_angles, 4)
@@ -455,6 +465,14 @@ class Controller:
                 self._extra["bad_samples"] += 1
         elif self._takes_pose:
             raise MecanumError(f"pose: the {self.spec.name!r} estimator needs the pose each tick")
+        if slip is not None:
+            if not self.spec.true_slip:
+                raise MecanumError(f"slip: the {self.spec.name!r} estimator takes no slip")
+            s = self._vector("slip", slip, 4)
+            if np.isfinite(s).all() and (np.abs(s) < 1.0).all():
+                self.record.estimator.state[0]["kappa"] = 1.0 - s
+            else:
+                self._extra["bad_samples"] += 1
         bad = controller_tick_packed(self._blob, theta, rate, r, r_dot)
         if bad:
             self._extra["bad_samples"] += int(bad)

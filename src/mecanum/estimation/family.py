@@ -36,8 +36,9 @@ from .rectification import (
 from .registry import EstimatorSpec, Family, rectification_for
 from .ring import Ring
 
-GIVEN_STATE_DTYPE = record_dtype([("kappa", np.float64, (4,))])
-"""State of the GIVEN family: the factors it hands the controller (ones)."""
+GIVEN_STATE_DTYPE = record_dtype([("kappa", np.float64, (4,)), ("true_slip", np.bool_)])
+"""State of the GIVEN family: the factors it hands the controller (ones, or 1 - s when
+``true_slip``)."""
 
 
 class Given(NamedTuple):
@@ -48,10 +49,11 @@ class Given(NamedTuple):
     counters: np.ndarray
 
 
-def make_given() -> Given:
-    """A GIVEN record with kappa = 1."""
+def make_given(true_slip: bool = False) -> Given:
+    """A GIVEN record with kappa = 1 (``true_slip``: set to 1 - s by :func:`estimator_truth`)."""
     st = new_record(GIVEN_STATE_DTYPE)
     st[0]["kappa"] = 1.0
+    st[0]["true_slip"] = bool(true_slip)
     return Given(st, new_record(COUNTERS_DTYPE))
 
 
@@ -67,15 +69,19 @@ def make_estimator(
     history_s: float,
     initial_pose: object = (0.0, 0.0, 0.0),
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+    encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
+    encoder_noise: float = 0.0,
 ) -> EstimatorRecord:
     """The compiled record of ``estimator`` (a registry spec) for a vehicle and timing.
 
     ``rectification`` and ``kalman`` are the scenario's sections (the registry preset is
-    applied here); ``history_s`` s of history are kept for late fixes.
+    applied here); ``history_s`` s of history are kept for late fixes; ``encoder_counts``
+    (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) are the encoders the skid
+    test allows for.
     """
     fam = estimator.family
     if fam in (Family.GIVEN, Family.PYTHON):
-        return make_given()
+        return make_given(estimator.true_slip)
     if fam is Family.RECTIFIER:
         return make_rectifier(
             rectification_for(estimator, rectification),
@@ -83,6 +89,8 @@ def make_estimator(
             history_s,
             initial_pose,
             initial_angles,
+            encoder_counts,
+            encoder_noise,
         )
     if fam is Family.KALMAN:
         return make_kalman(
@@ -92,6 +100,8 @@ def make_estimator(
             history_s,
             initial_pose,
             initial_angles,
+            encoder_counts,
+            encoder_noise,
         )
     raise MecanumError(f"estimator.kind: family {fam} has no compiled record")  # pragma: no cover
 
@@ -149,6 +159,29 @@ _KERNELS = {
 """The kernels (encoder, fix, estimate, kappa) of each family, by record type."""
 
 
+TRUE_KAPPA_MIN = 0.5
+TRUE_KAPPA_MAX = 1.2
+"""oracle-slip hands the controller 1 - s clipped to the estimators' default kappa range: a
+wheel that spins freely (s -> 1) would otherwise be commanded an unbounded rate."""
+
+
+@njit
+def _given_truth(est, slip):
+    st = est.state[0]
+    if st.true_slip:
+        for c in range(4):
+            st.kappa[c] = min(max(1.0 - slip[c], TRUE_KAPPA_MIN), TRUE_KAPPA_MAX)
+
+
+@njit
+def _no_truth(est, slip):
+    pass
+
+
+_TRUTH = {Given: _given_truth, Rectifier: _no_truth, Kalman: _no_truth}
+"""What each family does with the true slip: only a GIVEN record with ``true_slip`` uses it."""
+
+
 def _kernels(est) -> tuple:
     try:
         return _KERNELS[type(est)]
@@ -187,6 +220,21 @@ def estimator_estimate(est, given, out):
 def estimator_kappa(est):
     """(array, offset): the factors in use are array[offset : offset + 4]."""
     return _kernels(est)[3](est)
+
+
+def estimator_truth(est, slip):
+    """Hand the true slip s (4,) to the estimator (the simulator's comparators): a GIVEN
+    record with ``true_slip`` sets kappa = 1 - s; every other estimator ignores it."""
+    _kernels(est)
+    _TRUTH[type(est)](est, slip)
+
+
+@overload(estimator_truth)
+def _ov_truth(est, slip):
+    cls = getattr(est, "instance_class", None)
+    if cls in _TRUTH:
+        f = _TRUTH[cls]
+        return lambda est, slip: f(est, slip)
 
 
 @overload(estimator_encoder)

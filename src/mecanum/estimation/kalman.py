@@ -12,11 +12,22 @@ so the odometry noise grows with each wheel's travel (``travel_noise``² rad per
 factor random-walks with its wheel's travel (``kappa_walk``² per metre).
 
 Update, when a fix of the pose captured at t_k arrives (possibly later, with latency): the
-filter looks up its own state and covariance at t_k in a short history, gates the innovation
-by its Mahalanobis distance (rejected fixes are counted, never silently dropped), updates there
+filter looks up its own state and covariance at t_k in a short history, doubts the fix
+(:mod:`.doubt`: its Mahalanobis distance against P + R plus a model allowance that grows with
+the motion since the last used fix; rejected fixes are counted, never silently dropped; a
+rejected fix that agrees with the one rejected before it re-anchors the filter: its pose
+covariance is reset so the pose takes the fix, the factors are left alone), updates there
 (Joseph form) and replays the stored encoder increments up to now. Factors stay in
 [kappa_min, kappa_max]; an interval in which the redundancy residual flagged a skid updates
 the pose only, never the factors (the same guard as the preventive rectification).
+
+Adaptation (a change detector): a used fix whose squared Mahalanobis distance against P + R
+alone exceeds ``change_chi2`` says the factors changed faster than the random walk allows (a
+wet patch, a new floor) or the fix is an outlier the gate let through: it corrects the pose
+but teaches the factors nothing, and their variances are raised back to their prior, so the
+next consistent fixes re-learn them quickly (the first fix always teaches: before it the
+factors are only their prior); when the floor returns to normal the same test
+fires again and the transient value is forgotten as quickly (counted as ``kappa_resets``).
 
 Output smoothing: the estimate handed to the controller is x_pose + o, where o absorbs the
 jump of each update and then decays with time constant ``output_time_constant``:
@@ -35,11 +46,21 @@ from .. import _checks
 from .._jit import njit
 from .._linalg import copy_mat, copy_vec, inv3, matmul, matmul_bt, symmetrize
 from ..geometry import wrap_angle
-from ..kinematics import skid_detected, wheel_step
+from ..kinematics import wheel_step
 from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
 from ..params import KalmanParams
+from .doubt import DOUBT_WIDTH, FORCED, KEEP, allowance, doubt_step, on_reject, on_use
 from .odometry import clip_kappa
-from .ring import Ring, new_ring, ring_advance, ring_at_or_before, ring_capacity, ring_slot
+from .ring import (
+    Ring,
+    new_ring,
+    ring_advance,
+    ring_at_or_before,
+    ring_capacity,
+    ring_is_future,
+    ring_slot,
+)
+from .skid import noise_bound, skid_step, window_samples
 
 __all__ = [
     "Kalman",
@@ -71,11 +92,16 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("r_xy", np.float64),  # m²
         ("r_heading", np.float64),  # rad²
         ("gate_chi2", np.float64),
+        ("gate_drift", np.float64),
+        ("max_rejections", np.int64),
+        ("change_chi2", np.float64),
+        ("kappa_var0", np.float64),  # prior variance of each kappa
         ("out_decay", np.float64),  # exp(-T_enc / tau) of the output smoothing
         ("kappa_min", np.float64),
         ("kappa_max", np.float64),
         ("skid_threshold", np.float64),
-        ("skid_floor_step", np.float64),  # rad
+        ("skid_bound", np.float64),  # rad: the encoders' bound + skid_floor * window
+        ("skid_window", np.int64),  # encoder samples per skid-test block
     ]
 )
 """Constant numbers of the filter (derived from :class:`~mecanum.params.KalmanParams`)."""
@@ -88,6 +114,9 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("prev_theta", np.float64, (4,)),  # last encoder reading, rad
         ("skid_count", np.float64),  # running skid count
         ("skid_at_fix", np.float64),  # skid count at the last used fix
+        ("skid_acc", np.float64, (3,)),  # skid-test block accumulator
+        ("doubt", np.float64, (DOUBT_WIDTH,)),  # the fix test's state (doubt.Doubt)
+        ("allow", np.float64, (3,)),  # scratch: the model allowance
         # scratch (the compiled loop allocates nothing)
         ("d", np.float64, (4,)),  # the last encoder increment
         ("f", np.float64, (7, 7)),  # F
@@ -105,7 +134,21 @@ KALMAN_STATE_DTYPE = record_dtype(
 )
 """State of the filter."""
 
-SCRATCH_FIELDS = ("d", "f", "fp", "g", "xc", "pc", "nu", "s3", "sinv", "ph", "gain", "ikh")
+SCRATCH_FIELDS = (
+    "d",
+    "f",
+    "fp",
+    "g",
+    "xc",
+    "pc",
+    "nu",
+    "s3",
+    "sinv",
+    "ph",
+    "gain",
+    "ikh",
+    "allow",
+)
 """Fields of :data:`KALMAN_STATE_DTYPE` that are work space, not state."""
 
 
@@ -127,8 +170,11 @@ def make_kalman(
     history_s: float,
     initial_pose: object = (0.0, 0.0, 0.0),
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+    encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
+    encoder_noise: float = 0.0,
 ) -> Kalman:
-    """A fresh filter: kappa = 1 with its prior, the pose known exactly."""
+    """A fresh filter: kappa = 1 with its prior, the pose known exactly. ``encoder_counts``
+    (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the skid test's bound."""
     t_enc = _checks.positive("encoder_period_s", encoder_period_s)
     tau = params.output_time_constant
     cfg = new_record(KALMAN_CONFIG_DTYPE)
@@ -139,11 +185,19 @@ def make_kalman(
     c["r_xy"] = params.fix_sigma_xy**2
     c["r_heading"] = params.fix_sigma_heading**2
     c["gate_chi2"] = params.gate_chi2
+    c["gate_drift"] = params.gate_drift
+    c["max_rejections"] = params.max_rejections
+    c["change_chi2"] = params.change_chi2
+    c["kappa_var0"] = params.kappa_initial_std**2
     c["out_decay"] = math.exp(-t_enc / tau) if tau > 0.0 else 0.0
     c["kappa_min"] = params.kappa_min
     c["kappa_max"] = params.kappa_max
     c["skid_threshold"] = params.skid_threshold
-    c["skid_floor_step"] = params.skid_floor * t_enc
+    c["skid_window"] = window_samples(params.skid_window, t_enc)
+    c["skid_bound"] = (
+        noise_bound(encoder_counts, encoder_noise, params.skid_false_alarm)
+        + params.skid_floor * c["skid_window"] * t_enc
+    )
     st = new_record(KALMAN_STATE_DTYPE)
     s = st[0]
     s["x"][:3] = _checks.array("initial_pose", initial_pose, (3,))
@@ -233,9 +287,10 @@ def kalman_encoder(est, jp_r, t, theta):
     for c in range(4):
         d[c] = theta[c] - prev[c]
         prev[c] = theta[c]
-    if skid_detected(d, cfg.skid_threshold, cfg.skid_floor_step):
+    if skid_step(st.skid_acc, d, cfg.skid_threshold, cfg.skid_bound, cfg.skid_window):
         st.skid_count += 1.0
     _predict(cfg, jp_r, st.x, st.P, d, st.f, st.fp, st.g)
+    doubt_step(st.doubt, jp_r, d)
     out = st.out
     for j in range(3):
         out[j] *= cfg.out_decay
@@ -245,11 +300,14 @@ def kalman_encoder(est, jp_r, t, theta):
 @njit(inline=False)
 def kalman_fix(est, jp_r, rec):
     """A fix arrives: ``rec`` is the fix record (:class:`~mecanum.layout.Fix`). Returns 0
-    used, 1 rejected by the gate, 2 older than the history."""
+    used, 1 rejected by the gate, 2 older than the history or stamped in the future."""
     cfg = est.cfg[0]
     st = est.state[0]
     cnt = est.counters[0]
     ring = est.ring
+    if ring_is_future(ring, rec[Fix.T]):
+        cnt.future_fixes += 1
+        return 2
     j = ring_at_or_before(ring, rec[Fix.T])
     if j < 0:
         cnt.late_fixes += 1
@@ -260,22 +318,49 @@ def kalman_fix(est, jp_r, rec):
     nu[0] = rec[Fix.X] - xc[0]
     nu[1] = rec[Fix.Y] - xc[1]
     nu[2] = wrap_angle(rec[Fix.THETA] - xc[2])
-    for r in range(3):
-        for c in range(3):
-            s[r, c] = pc[r, c]
-    s[0, 0] += cfg.r_xy
-    s[1, 1] += cfg.r_xy
-    s[2, 2] += cfg.r_heading
+    al = st.allow
+    allowance(st.doubt, cfg.gate_drift, al)
+    _innovation_cov(cfg, pc, al, s)
     if inv3(s, sinv) == 0.0:
         cnt.fixes_rejected += 1
         return 1
-    d2 = 0.0
-    for r in range(3):
-        for c in range(3):
-            d2 += nu[r] * sinv[r, c] * nu[c]
-    if d2 > cfg.gate_chi2:
-        cnt.fixes_rejected += 1
-        return 1
+    reanchor = False
+    if _mahalanobis(nu, sinv) > cfg.gate_chi2:
+        verdict = on_reject(
+            st.doubt,
+            nu,
+            cfg.r_xy,
+            cfg.r_heading,
+            cfg.gate_drift,
+            cfg.gate_chi2,
+            cfg.max_rejections,
+        )
+        if verdict == KEEP:
+            cnt.fixes_rejected += 1
+            return 1
+        reanchor = True
+        cnt.reanchors += 1
+        if verdict == FORCED:  # lost: the learned factors go back to the prior mean
+            for r in range(3, 7):
+                xc[r] = 1.0
+        for r in range(7):
+            for c in range(3):
+                if r != c:
+                    pc[r, c] = 0.0
+                    pc[c, r] = 0.0
+        for r in range(3):
+            pc[r, r] = 1e4 * (nu[r] * nu[r] + al[r]) + 1.0
+        for r in range(3, 7):
+            pc[r, r] = max(pc[r, r], cfg.kappa_var0)
+    al[0] = 0.0
+    al[1] = 0.0
+    al[2] = 0.0
+    _innovation_cov(cfg, pc, al, s)
+    inv3(s, sinv)
+    # the first fix always teaches: before it the factors are only the prior
+    changed = not reanchor and cnt.fixes_used > 0 and _mahalanobis(nu, sinv) > cfg.change_chi2
+    if changed:
+        cnt.kappa_resets += 1
     cnt.fixes_used += 1
     cnt.kappa_updates += 1
     for r in range(7):
@@ -283,8 +368,10 @@ def kalman_fix(est, jp_r, rec):
             ph[r, c] = pc[r, c]  # P Hᵀ with H = [I3 0]
     matmul(ph, sinv, gain)  # P Hᵀ S⁻¹
     skid_then = ring.v[k0, KRow.SKID]
-    if skid_then - st.skid_at_fix > 0.5:
+    skidded = skid_then - st.skid_at_fix > 0.5
+    if skidded and not reanchor:
         cnt.skid_skips += 1
+    if skidded or reanchor or changed:
         for r in range(3, 7):
             for c in range(3):
                 gain[r, c] = 0.0
@@ -304,6 +391,9 @@ def kalman_fix(est, jp_r, rec):
             pc[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
             pc[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
     symmetrize(pc)
+    if changed or reanchor:
+        for r in range(3, 7):
+            pc[r, r] = max(pc[r, r], cfg.kappa_var0)
     _store(ring, k0, xc, pc)
     # replay the stored increments up to now
     for m in range(j + 1, ring.idx[1]):
@@ -315,7 +405,28 @@ def kalman_fix(est, jp_r, rec):
         st.out[i] += x[i] - xc[i]
     copy_vec(xc, x)
     copy_mat(pc, st.P)
+    on_use(st.doubt)
     return 0
+
+
+@njit
+def _innovation_cov(cfg, pc, al, s):
+    """S = P_pose + R + diag(al) into s (3, 3)."""
+    for r in range(3):
+        for c in range(3):
+            s[r, c] = pc[r, c]
+    s[0, 0] += cfg.r_xy + al[0]
+    s[1, 1] += cfg.r_xy + al[1]
+    s[2, 2] += cfg.r_heading + al[2]
+
+
+@njit
+def _mahalanobis(nu, sinv):
+    d2 = 0.0
+    for r in range(3):
+        for c in range(3):
+            d2 += nu[r] * sinv[r, c] * nu[c]
+    return d2
 
 
 @njit(inline=False)

@@ -7,12 +7,15 @@ the same kernels.
 
 Per encoder sample (period T_enc), :func:`rectifier_encoder`:
 
-- odometry: pose ⊕= exp(J^+·R_w·diag(kappa)·Δtheta);
+- odometry: pose ⊕= exp(J^+·R_w·diag(kappa)·Δtheta), the increment turned into the world
+  frame at the corrected heading theta_odo + c_theta (the best heading there is; with
+  symptomatic rectification off, c = 0; ``heading_feedback = false``: at theta_odo, the
+  paper's form);
 - regressor: Φ += Rot(theta_hat)·J^+·R_w·diag(Δtheta) (position rows rotated to the world
   frame at the midpoint heading estimate, heading row unrotated): the κ = 1 displacement,
   linear in kappa, that the preventive learner fits to the vision displacement;
-- skid detector: the redundancy residual n·Δtheta (n = [1, 1, -1, -1]/2) against
-  ``skid_threshold``·mean|Δtheta| + ``skid_floor``·T_enc; a sample over it is a skid;
+- skid detector: the redundancy residual over blocks of ``skid_window`` s against the
+  allowed slip differences plus the encoders' own noise bound (:mod:`.skid`);
 - symptomatic low-pass: c[j+1] = c[j] + (1 - exp(-T_enc/T_f))·(e_held - c[j]) (exact
   discretisation of T_f·c' = e_held - c under the zero-order hold of e);
 - history: (t, odometry pose, Φ, skid count) for the last ``history_s`` seconds.
@@ -53,7 +56,7 @@ from .._jit import njit
 from .._linalg import inv3, matmul, matmul_bt, scale, symmetrize
 from ..errors import MecanumError
 from ..geometry import wrap_angle
-from ..kinematics import jacobian_pinv, skid_detected, wheel_step
+from ..kinematics import jacobian_pinv, wheel_step
 from ..layout import (
     COUNTERS_DTYPE,
     FIX_SIZE,
@@ -65,8 +68,19 @@ from ..layout import (
     record_dtype,
 )
 from ..params import RectificationParams, VehicleParams
+from .doubt import (
+    DOUBT_WIDTH,
+    FORCED,
+    KEEP,
+    allowance,
+    doubt_step,
+    mahalanobis_diag,
+    on_reject,
+    on_use,
+)
 from .odometry import clip_kappa
-from .ring import Ring, new_ring, ring_capacity, ring_interpolate, ring_push
+from .ring import Ring, new_ring, ring_capacity, ring_interpolate, ring_is_future, ring_push
+from .skid import noise_bound, skid_step, window_samples
 
 
 class Row(IntEnum):
@@ -83,6 +97,7 @@ ROW_WIDTH = 16
 RECTIFIER_CONFIG_DTYPE = record_dtype(
     [
         ("symptomatic", np.bool_),
+        ("heading_feedback", np.bool_),
         ("alpha", np.float64),  # 1 - exp(-T_enc / T_f)
         ("preventive", np.int64),  # a Preventive
         ("min_travel", np.float64),  # m
@@ -94,7 +109,13 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
         ("kappa_min", np.float64),
         ("kappa_max", np.float64),
         ("skid_threshold", np.float64),
-        ("skid_floor_step", np.float64),  # skid_floor (rad/s) * T_enc: a threshold on Δtheta
+        ("skid_bound", np.float64),  # rad: the encoders' bound + skid_floor * window
+        ("skid_window", np.int64),  # encoder samples per skid-test block
+        ("r_xy", np.float64),  # m²: assumed variance of a fix's x and y
+        ("r_heading", np.float64),  # rad²
+        ("gate_chi2", np.float64),
+        ("gate_drift", np.float64),
+        ("max_rejections", np.int64),
     ]
 )
 """Constant numbers of the rectifier (derived from :class:`RectificationParams`)."""
@@ -111,6 +132,11 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("prev_fix_row", np.float64, (ROW_WIDTH,)),  # accumulator at the previous used fix
         ("P", np.float64, (4, 4)),  # RLS covariance
         ("dtheta", np.float64, (4,)),  # the last encoder increment, rad
+        ("skid_acc", np.float64, (3,)),  # skid-test block accumulator
+        ("doubt", np.float64, (DOUBT_WIDTH,)),  # the fix test's state (doubt.Doubt)
+        ("kappa_prev", np.float64, (4,)),  # kappa before the last update (for refusal)
+        ("allow", np.float64, (3,)),  # scratch: the model allowance
+        ("nu", np.float64, (3,)),  # scratch: the innovation
         # scratch of the fix update (the compiled loop allocates nothing)
         ("row", np.float64, (ROW_WIDTH,)),
         ("phi", np.float64, (3, 4)),
@@ -144,13 +170,18 @@ def make_rectifier(
     history_s: float,
     initial_pose: object = (0.0, 0.0, 0.0),
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
+    encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
+    encoder_noise: float = 0.0,
 ) -> Rectifier:
     """A fresh rectifier for ``rect`` with encoder samples every ``encoder_period_s`` s and
-    ``history_s`` s of history: kappa = 1, no correction, the start pose as fix 0."""
+    ``history_s`` s of history: kappa = 1, no correction, the start pose as fix 0.
+    ``encoder_counts`` (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the
+    skid test's sensor bound."""
     t_enc = _checks.positive("encoder_period_s", encoder_period_s)
     cfg = new_record(RECTIFIER_CONFIG_DTYPE)
     c = cfg[0]
     c["symptomatic"] = bool(rect.symptomatic)
+    c["heading_feedback"] = bool(rect.heading_feedback)
     c["alpha"] = -math.expm1(-t_enc / rect.lowpass_time_constant)
     c["preventive"] = int(rect.preventive_code)
     c["min_travel"] = rect.min_travel
@@ -162,12 +193,22 @@ def make_rectifier(
     c["kappa_min"] = rect.kappa_min
     c["kappa_max"] = rect.kappa_max
     c["skid_threshold"] = rect.skid_threshold
-    c["skid_floor_step"] = rect.skid_floor * t_enc
+    c["r_xy"] = rect.fix_sigma_xy**2
+    c["r_heading"] = rect.fix_sigma_heading**2
+    c["gate_chi2"] = rect.gate_chi2
+    c["gate_drift"] = rect.gate_drift
+    c["max_rejections"] = rect.max_rejections
+    c["skid_window"] = window_samples(rect.skid_window, t_enc)
+    c["skid_bound"] = (
+        noise_bound(encoder_counts, encoder_noise, rect.skid_false_alarm)
+        + rect.skid_floor * c["skid_window"] * t_enc
+    )
     st = new_record(RECTIFIER_STATE_DTYPE)
     s = st[0]
     pose = _checks.array("initial_pose", initial_pose, (3,))
     s["pose"] = pose
     s["kappa"] = 1.0
+    s["kappa_prev"] = 1.0
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
     s["P"] = np.eye(4) * rect.initial_covariance
     s["acc"][Row.POSE : Row.POSE + 3] = pose
@@ -188,7 +229,13 @@ def rectifier_encoder(est, jp_r, t, theta):
         dtheta[c] = theta[c] - prev[c]
         prev[c] = theta[c]
     th0 = pose[2] + corr[2]
+    # the increment is turned into the world by the best heading there is, the corrected
+    # one: with the odometry's own heading a heading error (30 turns at 5 % slip: radians)
+    # would send every displacement, and the position correction with it, the wrong way
+    fb = corr[2] if cfg.heading_feedback else 0.0
+    pose[2] += fb
     _, _, dth = wheel_step(jp_r, st.kappa, 0, dtheta, pose, 0)
+    pose[2] -= fb
     # regressor at the midpoint heading estimate
     thm = th0 + 0.5 * dth
     cm = math.cos(thm)
@@ -199,13 +246,14 @@ def rectifier_encoder(est, jp_r, t, theta):
         acc[Row.PHI + c] += cm * px - sm * py
         acc[Row.PHI + 4 + c] += sm * px + cm * py
         acc[Row.PHI + 8 + c] += jp_r[2, c] * dtheta[c]
-    if skid_detected(dtheta, cfg.skid_threshold, cfg.skid_floor_step):
+    if skid_step(st.skid_acc, dtheta, cfg.skid_threshold, cfg.skid_bound, cfg.skid_window):
         acc[Row.SKID] += 1.0
+    doubt_step(st.doubt, jp_r, dtheta)
     for j in range(3):
         acc[Row.POSE + j] = pose[j]
     if cfg.symptomatic:
         held = st.held
-        for j in range(3):
+        for j in range(3):  # held[2] is continuous (see rectifier_fix): no wrap needed
             corr[j] += cfg.alpha * (held[j] - corr[j])
     ring_push(est.ring, t, acc)
 
@@ -249,13 +297,41 @@ def _rls_update(cfg, st, phi, dp):
         scale(P, 4.0 * cfg.covariance_limit / tr)
 
 
+@njit
+def _residual(cfg, phi, dp, kappa):
+    """Weighted squared residual |dp - Φ·kappa|² of one interval (heading row scaled by
+    ``heading_weight``)."""
+    r2 = 0.0
+    for r in range(3):
+        e = dp[r]
+        for c in range(4):
+            e -= phi[r, c] * kappa[c]
+        if r == 2:
+            e *= cfg.heading_weight
+        r2 += e * e
+    return r2
+
+
+@njit
+def _refuse_if_worse(cfg, st, phi, dp, cnt):
+    """The learner cannot make things worse: if the kappa in use fits this new interval worse
+    than the kappa before the last update did, that update is refused (kappa reverts) before
+    the next one."""
+    if _residual(cfg, phi, dp, st.kappa) > _residual(cfg, phi, dp, st.kappa_prev):
+        for c in range(4):
+            st.kappa[c] = st.kappa_prev[c]
+        cnt.refused_updates += 1
+
+
 @njit(inline=False)
 def rectifier_fix(est, rec):
     """A fix arrives: ``rec`` is the fix record (:class:`~mecanum.layout.Fix`; the arrival
     flag is not read). Updates ``est`` in place.
 
-    Returns 0 when used, 1 when the capture time is older than the history (the fix is then
-    dropped and counted: the history span is too short for the latency), 2 when neither
+    Returns 0 when used, 1 when the fix failed the consistency test (:mod:`.doubt`; counted
+    as ``fixes_rejected``), 2 when the capture time is older than the history (dropped and
+    counted as ``late_fixes``: the history span is too short for the latency), stamped in the
+    future (counted as ``future_fixes``) or neither
     rectification is on (plain odometry uses no fix; nothing is counted).
     """
     cfg = est.cfg[0]
@@ -264,16 +340,72 @@ def rectifier_fix(est, rec):
     st = est.state[0]
     cnt = est.counters[0]
     row = st.row
+    if ring_is_future(est.ring, rec[Fix.T]):
+        cnt.future_fixes += 1
+        return 2
     code = ring_interpolate(est.ring, rec[Fix.T], row)
     if code < 0:
         cnt.late_fixes += 1
-        return 1
+        return 2
     fx, fy, fth = rec[Fix.X], rec[Fix.Y], rec[Fix.THETA]
+    # the innovation: how much the odometry's error changed since the last used fix (the
+    # heading as an angle difference)
+    held, nu, al = st.held, st.nu, st.allow
+    nu[0] = fx - row[Row.POSE] - held[0]
+    nu[1] = fy - row[Row.POSE + 1] - held[1]
+    nu[2] = wrap_angle(fth - row[Row.POSE + 2] - held[2])
+    # the part of it the heading error predicts: the odometry's displacement since the last
+    # used fix, turned by the error of the heading it was integrated with (v = the innovation
+    # less that part)
+    prev_row = st.prev_fix_row
+    ox = row[Row.POSE] - prev_row[Row.POSE]
+    oy = row[Row.POSE + 1] - prev_row[Row.POSE + 1]
+    he = held[2] - (st.corr[2] if cfg.heading_feedback else 0.0)  # that the odometry used
+    ce = math.cos(he) - 1.0
+    se = math.sin(he)
+    v = st.dp  # scratch here; the preventive block below recomputes it
+    v[0] = nu[0] - (ce * ox - se * oy)
+    v[1] = nu[1] - (se * ox + ce * oy)
+    v[2] = nu[2]
+    allowance(st.doubt, cfg.gate_drift, al)
+    d2 = mahalanobis_diag(v, cfg.r_xy + al[0], cfg.r_xy + al[1], cfg.r_heading + al[2])
+    reanchor = False
+    if d2 > cfg.gate_chi2:
+        verdict = on_reject(
+            st.doubt,
+            v,
+            cfg.r_xy,
+            cfg.r_heading,
+            cfg.gate_drift,
+            cfg.gate_chi2,
+            cfg.max_rejections,
+        )
+        if verdict == KEEP:
+            cnt.fixes_rejected += 1
+            return 1
+        reanchor = True
+        cnt.reanchors += 1
+        if verdict == FORCED:  # lost: the learned factors go back to 1 (and their prior)
+            for c in range(4):
+                st.kappa[c] = 1.0
+                st.kappa_prev[c] = 1.0
     cnt.fixes_used += 1
-    if cfg.symptomatic:
-        st.held[0] = fx - row[Row.POSE]
-        st.held[1] = fy - row[Row.POSE + 1]
-        st.held[2] = wrap_angle(fth - row[Row.POSE + 2])
+    on_use(st.doubt)
+    if reanchor:
+        # the odometry itself moves onto the fix (its heading error would otherwise keep
+        # turning every later displacement); the held error restarts at 0 and the correction
+        # takes the opposite of the shift, so the estimate does not jump: the low-pass moves
+        # it onto the fix (without symptomatic rectification the estimate is the odometry)
+        for j in range(3):
+            e = held[j] + nu[j]
+            st.pose[j] += e
+            held[j] = 0.0
+            if cfg.symptomatic:
+                st.corr[j] -= e
+    else:
+        # the held error, its heading continuous: the low-pass then turns the short way round
+        for j in range(3):
+            held[j] += nu[j]
     if cfg.preventive != Preventive.OFF:
         phi, dp, prev_row, prev_pose = st.phi, st.dp, st.prev_fix_row, st.prev_fix_pose
         for r in range(3):
@@ -283,9 +415,11 @@ def rectifier_fix(est, rec):
         dp[1] = fy - prev_pose[1]
         dp[2] = wrap_angle(fth - prev_pose[2])
         skidded = row[Row.SKID] - prev_row[Row.SKID] > 0.5
-        if skidded:
-            cnt.skid_skips += 1
+        if skidded or reanchor:  # the interval teaches nothing
+            if not reanchor:
+                cnt.skid_skips += 1
         elif cfg.preventive == Preventive.PAPER:
+            _refuse_if_worse(cfg, st, phi, dp, cnt)
             d1x = phi[0, 0] + phi[0, 1] + phi[0, 2] + phi[0, 3]
             d1y = phi[1, 0] + phi[1, 1] + phi[1, 2] + phi[1, 3]
             n2 = d1x * d1x + d1y * d1y
@@ -293,6 +427,8 @@ def rectifier_fix(est, rec):
                 cnt.short_skips += 1
             else:
                 k_new = (dp[0] * d1x + dp[1] * d1y) / n2
+                for c in range(4):
+                    st.kappa_prev[c] = st.kappa[c]
                 k_old = st.kappa[0]
                 k = k_old + cfg.smoothing * (k_new - k_old)
                 for c in range(4):
@@ -300,14 +436,18 @@ def rectifier_fix(est, rec):
                 clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
                 cnt.kappa_updates += 1
         else:
+            _refuse_if_worse(cfg, st, phi, dp, cnt)
+            for c in range(4):
+                st.kappa_prev[c] = st.kappa[c]
             _rls_update(cfg, st, phi, dp)
             clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
             cnt.kappa_updates += 1
-        prev_pose[0] = fx
-        prev_pose[1] = fy
-        prev_pose[2] = fth
-        for j in range(ROW_WIDTH):
-            prev_row[j] = row[j]
+    prev_pose = st.prev_fix_pose
+    prev_pose[0] = fx
+    prev_pose[1] = fy
+    prev_pose[2] = fth
+    for j in range(ROW_WIDTH):
+        prev_row[j] = row[j]
     return 0
 
 

@@ -62,6 +62,9 @@ class EstimatorSpec:
     """One of the paper's own configurations (the rows of ``mecanum reproduce``)."""
     compared: bool = False
     """A column of ``mecanum compare``."""
+    true_slip: bool = False
+    """GIVEN family: the factors handed to the controller are the true ones, kappa = 1 - s
+    (the simulator's slip of the last step; the Controller's ``tick(..., slip=...)``)."""
 
     @property
     def compiled(self) -> bool:
@@ -75,6 +78,7 @@ class EstimatorSpec:
 
 
 ORACLE = "oracle"
+ORACLE_SLIP = "oracle-slip"
 ODOMETRY = "odometry"
 RECTIFIED = "rectified"
 SYMPTOMATIC = "symptomatic"
@@ -97,6 +101,14 @@ _SPECS = (
         uses_fixes=False,
         paper=True,
         compared=True,
+    ),
+    EstimatorSpec(
+        ORACLE_SLIP,
+        Family.GIVEN,
+        "the true pose and the true slip, kappa = 1 - s (the physical limit of this loop)",
+        uses_fixes=False,
+        compared=True,
+        true_slip=True,
     ),
     EstimatorSpec(
         ODOMETRY,

@@ -98,6 +98,18 @@ def ring_at_or_before(ring, t):
 
 
 @njit
+def ring_is_future(ring, t):
+    """Whether t (s) lies more than one sample spacing after the newest row (a time stamp
+    from the future: a clock error, never a measurement to apply as current)."""
+    n = ring.idx[1]
+    if n < 2:
+        return False
+    last = ring.t[ring_slot(ring, n - 1)]
+    step = last - ring.t[ring_slot(ring, n - 2)]
+    return t > last + step + TIME_TOLERANCE_S
+
+
+@njit
 def ring_interpolate(ring, t, out):
     """The row linearly interpolated at t (s) into ``out`` (W,).
 

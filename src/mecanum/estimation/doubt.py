@@ -1,0 +1,152 @@
+"""Doubting fixes: the consistency test every fix-using estimator applies, and re-anchoring.
+
+A fix is compared with the estimate at its capture time. The innovation ν = p_fix − p̂
+(heading wrapped) has, for a consistent fix, the covariance
+
+    S = P + R + diag(m_p², m_p², m_θ²)
+
+with P the estimator's own pose covariance (zero for the rectified family, which keeps none),
+R = diag(σ_xy², σ_xy², σ_θ²) the fix's, and a *model allowance* m that grows with the motion
+since the last used fix: m_p = ``drift``·b_p, m_θ = ``drift``·b_θ, where the *budgets*
+
+    b_p = Σ_samples Σ_i |(R_w·J^+)_{xy,i}|·|Δθ_i|,   b_θ = Σ_samples Σ_i |(R_w·J^+)_{θ,i}|·|Δθ_i|
+
+are the largest displacement and heading error the odometry could have made had every wheel's
+factor been off by 1 (``drift`` is the fraction of that allowed: 0.1 accepts any slip up to
+about 10 % on every wheel, or a skid of one wheel, and refuses a 1 m outlier after 1 m of
+travel). A fix whose squared Mahalanobis distance νᵀS⁻¹ν exceeds ``gate_chi2`` is rejected
+and counted.
+
+Never staying lost: when a fix is rejected right after another rejected one and the two
+innovations agree (their difference within the gate of 2R plus half the allowance of the
+motion between them, :data:`AGREE_FRACTION`), the fixes agree with each other and the
+estimator is what is wrong: the fix is accepted as a re-anchor (counted as ``reanchors``).
+The innovations also agree when the second points within 30 degrees of the first and is no
+smaller (:data:`GROWING_COS`): an error that grows in one direction is a wrong factor, not a
+stray fix. Independent outliers rarely agree either way, so they seldom re-anchor the
+estimator; a lost estimator needs two fixes to recover. An estimator whose error keeps
+growing (a wrong learned factor turns the heading, and the position error grows faster than
+any allowance) is re-anchored by force after ``max_rejections`` consecutive rejections, and
+then also forgets its learned factors (they are what made it lost).
+
+The state of the test is a (:data:`DOUBT_WIDTH`,) array per estimator
+(:class:`Doubt` indices): the running budgets, the budgets at the last used fix, the number of
+consecutive rejections, and the last rejected innovation with its budgets.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+from .._jit import njit
+from ..geometry import wrap_angle
+
+
+class Doubt(IntEnum):
+    """Indices of the doubt state (:data:`DOUBT_WIDTH`,)."""
+
+    BP = 0  # running position budget, m
+    BTH = 1  # running heading budget, rad
+    FIX_BP = 2  # budgets at the last used fix
+    FIX_BTH = 3
+    REJECTED = 4  # consecutive rejections
+    NU = 5  # the last rejected innovation (3,)
+    REJ_BP = 8  # budgets at it
+    REJ_BTH = 9
+
+
+DOUBT_WIDTH = 10
+
+AGREE_FRACTION = 0.5
+"""The agreement test of two rejected fixes allows half the gate's drift between
+them: a lost estimator whose error has stopped growing fast re-anchors; two independent
+outliers rarely agree that closely (1 m outliers after 1.7 m of budget: only when their
+directions are within about 10 degrees)."""
+
+
+@njit
+def doubt_step(doubt, jp_r, dtheta):
+    """Add one encoder increment dtheta (4,) rad to the budgets (jp_r (3, 4) = R_w·J^+)."""
+    bp = 0.0
+    bth = 0.0
+    for c in range(4):
+        a = abs(dtheta[c])
+        bp += math.sqrt(jp_r[0, c] * jp_r[0, c] + jp_r[1, c] * jp_r[1, c]) * a
+        bth += abs(jp_r[2, c]) * a
+    doubt[Doubt.BP] += bp
+    doubt[Doubt.BTH] += bth
+
+
+@njit
+def allowance(doubt, drift, out):
+    """The model allowance variances (m², m², rad²) since the last used fix into out (3,)."""
+    mp = drift * (doubt[Doubt.BP] - doubt[Doubt.FIX_BP])
+    mth = drift * (doubt[Doubt.BTH] - doubt[Doubt.FIX_BTH])
+    out[0] = mp * mp
+    out[1] = mp * mp
+    out[2] = mth * mth
+
+
+@njit
+def mahalanobis_diag(nu, v0, v1, v2):
+    """νᵀ diag(v)⁻¹ ν for a diagonal covariance (a zero variance counts as 1e-30)."""
+    return (
+        nu[0] * nu[0] / max(v0, 1e-30)
+        + nu[1] * nu[1] / max(v1, 1e-30)
+        + nu[2] * nu[2] / max(v2, 1e-30)
+    )
+
+
+GROWING_COS = math.cos(math.radians(30.0))
+"""Two rejected innovations whose positions point within 30 degrees of each other, the second
+no smaller, are an error that grows: the estimator is lost (two independent outliers do that
+with probability 1/12)."""
+
+KEEP = 0
+"""on_reject: the fix stays rejected."""
+AGREED = 1
+"""on_reject: it agrees with the fix rejected before it: use it as a re-anchor."""
+FORCED = 2
+"""on_reject: ``max_rejections`` in a row: re-anchor on it and forget the learned factors."""
+
+
+@njit
+def on_reject(doubt, nu, r_xy, r_heading, drift, gate_chi2, max_rejections):
+    """A fix failed the gate with innovation nu (3,): :data:`KEEP` (it is recorded as the
+    last rejected one), :data:`AGREED` or :data:`FORCED` (``max_rejections`` > 0 rejections
+    in a row before it)."""
+    if max_rejections > 0 and doubt[Doubt.REJECTED] >= max_rejections:
+        return FORCED
+    agree = False
+    if doubt[Doubt.REJECTED] >= 1.0:
+        mp = AGREE_FRACTION * drift * (doubt[Doubt.BP] - doubt[Doubt.REJ_BP])
+        mth = AGREE_FRACTION * drift * (doubt[Doubt.BTH] - doubt[Doubt.REJ_BTH])
+        d0 = nu[0] - doubt[Doubt.NU]
+        d1 = nu[1] - doubt[Doubt.NU + 1]
+        d2 = wrap_angle(nu[2] - doubt[Doubt.NU + 2])
+        vp = 2.0 * r_xy + mp * mp
+        vth = 2.0 * r_heading + mth * mth
+        agree = d0 * d0 / vp + d1 * d1 / vp + d2 * d2 / max(vth, 1e-30) <= gate_chi2
+        # or the error grows in one direction (a wrong factor, not a stray fix)
+        n1 = math.hypot(doubt[Doubt.NU], doubt[Doubt.NU + 1])
+        n2 = math.hypot(nu[0], nu[1])
+        if n1 > 0.0 and n2 >= n1:
+            cos = (nu[0] * doubt[Doubt.NU] + nu[1] * doubt[Doubt.NU + 1]) / (n1 * n2)
+            agree = agree or cos >= GROWING_COS
+    if agree:
+        return AGREED
+    doubt[Doubt.REJECTED] += 1.0
+    for j in range(3):
+        doubt[Doubt.NU + j] = nu[j]
+    doubt[Doubt.REJ_BP] = doubt[Doubt.BP]
+    doubt[Doubt.REJ_BTH] = doubt[Doubt.BTH]
+    return KEEP
+
+
+@njit
+def on_use(doubt):
+    """A fix was used: the allowance restarts from here, the rejection run ends."""
+    doubt[Doubt.FIX_BP] = doubt[Doubt.BP]
+    doubt[Doubt.FIX_BTH] = doubt[Doubt.BTH]
+    doubt[Doubt.REJECTED] = 0.0

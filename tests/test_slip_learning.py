@@ -1,0 +1,242 @@
+"""Slip learning that holds on floors it was not tuned for: skid detection that knows its
+encoders, fixes that are doubted, estimators that never stay lost, headings on the circle,
+learners that cannot make things worse, and the oracle that knows the slip."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mecanum.estimation import registry
+from mecanum.estimation.doubt import (
+    AGREED,
+    DOUBT_WIDTH,
+    FORCED,
+    KEEP,
+    Doubt,
+    allowance,
+    doubt_step,
+    on_reject,
+    on_use,
+)
+from mecanum.estimation.rectification import RectifiedOdometry
+from mecanum.kinematics import inverse, jacobian_pinv
+from mecanum.layout import LOG_COLUMNS
+from mecanum.params import RectificationParams, VehicleParams
+from mecanum.scenario import from_dict
+from mecanum.sim import simulate
+
+V = VehicleParams()
+BENCH = {"kind": "benchmark"}
+
+
+def _run(est: str, **sections) -> object:
+    data = {"name": "t", "trajectory": BENCH, "estimator": {"kind": est}, **sections}
+    return simulate(from_dict(data))
+
+
+# ------------------------------------------------------------------ the doubt test by hand
+
+
+def test_budgets_by_hand() -> None:
+    """Straight ahead, every wheel turning a rad: each wheel's (x, y) column of R_w·J^+ has
+    length sqrt(2)·R_w/4 and its heading entry R_w/(4·(L + l)), so b_p = sqrt(2)·R_w·a and
+    b_θ = R_w·a/(L + l)."""
+    jp_r = V.wheel_radius * jacobian_pinv(V)
+    d = np.zeros(DOUBT_WIDTH)
+    a = 0.3
+    doubt_step(d, jp_r, np.full(4, a))
+    assert d[Doubt.BP] == pytest.approx(math.sqrt(2) * V.wheel_radius * a)
+    assert d[Doubt.BTH] == pytest.approx(V.wheel_radius * a / V.lever)
+    al = np.zeros(3)
+    allowance(d, 0.1, al)
+    assert al[0] == al[1] == pytest.approx((0.1 * math.sqrt(2) * V.wheel_radius * a) ** 2)
+    on_use(d)
+    allowance(d, 0.1, al)
+    assert np.all(al == 0.0)  # the allowance restarts at every used fix
+
+
+def test_two_rejections_agree_only_when_they_say_the_same() -> None:
+    d = np.zeros(DOUBT_WIDTH)
+    r = 0.01**2
+    # the first rejection is recorded, never accepted
+    assert on_reject(d, np.array([0.5, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
+    # a second innovation 2 cm away (no motion in between): agrees (20 mm < 4σ·sqrt(2)·10 mm)
+    assert on_reject(d, np.array([0.52, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == AGREED
+    d = np.zeros(DOUBT_WIDTH)
+    on_reject(d, np.array([0.5, 0.0, 0.0]), r, r, 0.05, 16.27, 3)
+    # an outlier the other way: no agreement, and a smaller one in another direction neither
+    assert on_reject(d, np.array([-0.6, 0.3, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
+    assert on_reject(d, np.array([0.0, 0.3, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
+    # a larger error within 30 degrees of the last one: a growing error, the estimator is lost
+    d[Doubt.REJECTED] = 1
+    assert on_reject(d, np.array([0.1, 0.45, 0.0]), r, r, 0.05, 16.27, 3) == AGREED
+    # after max_rejections in a row, the next one re-anchors by force
+    d = np.zeros(DOUBT_WIDTH)
+    for k in range(3):
+        assert on_reject(d, np.array([(-1) ** k * 1.0, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
+    assert on_reject(d, np.array([5.0, 5.0, 0.0]), r, r, 0.05, 16.27, 3) == FORCED
+
+
+# ------------------------------------------------------------------ skid detection
+
+
+@pytest.mark.parametrize(
+    "encoder", [{"counts_per_rev": 256}, {"counts_per_rev": 4096}, {"noise_rad": 1e-3}]
+)
+@pytest.mark.parametrize("est", [registry.KALMAN, registry.PREVENTIVE_PER_WHEEL])
+def test_quantisation_and_noise_are_not_skids(encoder, est) -> None:
+    """Slip-free runs: the false-alarm rate is 1e-6 per 50 ms block (about 1,000 blocks per
+    run), so no interval may be skipped for a skid; the detector of the previous version
+    (threshold blind to the sensor) skipped 16 of 17 intervals at 256 counts/rev."""
+    r = _run(est, encoder=encoder, vision={"period": 3.0})
+    assert r.counters["skid_skips"] == 0
+    assert r.counters["kappa_updates"] == r.counters["fixes_used"] > 10
+
+
+def test_a_locked_wheel_on_the_traction_plant_is_a_skid() -> None:
+    """Wheel 1 braked for 3 s while the others drive: its encoder stops, the vehicle keeps
+    going; the redundancy residual flags it and the interval teaches the factors nothing."""
+    r = _run(
+        registry.KALMAN,
+        plant={"kind": "traction", "friction": 0.6},
+        encoder={"counts_per_rev": 4096},
+        faults={"locked_wheel": 1, "locked_start": 4.0, "locked_end": 7.0},
+        vision={"period": 3.0},
+    )
+    assert r.counters["skid_skips"] >= 1
+
+
+# ------------------------------------------------------------------ doubt in closed loop
+
+
+@pytest.mark.parametrize("est", registry.names(uses_fixes=True, compiled=True))
+def test_outliers_of_1_m_cost_little(est) -> None:
+    """20 % outliers of 1 m: every compiled estimator that uses fixes stays within 2x of its
+    clean run (the previous version: `both` 2,826 mm, 60x)."""
+    if est == registry.RECTIFIED:
+        pytest.skip("the section as written: no rectification by default")
+    clean = _run(est, slip={"kind": "varying"}, vision={"period": 3.0, "seed": 5})
+    dirty = _run(
+        est,
+        slip={"kind": "varying"},
+        vision={"period": 3.0, "outliers": 0.2, "outlier_size": 1.0, "seed": 5},
+    )
+    assert dirty.counters["fixes_rejected"] >= 2
+    ratio = dirty.metrics["tracking_position_rms_m"] / clean.metrics["tracking_position_rms_m"]
+    assert ratio <= 2.0
+
+
+@pytest.mark.parametrize("est", [registry.KALMAN, registry.SYMPTOMATIC])
+def test_a_frozen_encoder_does_not_leave_the_estimator_lost(est) -> None:
+    """Wheel 2's encoder freezes for 10 s: the estimate runs away and the true fixes are
+    rejected, then re-anchor it; 20 s later the estimate is back within 50 mm (the previous
+    Kalman filter rejected every later fix and ended metres off)."""
+    r = _run(
+        est,
+        slip={"kind": "varying"},
+        vision={"period": 3.0},
+        faults={"stuck_wheel": 2, "stuck_start": 10.0, "stuck_end": 20.0},
+    )
+    assert r.counters["reanchors"] >= 1
+    t = r.column("t")
+    err = np.hypot(r.column("x_est") - r.column("x_true"), r.column("y_est") - r.column("y_true"))
+    assert err[np.searchsorted(t, 19.0)] > 1.0  # it was lost
+    assert err[t > 40.0].max() < 0.05
+
+
+def test_a_wet_patch_costs_the_kalman_filter_no_exact_fix() -> None:
+    """One wheel at s = 0.3 for 5 s: every exact fix is used (the previous gate rejected
+    two and the filter dead-reckoned for 6 s)."""
+    table = [[0, 0, 0, 0, 0], [11, 0, 0, 0, 0], [11, 0, 0.3, 0, 0], [16, 0, 0.3, 0, 0]]
+    table += [[16, 0, 0, 0, 0]]
+    r = _run(registry.KALMAN, slip={"kind": "table", "table": table}, vision={"period": 3.0})
+    assert r.counters["fixes_rejected"] == 0
+    assert r.metrics["tracking_position_rms_m"] < 0.04
+
+
+def test_future_stamped_fixes_are_refused_and_counted() -> None:
+    r = _run(
+        registry.KALMAN,
+        vision={"period": 3.0},
+        faults={"future_fraction": 1.0, "future_offset": 1.0},
+    )
+    assert r.counters["fixes_used"] == 0
+    assert r.counters["future_fixes"] == int(r.fixes[:, 1].sum()) > 10
+
+
+# ------------------------------------------------------------------ headings on the circle
+
+
+def test_symptomatic_heading_correction_turns_the_short_way() -> None:
+    """30 turns in place with 5 % slip: the odometry's heading error passes pi many times.
+    The held error is tracked as an angle difference, so the correction never swings the
+    long way round; the vehicle ends on its target (the previous version: 5.3 m off)."""
+    moves = {"kind": "moves", "moves": [{"kind": "rotate", "to": 60 * math.pi}]}
+    r = simulate(
+        from_dict(
+            {
+                "name": "spin",
+                "trajectory": {**moves, "omega_max": 1.0, "alpha_max": 1.0},
+                "slip": {"kind": "constant"},
+                "vision": {"period": 3.0},
+                "estimator": {"kind": registry.SYMPTOMATIC},
+                "timing": {"duration": 220.0},
+            }
+        )
+    )
+    assert r.metrics["tracking_position_final_m"] < 0.05
+    assert abs(math.remainder(r.final_pose[2] - 60 * math.pi, 2 * math.pi)) < 0.05
+
+
+# ------------------------------------------------------------------ learners cannot make it worse
+
+
+def test_a_kappa_that_fits_the_next_interval_worse_than_one_is_refused() -> None:
+    """Interval 1 slips 10 % (kappa learns ~0.9); interval 2 does not slip at all: kappa =
+    0.9 explains it worse than the kappa before that update (1) did, so it is refused (back
+    to 1) before the next update."""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta = np.zeros(4)
+    x = 0.0
+    for i in range(1, 6001):
+        theta += w
+        x += 0.4e-3 * (0.9 if i <= 3000 else 1.0)
+        est.encoder(i * 1e-3, theta)
+        if i in (3000, 6000):
+            assert est.fix(i * 1e-3, (x, 0.0, 0.0))
+            if i == 3000:
+                assert est.kappa == pytest.approx(np.full(4, 0.9), abs=1e-6)
+    assert est.counters["refused_updates"] == 1
+    np.testing.assert_allclose(est.kappa, 1.0, atol=1e-6)  # refused, then re-learned: 1
+
+
+# ------------------------------------------------------------------ the oracle that knows the slip
+
+
+def test_oracle_slip_removes_the_slip_lag() -> None:
+    """With kappa = 1 - s in the inverse kinematics, a kinematic-slip plant under constant
+    slip tracks exactly as the slip-free plant does with the plain oracle (an independent
+    run); the plain oracle lags by s·v/((1 - s)·K_p)."""
+    free = _run(registry.ORACLE)
+    knows = _run(registry.ORACLE_SLIP, slip={"kind": "constant"})
+    lags = _run(registry.ORACLE, slip={"kind": "constant"})
+    assert knows.metrics["tracking_position_rms_m"] == pytest.approx(
+        free.metrics["tracking_position_rms_m"], rel=0.05
+    )
+    assert lags.metrics["tracking_position_rms_m"] > 2 * knows.metrics["tracking_position_rms_m"]
+    np.testing.assert_allclose(knows.kappa, 0.95)
+
+
+def test_after_first_fix_metric_is_the_rms_from_the_first_arrival() -> None:
+    r = _run(registry.ODOMETRY, slip={"kind": "constant"}, vision={"period": 3.0})
+    t = r.column("t")
+    e = np.hypot(r.column("x_true") - r.column("x_ref"), r.column("y_true") - r.column("y_ref"))
+    want = math.sqrt(np.mean(e[t >= 3.0 - 1e-9] ** 2))
+    assert r.metrics["tracking_position_rms_after_first_fix_m"] == pytest.approx(want, rel=1e-6)
+    assert "tracking_position_rms_after_first_fix_m" in r.metrics
+    assert LOG_COLUMNS[0] == "t"
