@@ -240,3 +240,68 @@ def test_after_first_fix_metric_is_the_rms_from_the_first_arrival() -> None:
     assert r.metrics["tracking_position_rms_after_first_fix_m"] == pytest.approx(want, rel=1e-6)
     assert "tracking_position_rms_after_first_fix_m" in r.metrics
     assert LOG_COLUMNS[0] == "t"
+
+
+# ------------------------------------------------------------------ calibration warm start
+
+
+def test_calibration_round_trip_warm_starts_the_next_run(tmp_path) -> None:
+    """Run 1 learns the slip and writes it ([output] calibration); run 2 reads it
+    ([estimator] calibration) and tracks better before its first fix than a cold start."""
+    from mecanum import calibration
+    from mecanum.sim import simulate_to_dir
+
+    base = {
+        "trajectory": BENCH,
+        "slip": {"kind": "uneven"},
+        "vision": {"period": 3.0},
+        "estimator": {"kind": registry.KALMAN},
+    }
+    first = from_dict({**base, "name": "learn", "output": {"calibration": "cal.json"}})
+    result, files = simulate_to_dir(first, tmp_path / "run1")
+    cal = calibration.load(files["cal.json"])
+    np.testing.assert_allclose(cal.kappa, result.kappa)
+    assert np.mean(cal.kappa) == pytest.approx(1 - np.mean([0.05, 0.08, 0.03, 0.06]), abs=0.02)
+    warm = simulate(
+        from_dict(
+            {
+                **base,
+                "name": "warm",
+                "estimator": {**base["estimator"], "calibration": str(files["cal.json"])},
+            }
+        )
+    )
+    cold = simulate(from_dict({**base, "name": "cold"}))
+    t = cold.column("t")
+
+    def before_first_fix(r):
+        e = np.hypot(r.column("x_true") - r.column("x_ref"), r.column("y_true") - r.column("y_ref"))
+        return float(np.sqrt(np.mean(e[t < 3.0] ** 2)))
+
+    assert before_first_fix(warm) < 0.5 * before_first_fix(cold)
+
+
+def test_calibration_keys_are_refused_for_estimators_that_learn_nothing(tmp_path) -> None:
+    with pytest.raises(Exception, match="output.calibration: the 'symptomatic' estimator learns"):
+        from_dict(
+            {
+                "trajectory": BENCH,
+                "estimator": {"kind": registry.SYMPTOMATIC},
+                "output": {"calibration": "cal.json"},
+            }
+        )
+    with pytest.raises(Exception, match="estimator.calibration: .*no such calibration file"):
+        from_dict(
+            {
+                "trajectory": BENCH,
+                "estimator": {"kind": registry.KALMAN, "calibration": str(tmp_path / "x.json")},
+            }
+        )
+    with pytest.raises(Exception, match="output.calibration: expected a file name"):
+        from_dict(
+            {
+                "trajectory": BENCH,
+                "estimator": {"kind": registry.KALMAN},
+                "output": {"calibration": "../x.json"},
+            }
+        )

@@ -100,3 +100,42 @@ def load(path: str | os.PathLike[str]) -> Calibration:
         raise MecanumError(f"{p}: kappa: missing key") from None
     except (TypeError, ValueError) as exc:
         raise MecanumError(f"{p}: {str(exc)[:120]}") from None
+
+
+def learns(family_state_names: tuple[str, ...], preventive: bool) -> bool:
+    """Whether an estimator record with these state fields learns kappa: the Kalman filter
+    always (state ``x``), the rectifier when its preventive rectification is on."""
+    return "x" in family_state_names or ("kappa_prev" in family_state_names and preventive)
+
+
+def of_record(record, estimator: str) -> Calibration:
+    """What an estimator record (a compiled family's NamedTuple with a ``state`` record) has
+    learned: kappa and, where it keeps one, its 4 x 4 covariance."""
+    st = record.state[0]
+    names = record.state.dtype.names
+    if "x" in names:  # the Kalman filter: kappa are states 3..6
+        return Calibration(tuple(st["x"][3:]), st["P"][3:, 3:].copy(), estimator)
+    cov = st["P"].copy() if "P" in names else None
+    return Calibration(tuple(st["kappa"]), cov, estimator)
+
+
+def apply(record, cal: Calibration) -> None:
+    """Start an estimator record from ``cal``: its kappa (and covariance, where the record
+    keeps one) replace the record's; the Kalman filter's pose-kappa cross terms start at 0."""
+    st = record.state[0]
+    names = record.state.dtype.names
+    k = np.array(cal.kappa)
+    if "x" in names:
+        st["x"][3:] = k
+    else:
+        st["kappa"][:] = k
+        if "kappa_prev" in names:
+            st["kappa_prev"][:] = k
+    if cal.kappa_covariance is not None and "P" in names:
+        p = st["P"]
+        if p.shape == (7, 7):
+            p[3:, 3:] = cal.kappa_covariance
+            p[:3, 3:] = 0.0
+            p[3:, :3] = 0.0
+        else:
+            p[:, :] = cal.kappa_covariance

@@ -22,8 +22,10 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 import numpy as np
 
 from . import _checks
+from . import calibration as calibration_module
 from . import slip as slip_module
 from . import trajectory as trajectory_module
+from .calibration import Calibration
 from .control.servo_design import design
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
@@ -78,6 +80,11 @@ class Scenario:
     """Faults of the drives, encoders and fixes (none by default)."""
     log_period: float = 0.01
     """Log sample period, s (a multiple of the position period); 0 turns logging off."""
+    calibration: Calibration | None = None
+    """Warm start (``[estimator] calibration``): the learned kappa the estimator starts from."""
+    calibration_out: str | None = None
+    """``[output] calibration``: the file name, inside the output directory, the learned kappa
+    is written to at the end of the run."""
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
@@ -90,6 +97,15 @@ class Scenario:
                 f"output.log_period: expected >= 0 s, got {_checks.show(self.log_period)}"
             )
         problems = log_period_problems(self.log_period)
+        for key, value in (
+            ("estimator.calibration", self.calibration),
+            ("output.calibration", self.calibration_out),
+        ):
+            if value is not None and not self.learns_kappa:
+                problems.append(
+                    f"{key}: the {self.estimator!r} estimator learns no kappa (expected "
+                    "kalman or a preventive rectification)"
+                )
         problems += size_problems(
             self.duration,
             self.trajectory.duration,
@@ -113,6 +129,18 @@ class Scenario:
     def effective_rectification(self) -> RectificationParams:
         """The rectification settings the estimator name implies (its registry preset)."""
         return registry.rectification_for(registry.spec(self.estimator), self.rectification)
+
+    @property
+    def learns_kappa(self) -> bool:
+        """Whether the estimator learns kappa (the Kalman filter; a rectifier with preventive
+        rectification on): what ``[estimator] calibration`` and ``[output] calibration``
+        need."""
+        fam = registry.spec(self.estimator).family
+        if fam is registry.Family.KALMAN:
+            return True
+        return fam is registry.Family.RECTIFIER and (
+            self.effective_rectification().preventive != "off"
+        )
 
 
 MAX_DURATION_S = 86400.0
@@ -437,10 +465,10 @@ PATCH_KEYS: dict[str, _Key] = {
 }
 """``[[slip.patch]]`` keys."""
 
-ESTIMATOR_KEYS: dict[str, _Key] = {"kind": _Key(_string)}
+ESTIMATOR_KEYS: dict[str, _Key] = {"kind": _Key(_string), "calibration": _Key(_string)}
 """``[estimator]`` keys. Options of individual estimators go here (one line each)."""
 
-OUTPUT_KEYS: dict[str, _Key] = {"log_period": _Key(_number)}
+OUTPUT_KEYS: dict[str, _Key] = {"log_period": _Key(_number), "calibration": _Key(_string)}
 """``[output]`` keys."""
 
 SECTIONS = (
@@ -841,8 +869,22 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             f"{_checks.show(estimator)}"
         )
 
+    warm = None
+    if "calibration" in est:
+        try:
+            warm = calibration_module.load(est["calibration"])
+        except MecanumError as exc:
+            out.add(f"estimator.calibration: {str(exc)[:160]}")
+
     out_table = _section_table("output", data, out)
     raw_out, out_value, _ = _read_keys("output", out_table, OUTPUT_KEYS, out)
+    cal_out = out_value.get("calibration")
+    if cal_out is not None and (cal_out in ("", ".", "..") or "/" in cal_out or "\\" in cal_out):
+        out.add(
+            "output.calibration: expected a file name (written inside the output directory), "
+            f"got {_checks.show(cal_out)}"
+        )
+        cal_out = None
     log_period = out_value.get("log_period", 0.01)
     if "log_period" in raw_out:
         try:
@@ -929,6 +971,8 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             slip=slip,
             estimator=estimator,
             log_period=log_period,
+            calibration=warm,
+            calibration_out=cal_out,
             **params,
         )
     except MecanumError as exc:  # pragma: no cover - every check above comes first

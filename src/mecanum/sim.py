@@ -22,8 +22,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _checks
+from . import _checks, calibration
 from ._jit import njit
+from .calibration import Calibration
 from .control.controller import ControllerRecord, controller_tick, make_controller
 from .control.servo import ServoGains
 from .errors import MecanumError
@@ -307,6 +308,9 @@ class SimResult:
     counters: dict[str, int]
     gains: ServoGains
     final_pose: np.ndarray
+    calibration: Calibration | None = None
+    """What the estimator learned (None for one that learns no kappa): see
+    :mod:`mecanum.calibration`."""
 
     def column(self, name: str) -> np.ndarray:
         """One log column by its name (see LOG_COLUMNS)."""
@@ -365,6 +369,11 @@ class Prepared:
             counters=counters,
             gains=self.gains,
             final_pose=rec.plant.state[0]["pose"].copy(),
+            calibration=(
+                calibration.of_record(rec.controller.estimator, self.scenario.estimator)
+                if est is None and self.scenario.learns_kappa
+                else None
+            ),
         )
 
 
@@ -439,6 +448,8 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         encoder_counts=encoder_counts(sc.faults, sc.encoder),
         encoder_noise=sc.encoder.noise_rad,
     )
+    if sc.calibration is not None:  # the warm start
+        calibration.apply(est, sc.calibration)
     ctl, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est)
     plan = fix_plan(plan_fixes(vis, duration, sc.faults), n_vis, n_lat, ts, n_ticks)
     sensors = Sensors(
@@ -623,10 +634,11 @@ def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, fl
 def simulate_to_dir(
     scenario: Scenario, out_dir: str | os.PathLike[str]
 ) -> tuple[SimResult, dict[str, Path]]:
-    """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` into ``out_dir``, streaming
-    the log to disk chunk by chunk (memory independent of the run's length).
+    """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` (and, with ``[output]
+    calibration``, the learned kappa under that name) into ``out_dir``, streaming the log to
+    disk chunk by chunk (memory independent of the run's length).
 
-    Both files are built with :func:`building`: they appear only after the run succeeded; an
+    The files are built with :func:`building`: they appear only after the run succeeded; an
     error or Ctrl-C leaves no file and no directory behind.
     """
     out = Path(out_dir)
@@ -640,4 +652,9 @@ def simulate_to_dir(
 
             result = simulate(scenario, log_sink=sink)
         write_text(tmp / METRICS_NAME, metrics_json(result))
-    return result, {name: out / name for name in (LOG_NAME, METRICS_NAME)}
+        if scenario.calibration_out is not None and result.calibration is not None:
+            write_text(tmp / scenario.calibration_out, result.calibration.to_json())
+    names = [LOG_NAME, METRICS_NAME]
+    if scenario.calibration_out is not None:
+        names.append(scenario.calibration_out)
+    return result, {name: out / name for name in names}

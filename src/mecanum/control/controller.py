@@ -365,13 +365,7 @@ class Controller:
     def calibration(self) -> Calibration:
         """What the estimator has learned: kappa and, where it keeps one, the 4 x 4
         covariance of kappa (see :mod:`mecanum.calibration`)."""
-        st = self.record.estimator.state[0]
-        names = self.record.estimator.state.dtype.names
-        cov = None
-        if "P" in names:
-            p = st["P"]
-            cov = p[3:, 3:] if p.shape == (7, 7) else p
-        return Calibration(tuple(self.kappa), None if cov is None else cov.copy(), self.spec.name)
+        return calibration.of_record(self.record.estimator, self.spec.name)
 
     def save_calibration(self, path) -> Path:
         """Write :meth:`calibration` to the JSON file ``path`` (atomically)."""
@@ -380,22 +374,7 @@ class Controller:
     def load_calibration(self, path) -> None:
         """Start from a calibration file: its kappa (and covariance, where this estimator
         keeps one) replace the estimator's."""
-        cal = calibration.load(path)
-        st = self.record.estimator.state[0]
-        names = self.record.estimator.state.dtype.names
-        k = np.array(cal.kappa)
-        if "x" in names:  # the Kalman filter: kappa are states 3..6
-            st["x"][3:] = k
-        else:
-            st["kappa"][:] = k
-        if cal.kappa_covariance is not None and "P" in names:
-            p = st["P"]
-            if p.shape == (7, 7):
-                p[3:, 3:] = cal.kappa_covariance
-                p[:3, 3:] = 0.0
-                p[3:, :3] = 0.0
-            else:
-                p[:, :] = cal.kappa_covariance
+        calibration.apply(self.record.estimator, calibration.load(path))
 
     @property
     def counters(self) -> dict[str, int]:
