@@ -166,7 +166,7 @@ def test_covariance_where_the_estimator_has_one() -> None:
     for _ in range(50):
         k.tick(np.full(4, 0.01), np.zeros(4), np.zeros(3), np.zeros(3))
     p = k.covariance
-    assert p.shape == (7, 7) and np.allclose(p, p.T) and np.all(np.linalg.eigvalsh(p) >= -1e-15)
+    assert p.shape == (8, 8) and np.allclose(p, p.T) and np.all(np.linalg.eigvalsh(p) >= -1e-15)
     assert Controller(V, estimator="both").covariance is None
 
 
@@ -178,8 +178,8 @@ def test_calibration_round_trip_warm_starts_kappa(tmp_path, estimator: str) -> N
     st = ctl.record.estimator.state[0]
     learned = np.array([0.95, 0.97, 0.93, 0.99])
     if "x" in st.dtype.names:
-        st["x"][3:] = learned
-        st["P"][3:, 3:] = np.diag([1e-4, 2e-4, 3e-4, 4e-4])
+        st["x"][3:7] = learned
+        st["P"][3:7, 3:7] = np.diag([1e-4, 2e-4, 3e-4, 4e-4])
     else:
         st["kappa"][:] = learned
         st["P"][:, :] = np.diag([1e-4, 2e-4, 3e-4, 4e-4])

@@ -123,7 +123,7 @@ def test_prediction_without_fixes_is_the_odometry_pose() -> None:
         trace.append(np.trace(st.P[:3, :3]))
     np.testing.assert_allclose(st.x[:3], odo.pose, rtol=0, atol=1e-12)
     np.testing.assert_allclose(_estimate(est), odo.pose, rtol=0, atol=1e-12)  # no offset
-    assert np.array_equal(st.x[3:], np.ones(4))  # nothing teaches kappa without fixes
+    assert np.array_equal(st.x[3:7], np.ones(4))  # nothing teaches kappa without fixes
     assert np.allclose(st.P, st.P.T, rtol=0, atol=0)
     assert np.all(np.linalg.eigvalsh(st.P) > -1e-15)
     assert np.all(np.diff(trace) >= 0.0)  # uncertainty only grows with travel
@@ -208,7 +208,7 @@ def test_kappa_is_clipped_to_its_bounds(target_x: float, bound: str) -> None:
     t = _drive(est, _Drive(), 1000, twist=(0.5, 0.0, 0.0))  # 0.5 m straight ahead
     assert st.x[0] == pytest.approx(0.5)
     assert _fix(est, t, (target_x, 0.0, 0.0)) == 0  # implies kappa ~ 3 or ~ 0.1
-    kappa = st.x[3:]
+    kappa = st.x[3:7]
     assert np.all(kappa >= params.kappa_min) and np.all(kappa <= params.kappa_max)
     assert np.any(kappa == getattr(params, bound))
 
@@ -223,7 +223,7 @@ def _skid_run(skid: bool):
     extra = (0.01, 0.01, 0.0, 0.0) if skid else None
     t = _drive(est, drive, 100, twist=(0.4, 0.0, 0.0), extra=extra)
     t = _drive(est, drive, 100, twist=(0.4, 0.0, 0.0))
-    kappa_before = st.x[3:].copy()
+    kappa_before = st.x[3:7].copy()
     pose_before = st.x[:3].copy()
     z = pose_before + np.array([-0.03, 0.01, 0.0])
     assert _fix(est, t, z) == 0
@@ -233,12 +233,12 @@ def _skid_run(skid: bool):
 def test_skid_freezes_kappa_but_not_the_pose() -> None:
     st, kappa_before, pose_before = _skid_run(skid=True)
     assert st.counters["skid_skips"] == 1
-    np.testing.assert_array_equal(st.x[3:], kappa_before)
+    np.testing.assert_array_equal(st.x[3:7], kappa_before)
     assert np.linalg.norm(st.x[:2] - pose_before[:2]) > 0.01
     # without the skid the same fix teaches kappa (the test above has teeth)
     st2, kappa2, _ = _skid_run(skid=False)
     assert st2.counters["skid_skips"] == 0
-    assert np.max(np.abs(st2.x[3:] - kappa2)) > 1e-3
+    assert np.max(np.abs(st2.x[3:7] - kappa2)) > 1e-3
 
 
 # --------------------------------------------------------------------------- consistency

@@ -282,7 +282,7 @@ def test_calibration_round_trip_warm_starts_the_next_run(tmp_path) -> None:
 
 
 def test_calibration_keys_are_refused_for_estimators_that_learn_nothing(tmp_path) -> None:
-    with pytest.raises(Exception, match="output.calibration: the 'symptomatic' estimator learns"):
+    with pytest.raises(Exception, match=r"output.calibration: the 'symptomatic' estimator learns"):
         from_dict(
             {
                 "trajectory": BENCH,
@@ -290,14 +290,14 @@ def test_calibration_keys_are_refused_for_estimators_that_learn_nothing(tmp_path
                 "output": {"calibration": "cal.json"},
             }
         )
-    with pytest.raises(Exception, match="estimator.calibration: .*no such calibration file"):
+    with pytest.raises(Exception, match=r"estimator.calibration: .*no such calibration file"):
         from_dict(
             {
                 "trajectory": BENCH,
                 "estimator": {"kind": registry.KALMAN, "calibration": str(tmp_path / "x.json")},
             }
         )
-    with pytest.raises(Exception, match="output.calibration: expected a file name"):
+    with pytest.raises(Exception, match=r"output.calibration: expected a file name"):
         from_dict(
             {
                 "trajectory": BENCH,

@@ -114,7 +114,7 @@ def of_record(record, estimator: str) -> Calibration:
     st = record.state[0]
     names = record.state.dtype.names
     if "x" in names:  # the Kalman filter: kappa are states 3..6
-        return Calibration(tuple(st["x"][3:]), st["P"][3:, 3:].copy(), estimator)
+        return Calibration(tuple(st["x"][3:7]), st["P"][3:7, 3:7].copy(), estimator)
     cov = st["P"].copy() if "P" in names else None
     return Calibration(tuple(st["kappa"]), cov, estimator)
 
@@ -126,16 +126,18 @@ def apply(record, cal: Calibration) -> None:
     names = record.state.dtype.names
     k = np.array(cal.kappa)
     if "x" in names:
-        st["x"][3:] = k
+        st["x"][3:7] = k
     else:
         st["kappa"][:] = k
         if "kappa_prev" in names:
             st["kappa_prev"][:] = k
     if cal.kappa_covariance is not None and "P" in names:
         p = st["P"]
-        if p.shape == (7, 7):
-            p[3:, 3:] = cal.kappa_covariance
-            p[:3, 3:] = 0.0
-            p[3:, :3] = 0.0
+        if "x" in names:  # the Kalman filter: kappa are states 3..6
+            p[3:7, 3:7] = cal.kappa_covariance
+            p[:3, 3:7] = 0.0
+            p[3:7, :3] = 0.0
+            p[7:, 3:7] = 0.0
+            p[3:7, 7:] = 0.0
         else:
             p[:, :] = cal.kappa_covariance

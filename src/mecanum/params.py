@@ -76,6 +76,8 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
     "kalman.kappa_walk": (1e-9, 10.0, "1/√m"),
     "kalman.kappa_initial_std": (1e-9, 10.0, ""),
+    "kalman.lateral_walk": (1e-9, 10.0, "1/√m"),
+    "kalman.lateral_initial_std": (1e-9, 10.0, ""),
     "kalman.fix_sigma_xy": (1e-9, 1e3, "m"),
     "kalman.fix_sigma_heading": (1e-9, 10.0, "rad"),
     "kalman.gate_chi2": (1e-3, 1e15, ""),
@@ -481,6 +483,11 @@ class KalmanParams:
     """Random walk of each kappa, per sqrt(m) of that wheel's surface travel."""
     kappa_initial_std: float = 0.05
     """Prior standard deviation of each kappa (prior mean 1)."""
+    lateral_walk: float = 0.02
+    """Random walk of lambda (the body-frame lateral multiplier), per sqrt(m) of lateral
+    travel."""
+    lateral_initial_std: float = 0.1
+    """Prior standard deviation of lambda (prior mean 1)."""
     fix_sigma_xy: float = 0.005
     """Standard deviation of a fix's x and y, m."""
     fix_sigma_heading: float = 0.005

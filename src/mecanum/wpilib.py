@@ -100,13 +100,13 @@ class SlipAwareMecanumDrivePoseEstimator:
 
     def resetPosition(self, gyroAngle, wheelPositions, pose) -> None:
         """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept)."""
-        kappa = None if not hasattr(self, "_est") else self._est.state[0]["x"][3:].copy()
+        kappa = None if not hasattr(self, "_est") else self._est.state[0]["x"][3:7].copy()
         p0 = (pose.X(), pose.Y(), pose.rotation().radians())
         self._est = make_kalman(
             self._params, 1.0, 1e-3, self._history, p0, self._positions(wheelPositions)
         )
         if kappa is not None:
-            self._est.state[0]["x"][3:] = kappa
+            self._est.state[0]["x"][3:7] = kappa
         self._gyro0 = gyroAngle.radians() - p0[2]
         self._t: float | None = None
 
@@ -150,7 +150,7 @@ class SlipAwareMecanumDrivePoseEstimator:
     @property
     def kappa(self) -> np.ndarray:
         """The learned effective-radius factor of each wheel (FL, FR, RL, RR)."""
-        return self._est.state[0]["x"][3:].copy()
+        return self._est.state[0]["x"][3:7].copy()
 
     @property
     def counters(self) -> dict[str, int]:

@@ -355,10 +355,10 @@ class Controller:
 
     @property
     def covariance(self) -> np.ndarray | None:
-        """The estimator's covariance where it has one (the Kalman filter: 7 x 7 over
-        [x m, y m, theta rad, kappa_1..4]); None otherwise."""
+        """The estimator's covariance where it has one (the Kalman filter: 8 x 8 over
+        [x m, y m, theta rad, kappa_1..4, lambda]); None otherwise."""
         st = self.record.estimator.state
-        if "P" in st.dtype.names and st[0]["P"].shape == (7, 7):
+        if "x" in st.dtype.names:
             return st[0]["P"].copy()
         return None
 

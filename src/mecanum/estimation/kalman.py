@@ -1,15 +1,24 @@
-"""A multi-rate extended Kalman filter: pose plus per-wheel effective-radius factors.
+"""A multi-rate extended Kalman filter: pose, per-wheel effective-radius factors and the
+body-frame lateral multiplier.
 
 The "optimal multi-sampling" direction the paper names as future work. State
-x = [p_x (m), p_y (m), theta (rad), kappa_1..kappa_4], world frame, wheel order FL, FR, RL, RR.
+x = [p_x (m), p_y (m), theta (rad), kappa_1..kappa_4, lambda], world frame, wheel order FL,
+FR, RL, RR. The direction-aware state is lambda, the body-frame lateral multiplier (the true
+lateral displacement is lambda times what the wheels say): a Mecanum wheel's rollers lose
+sideways far more than forward, a loss no per-wheel factor can express (four factors scale
+the wheels, not the directions), while per-wheel forward/reverse factors would double the
+unobservable split of the four factors for a loss the floors we model do not show as
+strongly. Its prior is wide (``lateral_initial_std`` 0.1) because that loss is large.
 
-Prediction, once per encoder sample Δtheta (4,) rad (period T_enc):
+Prediction, once per encoder sample Δtheta (4,) rad (period T_enc), with (dx, dy, dθ) =
+J^+·R_w·diag(kappa)·Δtheta:
 
-    pose ⊕= exp(J^+·R_w·diag(kappa)·Δtheta)       (SE(2) exponential map)
-    P = F P Fᵀ + G diag(q_w·|Δtheta_i|) Gᵀ + diag(0, 0, 0, q_k·R_w·|Δtheta_i|)
+    pose ⊕= exp(dx, lambda·dy, dθ)                 (SE(2) exponential map)
+    P = F P Fᵀ + G diag(q_w·|Δtheta_i|) Gᵀ + diag(0, 0, 0, q_k·R_w·|Δtheta_i|, q_l·|dy|)
 
-so the odometry noise grows with each wheel's travel (``travel_noise``² rad per rad) and each
-factor random-walks with its wheel's travel (``kappa_walk``² per metre).
+so the odometry noise grows with each wheel's travel (``travel_noise``² rad per rad), each
+factor random-walks with its wheel's travel (``kappa_walk``² per metre) and lambda with the
+lateral travel (``lateral_walk``² per metre).
 
 Update, when a fix of the pose captured at t_k arrives (possibly later, with latency): the
 filter looks up its own state and covariance at t_k in a short history, doubts the fix
@@ -46,7 +55,7 @@ from .. import _checks
 from .._jit import njit
 from .._linalg import copy_mat, copy_vec, inv3, matmul, matmul_bt, symmetrize
 from ..geometry import wrap_angle
-from ..kinematics import wheel_step
+from ..kinematics import advance, body_increment
 from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
 from ..params import KalmanParams
 from .doubt import DOUBT_WIDTH, FORCED, KEEP, allowance, doubt_step, on_reject, on_use
@@ -72,17 +81,25 @@ __all__ = [
 ]
 
 
+NX = 8
+"""State size: [x m, y m, theta rad, kappa_1..kappa_4, lambda]."""
+LAT = 7
+"""Index of lambda, the body-frame lateral multiplier (the true lateral displacement is
+lambda times what the wheels say: a Mecanum wheel's rollers lose sideways far more than
+forward)."""
+
+
 class KRow(IntEnum):
-    """One history row of the filter: state x (7), covariance P (7 x 7, row-major), the
+    """One history row of the filter: state x (NX), covariance P (NX x NX, row-major), the
     encoder increment that led to it (4, rad) and the running skid count."""
 
     X = 0
-    P = 7
-    D = 56
-    SKID = 60
+    P = NX
+    D = NX + NX * NX
+    SKID = NX + NX * NX + 4
 
 
-K_ROW_WIDTH = 61
+K_ROW_WIDTH = NX + NX * NX + 5
 
 KALMAN_CONFIG_DTYPE = record_dtype(
     [
@@ -96,6 +113,8 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("max_rejections", np.int64),
         ("change_chi2", np.float64),
         ("kappa_var0", np.float64),  # prior variance of each kappa
+        ("q_lateral", np.float64),  # per m of body lateral travel
+        ("lateral_var0", np.float64),  # prior variance of lambda
         ("out_decay", np.float64),  # exp(-T_enc / tau) of the output smoothing
         ("kappa_min", np.float64),
         ("kappa_max", np.float64),
@@ -108,8 +127,8 @@ KALMAN_CONFIG_DTYPE = record_dtype(
 
 KALMAN_STATE_DTYPE = record_dtype(
     [
-        ("x", np.float64, (7,)),  # [x m, y m, theta rad, kappa_1..4]
-        ("P", np.float64, (7, 7)),
+        ("x", np.float64, (NX,)),  # [x m, y m, theta rad, kappa_1..4, lambda]
+        ("P", np.float64, (NX, NX)),
         ("out", np.float64, (3,)),  # output offset o
         ("prev_theta", np.float64, (4,)),  # last encoder reading, rad
         ("skid_count", np.float64),  # running skid count
@@ -119,17 +138,17 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("allow", np.float64, (3,)),  # scratch: the model allowance
         # scratch (the compiled loop allocates nothing)
         ("d", np.float64, (4,)),  # the last encoder increment
-        ("f", np.float64, (7, 7)),  # F
-        ("fp", np.float64, (7, 7)),  # F·P
-        ("g", np.float64, (7, 4)),  # G
-        ("xc", np.float64, (7,)),
-        ("pc", np.float64, (7, 7)),
+        ("f", np.float64, (NX, NX)),  # F
+        ("fp", np.float64, (NX, NX)),  # F·P
+        ("g", np.float64, (NX, 4)),  # G
+        ("xc", np.float64, (NX,)),
+        ("pc", np.float64, (NX, NX)),
         ("nu", np.float64, (3,)),
         ("s3", np.float64, (3, 3)),
         ("sinv", np.float64, (3, 3)),
-        ("ph", np.float64, (7, 3)),  # P Hᵀ
-        ("gain", np.float64, (7, 3)),
-        ("ikh", np.float64, (7, 7)),
+        ("ph", np.float64, (NX, 3)),  # P Hᵀ
+        ("gain", np.float64, (NX, 3)),
+        ("ikh", np.float64, (NX, NX)),
     ]
 )
 """State of the filter."""
@@ -189,6 +208,8 @@ def make_kalman(
     c["max_rejections"] = params.max_rejections
     c["change_chi2"] = params.change_chi2
     c["kappa_var0"] = params.kappa_initial_std**2
+    c["q_lateral"] = params.lateral_walk**2
+    c["lateral_var0"] = params.lateral_initial_std**2
     c["out_decay"] = math.exp(-t_enc / tau) if tau > 0.0 else 0.0
     c["kappa_min"] = params.kappa_min
     c["kappa_max"] = params.kappa_max
@@ -204,6 +225,7 @@ def make_kalman(
     s["x"][3:] = 1.0
     for i in range(3, 7):
         s["P"][i, i] = params.kappa_initial_std**2
+    s["P"][LAT, LAT] = params.lateral_initial_std**2
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
     est = Kalman(
         cfg, st, new_record(COUNTERS_DTYPE), new_ring(ring_capacity(history_s, t_enc), K_ROW_WIDTH)
@@ -226,41 +248,47 @@ def _push(ring, st, t, d):
 @njit
 def _store(ring, k, x, p):
     v = ring.v
-    for i in range(7):
+    for i in range(NX):
         v[k, KRow.X + i] = x[i]
-        for j in range(7):
-            v[k, KRow.P + 7 * i + j] = p[i, j]
+        for j in range(NX):
+            v[k, KRow.P + NX * i + j] = p[i, j]
 
 
 @njit
 def _load(ring, k, x, p):
     v = ring.v
-    for i in range(7):
+    for i in range(NX):
         x[i] = v[k, KRow.X + i]
-        for j in range(7):
-            p[i, j] = v[k, KRow.P + 7 * i + j]
+        for j in range(NX):
+            p[i, j] = v[k, KRow.P + NX * i + j]
 
 
 @njit
 def _predict(cfg, jp_r, x, p, d, f, fp, g):
-    """Propagate mean x (7,) and covariance p (7, 7) in place by increments d (4,) rad.
-    f, fp (7, 7) and g (7, 4) are scratch arrays."""
+    """Propagate mean x (NX,) and covariance p (NX, NX) in place by increments d (4,) rad.
+    f, fp (NX, NX) and g (NX, 4) are scratch arrays. The body displacement is
+    R_w·J^+·diag(kappa)·d with its lateral part scaled by lambda."""
     th0 = x[2]
-    dx, dy, dth = wheel_step(jp_r, x, 3, d, x, 0)
+    lam = x[LAT]
+    dx, dy0, dth = body_increment(jp_r, x, 3, d)
+    dy = lam * dy0
+    advance(x, 0, dx, dy, dth)
     thm = th0 + 0.5 * dth
     cm = math.cos(thm)
     sm = math.sin(thm)
     wx = cm * dx - sm * dy
     wy = sm * dx + cm * dy
-    for i in range(7):
-        for j in range(7):
+    for i in range(NX):
+        for j in range(NX):
             f[i, j] = 1.0 if i == j else 0.0
     f[0, 2] = -wy
     f[1, 2] = wx
+    f[0, LAT] = -sm * dy0
+    f[1, LAT] = cm * dy0
     for c in range(4):
         dc = d[c]
-        bx = cm * jp_r[0, c] - sm * jp_r[1, c]
-        by = sm * jp_r[0, c] + cm * jp_r[1, c]
+        bx = cm * jp_r[0, c] - sm * lam * jp_r[1, c]
+        by = sm * jp_r[0, c] + cm * lam * jp_r[1, c]
         f[0, 3 + c] = bx * dc
         f[1, 3 + c] = by * dc
         f[2, 3 + c] = jp_r[2, c] * dc
@@ -275,6 +303,7 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g):
             for s in range(3):
                 p[r, s] += g[r, c] * a * g[s, c]
         p[3 + c, 3 + c] += cfg.q_kappa * cfg.wheel_radius * abs(d[c])
+    p[LAT, LAT] += cfg.q_lateral * abs(dy0)
     symmetrize(p)
 
 
@@ -341,17 +370,16 @@ def kalman_fix(est, jp_r, rec):
         reanchor = True
         cnt.reanchors += 1
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean
-            for r in range(3, 7):
+            for r in range(3, NX):
                 xc[r] = 1.0
-        for r in range(7):
+        for r in range(NX):
             for c in range(3):
                 if r != c:
                     pc[r, c] = 0.0
                     pc[c, r] = 0.0
         for r in range(3):
             pc[r, r] = 1e4 * (nu[r] * nu[r] + al[r]) + 1.0
-        for r in range(3, 7):
-            pc[r, r] = max(pc[r, r], cfg.kappa_var0)
+        _reset_factor_variances(cfg, pc)
     al[0] = 0.0
     al[1] = 0.0
     al[2] = 0.0
@@ -363,7 +391,7 @@ def kalman_fix(est, jp_r, rec):
         cnt.kappa_resets += 1
     cnt.fixes_used += 1
     cnt.kappa_updates += 1
-    for r in range(7):
+    for r in range(NX):
         for c in range(3):
             ph[r, c] = pc[r, c]  # P Hᵀ with H = [I3 0]
     matmul(ph, sinv, gain)  # P Hᵀ S⁻¹
@@ -372,28 +400,27 @@ def kalman_fix(est, jp_r, rec):
     if skidded and not reanchor:
         cnt.skid_skips += 1
     if skidded or reanchor or changed:
-        for r in range(3, 7):
+        for r in range(3, NX):
             for c in range(3):
                 gain[r, c] = 0.0
     st.skid_at_fix = skid_then
-    for r in range(7):
+    for r in range(NX):
         for c in range(3):
             xc[r] += gain[r, c] * nu[c]
-    clip_kappa(xc, 3, cfg.kappa_min, cfg.kappa_max)
+    _clip_factors(cfg, xc)
     # Joseph form: P = (I - K H) P (I - K H)ᵀ + K R Kᵀ
-    for r in range(7):
-        for c in range(7):
+    for r in range(NX):
+        for c in range(NX):
             ikh[r, c] = (1.0 if r == c else 0.0) - (gain[r, c] if c < 3 else 0.0)
     matmul(ikh, pc, st.fp)
     matmul_bt(st.fp, ikh, pc)
-    for r in range(7):
-        for c in range(7):
+    for r in range(NX):
+        for c in range(NX):
             pc[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
             pc[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
     symmetrize(pc)
     if changed or reanchor:
-        for r in range(3, 7):
-            pc[r, r] = max(pc[r, r], cfg.kappa_var0)
+        _reset_factor_variances(cfg, pc)
     _store(ring, k0, xc, pc)
     # replay the stored increments up to now
     for m in range(j + 1, ring.idx[1]):
@@ -407,6 +434,21 @@ def kalman_fix(est, jp_r, rec):
     copy_mat(pc, st.P)
     on_use(st.doubt)
     return 0
+
+
+@njit
+def _clip_factors(cfg, x):
+    """kappa and lambda into [kappa_min, kappa_max]."""
+    clip_kappa(x, 3, cfg.kappa_min, cfg.kappa_max)
+    x[LAT] = min(max(x[LAT], cfg.kappa_min), cfg.kappa_max)
+
+
+@njit
+def _reset_factor_variances(cfg, pc):
+    """The factors' variances back to at least their priors."""
+    for r in range(3, 7):
+        pc[r, r] = max(pc[r, r], cfg.kappa_var0)
+    pc[LAT, LAT] = max(pc[LAT, LAT], cfg.lateral_var0)
 
 
 @njit
@@ -440,18 +482,17 @@ def kalman_heading(est, heading, var):
     if not s > 0.0:
         return
     nu = wrap_angle(heading - x[2])
-    for r in range(7):
+    for r in range(NX):
         g[r] = p[r, 2] / s
-    for r in range(7):
+    for r in range(NX):
         x[r] += g[r] * nu
     fp = st.fp
-    for r in range(7):
-        for c in range(7):
+    for r in range(NX):
+        for c in range(NX):
             fp[r, c] = p[r, c] - g[r] * p[2, c]
     copy_mat(fp, p)
     symmetrize(p)
-    cfg = est.cfg[0]
-    clip_kappa(x, 3, cfg.kappa_min, cfg.kappa_max)
+    _clip_factors(est.cfg[0], x)
     ring = est.ring
     if ring.idx[1] > 0:
         _store(ring, ring_slot(ring, ring.idx[1] - 1), x, p)
