@@ -70,7 +70,6 @@ from ..layout import (
 from ..params import RectificationParams, VehicleParams
 from .doubt import (
     DOUBT_WIDTH,
-    FORCED,
     KEEP,
     allowance,
     doubt_step,
@@ -385,10 +384,11 @@ def rectifier_fix(est, rec):
             return 1
         reanchor = True
         cnt.reanchors += 1
-        if verdict == FORCED:  # lost: the learned factors go back to 1 (and their prior)
-            for c in range(4):
-                st.kappa[c] = 1.0
-                st.kappa_prev[c] = 1.0
+        # lost: the learned factors are the likely cause (one interval of an undetectable
+        # skid teaches the per-wheel learner factors at its bounds); they go back to 1
+        for c in range(4):
+            st.kappa[c] = 1.0
+            st.kappa_prev[c] = 1.0
     cnt.fixes_used += 1
     on_use(st.doubt)
     if reanchor:
