@@ -74,13 +74,17 @@ def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
 
 def load(path: str | os.PathLike[str]) -> Calibration:
     """Read a calibration file; a :class:`MecanumError` names the file and the field."""
-    p = Path(path)
+    shown = str(path)
+    shown = shown if len(shown) <= 80 else shown[:77] + "..."
     try:
+        p = Path(path)
         data = json.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise MecanumError(f"{p}: no such calibration file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise MecanumError(f"{p}: not a calibration file ({str(exc)[:80]})") from None
+        raise MecanumError(f"{shown}: no such calibration file") from None
+    except (OSError, ValueError, TypeError) as exc:  # a directory, a bad name, not JSON
+        reason = str(exc).replace(str(path), "...")[:80]
+        raise MecanumError(f"{shown}: not a calibration file ({reason})") from None
+    p = Path(shown)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise MecanumError(f"{p}: format: expected {FORMAT!r}")
     unknown = set(data) - {"format", "estimator", "kappa", "kappa_covariance"}

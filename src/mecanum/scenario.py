@@ -879,7 +879,11 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     out_table = _section_table("output", data, out)
     raw_out, out_value, _ = _read_keys("output", out_table, OUTPUT_KEYS, out)
     cal_out = out_value.get("calibration")
-    if cal_out is not None and (cal_out in ("", ".", "..") or "/" in cal_out or "\\" in cal_out):
+    if cal_out is not None and (
+        cal_out in ("", ".", "..")
+        or any(c in cal_out for c in ("/", "\\", "\x00"))
+        or len(cal_out.encode("utf-8", "replace")) > 255
+    ):
         out.add(
             "output.calibration: expected a file name (written inside the output directory), "
             f"got {_checks.show(cal_out)}"
