@@ -138,3 +138,24 @@ def test_patch_needs_one_shape() -> None:
         slip.Patch(slip=0.1)
     with pytest.raises(MecanumError, match="either box or center"):
         slip.Patch(slip=0.1, box=(0, 0, 1, 1), center=(0, 0), radius=1.0)
+
+
+def test_a_negative_random_slip_seed_is_refused_naming_the_field() -> None:
+    """Found by the scenario fuzzer (case 9592 of seed 11): numpy's ValueError escaped."""
+    import pytest
+
+    from mecanum.scenario import ScenarioError, from_dict
+
+    with pytest.raises(ScenarioError, match=r"slip\.seed: expected an integer >= 0"):
+        from_dict(
+            {
+                "trajectory": {"kind": "benchmark"},
+                "slip": {
+                    "kind": "random",
+                    "mean": [0.05] * 4,
+                    "sigma": [0.01] * 4,
+                    "time_constant": 5.0,
+                    "seed": -3,
+                },
+            }
+        )

@@ -343,6 +343,8 @@ def random_ou(
     mu, sd = _four("slip.mean", mean), _four("slip.sigma", sigma)
     if np.any(sd < 0.0):
         raise MecanumError(f"slip.sigma: expected standard deviations >= 0, got {sd.tolist()}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise MecanumError(f"slip.seed: expected an integer >= 0, got {_checks.show(seed)}")
     tau = _checks.positive("slip.time_constant", time_constant)
     dur = _checks.positive("slip.duration", duration)
     dt = _checks.positive("slip.sample_period", sample_period)
