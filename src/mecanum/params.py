@@ -71,6 +71,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "rectification.gate_chi2": (1e-3, 1e6, ""),
     "rectification.gate_drift": (0.0, 10.0, ""),
     "rectification.max_rejections": (0.0, 1e6, "fixes"),
+    "rectification.max_kappa_step": (1e-6, 10.0, ""),
     "rectification.skid_window": (1e-6, 1e3, "s"),
     "rectification.skid_false_alarm": (1e-12, 0.5, ""),
     "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
@@ -407,7 +408,8 @@ class RectificationParams:
     ``heading_feedback``: the odometry turns each increment into the world at the corrected
     heading (beyond the paper, which keeps p_odo and adds c; false: the paper's form). A
     learned kappa that makes the next interval's fix residual larger than the kappa before
-    it did is refused (reverted) before the next update.
+    it did is refused (reverted) before the next update; one update moves each kappa by at
+    most ``max_kappa_step``.
     """
 
     symptomatic: bool = False
@@ -432,6 +434,7 @@ class RectificationParams:
     gate_drift: float = 0.05
     max_rejections: int = 3
     heading_feedback: bool = True
+    max_kappa_step: float = 0.1
 
     def __post_init__(self) -> None:
         if not isinstance(self.heading_feedback, bool):

@@ -107,6 +107,7 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
         ("measurement_var", np.float64),  # m²: variance of one fix displacement component
         ("kappa_min", np.float64),
         ("kappa_max", np.float64),
+        ("max_kappa_step", np.float64),
         ("skid_threshold", np.float64),
         ("skid_bound", np.float64),  # rad: the encoders' bound + skid_floor * window
         ("skid_window", np.int64),  # encoder samples per skid-test block
@@ -191,6 +192,7 @@ def make_rectifier(
     c["measurement_var"] = rect.measurement_sigma**2
     c["kappa_min"] = rect.kappa_min
     c["kappa_max"] = rect.kappa_max
+    c["max_kappa_step"] = rect.max_kappa_step
     c["skid_threshold"] = rect.skid_threshold
     c["r_xy"] = rect.fix_sigma_xy**2
     c["r_heading"] = rect.fix_sigma_heading**2
@@ -309,6 +311,18 @@ def _residual(cfg, phi, dp, kappa):
             e *= cfg.heading_weight
         r2 += e * e
     return r2
+
+
+@njit
+def _limit_step(cfg, st):
+    """kappa within ``max_kappa_step`` of its value before this update, and in its bounds:
+    one interval (an outlier the gate let through, an undetectable skid) cannot throw the
+    factors to their bounds; a real change of 0.3 takes three fixes."""
+    for c in range(4):
+        lo = st.kappa_prev[c] - cfg.max_kappa_step
+        hi = st.kappa_prev[c] + cfg.max_kappa_step
+        st.kappa[c] = min(max(st.kappa[c], lo), hi)
+    clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
 
 
 @njit
@@ -433,14 +447,14 @@ def rectifier_fix(est, rec):
                 k = k_old + cfg.smoothing * (k_new - k_old)
                 for c in range(4):
                     st.kappa[c] = k
-                clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
+                _limit_step(cfg, st)
                 cnt.kappa_updates += 1
         else:
             _refuse_if_worse(cfg, st, phi, dp, cnt)
             for c in range(4):
                 st.kappa_prev[c] = st.kappa[c]
             _rls_update(cfg, st, phi, dp)
-            clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
+            _limit_step(cfg, st)
             cnt.kappa_updates += 1
     prev_pose = st.prev_fix_pose
     prev_pose[0] = fx
