@@ -180,3 +180,23 @@ def test_bad_faults_are_refused_naming_the_field(faults: dict, where: str) -> No
     with pytest.raises(ScenarioError) as err:
         _scenario(faults=faults)
     assert any(p.startswith(where) for p in err.value.problems), err.value.problems
+
+
+def test_a_window_edge_past_any_run_means_no_end() -> None:
+    """Found by the scenario fuzzer (case 3853 of seed 12): dead_end = 2**63 - 1 s overflowed
+    the tick conversion; it is the same as inf."""
+    from mecanum.scenario import from_dict
+    from mecanum.sim import simulate
+
+    def run(end):
+        return simulate(
+            from_dict(
+                {
+                    "trajectory": {"kind": "step", "target": [0.3, 0.0, 0.0]},
+                    "timing": {"duration": 1.0},
+                    "faults": {"dead_wheel": 2, "dead_start": 0.5, "dead_end": end},
+                }
+            )
+        ).metrics
+
+    assert run(9223372036854775807) == run(float("inf"))

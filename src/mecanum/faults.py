@@ -72,7 +72,10 @@ class FaultRecord(NamedTuple):
 
 
 def _ticks(t: float, ts: float) -> int:
-    return NO_WINDOW if math.isinf(t) else round(t / ts)
+    """A window edge t (s) in servo ticks; beyond any run (inf, or a tick count past
+    NO_WINDOW) it is NO_WINDOW."""
+    n = t / ts
+    return NO_WINDOW if math.isinf(n) or n >= NO_WINDOW else round(n)
 
 
 def encoder_counts(faults: FaultParams, encoder: EncoderParams) -> tuple[int, ...]:
