@@ -34,20 +34,12 @@ import time
 from typing import Any
 
 from mecanum.batch import simulate_many
+from mecanum.compare import IDEAL_VISION, REALISTIC_VISION
 from mecanum.estimation import registry
 from mecanum.scenario import from_dict
 
-IDEAL = {"period": 3.0, "latency": 0.0, "noise_xy": 0.0, "noise_heading": 0.0, "seed": 0}
-REALISTIC = {
-    "period": 3.0,
-    "latency": 0.1,
-    "noise_xy": 0.01,
-    "noise_heading": math.radians(0.5),
-    "dropout": 0.1,
-    "outliers": 0.02,
-    "outlier_size": 0.5,
-    "seed": 7,
-}
+IDEAL = dict(IDEAL_VISION)
+REALISTIC = {**REALISTIC_VISION, "seed": 7}
 OU = {"kind": "random", "mean": [0.05] * 4, "sigma": [0.025] * 4, "time_constant": 10.0}
 
 

@@ -144,6 +144,31 @@ def on_reject(doubt, nu, r_xy, r_heading, drift, gate_chi2, max_rejections):
     return KEEP
 
 
+ACCEPTED = -1
+"""judge: the fix passed the gate."""
+REJECTED = KEEP
+"""judge: the fix is rejected (and counted)."""
+
+
+@njit
+def judge(doubt, nu, d2, cfg, cnt):
+    """The verdict on a fix with innovation nu (3,) and squared Mahalanobis distance d2
+    against the estimator's gate covariance: :data:`ACCEPTED`, :data:`REJECTED` (counted as
+    ``fixes_rejected``), or a re-anchor, :data:`AGREED` or :data:`FORCED` (counted as
+    ``reanchors``). ``cfg`` is the estimator's config record (``r_xy``, ``r_heading``,
+    ``gate_drift``, ``gate_chi2``, ``max_rejections``), ``cnt`` its counters."""
+    if d2 <= cfg.gate_chi2:
+        return ACCEPTED
+    verdict = on_reject(
+        doubt, nu, cfg.r_xy, cfg.r_heading, cfg.gate_drift, cfg.gate_chi2, cfg.max_rejections
+    )
+    if verdict == KEEP:
+        cnt.fixes_rejected += 1
+    else:
+        cnt.reanchors += 1
+    return verdict
+
+
 @njit
 def on_use(doubt):
     """A fix was used: the allowance restarts from here, the rejection run ends."""

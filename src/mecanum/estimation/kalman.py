@@ -58,7 +58,7 @@ from ..geometry import wrap_angle
 from ..kinematics import advance, body_increment
 from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
 from ..params import KalmanParams
-from .doubt import DOUBT_WIDTH, FORCED, KEEP, allowance, doubt_step, on_reject, on_use
+from .doubt import ACCEPTED, DOUBT_WIDTH, FORCED, REJECTED, allowance, doubt_step, judge, on_use
 from .odometry import clip_kappa
 from .ring import (
     Ring,
@@ -69,7 +69,8 @@ from .ring import (
     ring_is_future,
     ring_slot,
 )
-from .skid import noise_bound, skid_step, window_samples
+from .skid import configure as skid_configure
+from .skid import skid_step
 
 __all__ = [
     "Kalman",
@@ -213,12 +214,7 @@ def make_kalman(
     c["out_decay"] = math.exp(-t_enc / tau) if tau > 0.0 else 0.0
     c["kappa_min"] = params.kappa_min
     c["kappa_max"] = params.kappa_max
-    c["skid_threshold"] = params.skid_threshold
-    c["skid_window"] = window_samples(params.skid_window, t_enc)
-    c["skid_bound"] = (
-        noise_bound(encoder_counts, encoder_noise, params.skid_false_alarm)
-        + params.skid_floor * c["skid_window"] * t_enc
-    )
+    skid_configure(c, params, t_enc, encoder_counts, encoder_noise)
     st = new_record(KALMAN_STATE_DTYPE)
     s = st[0]
     s["x"][:3] = _checks.array("initial_pose", initial_pose, (3,))
@@ -353,22 +349,11 @@ def kalman_fix(est, jp_r, rec):
     if inv3(s, sinv) == 0.0:
         cnt.fixes_rejected += 1
         return 1
-    reanchor = False
-    if _mahalanobis(nu, sinv) > cfg.gate_chi2:
-        verdict = on_reject(
-            st.doubt,
-            nu,
-            cfg.r_xy,
-            cfg.r_heading,
-            cfg.gate_drift,
-            cfg.gate_chi2,
-            cfg.max_rejections,
-        )
-        if verdict == KEEP:
-            cnt.fixes_rejected += 1
-            return 1
-        reanchor = True
-        cnt.reanchors += 1
+    verdict = judge(st.doubt, nu, _mahalanobis(nu, sinv), cfg, cnt)
+    if verdict == REJECTED:
+        return 1
+    reanchor = verdict != ACCEPTED
+    if reanchor:
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean
             for r in range(3, NX):
                 xc[r] = 1.0

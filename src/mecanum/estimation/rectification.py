@@ -69,17 +69,19 @@ from ..layout import (
 )
 from ..params import RectificationParams, VehicleParams
 from .doubt import (
+    ACCEPTED,
     DOUBT_WIDTH,
-    KEEP,
+    REJECTED,
     allowance,
     doubt_step,
+    judge,
     mahalanobis_diag,
-    on_reject,
     on_use,
 )
 from .odometry import clip_kappa
 from .ring import Ring, new_ring, ring_capacity, ring_interpolate, ring_is_future, ring_push
-from .skid import noise_bound, skid_step, window_samples
+from .skid import configure as skid_configure
+from .skid import skid_step
 
 
 class Row(IntEnum):
@@ -193,17 +195,12 @@ def make_rectifier(
     c["kappa_min"] = rect.kappa_min
     c["kappa_max"] = rect.kappa_max
     c["max_kappa_step"] = rect.max_kappa_step
-    c["skid_threshold"] = rect.skid_threshold
+    skid_configure(c, rect, t_enc, encoder_counts, encoder_noise)
     c["r_xy"] = rect.fix_sigma_xy**2
     c["r_heading"] = rect.fix_sigma_heading**2
     c["gate_chi2"] = rect.gate_chi2
     c["gate_drift"] = rect.gate_drift
     c["max_rejections"] = rect.max_rejections
-    c["skid_window"] = window_samples(rect.skid_window, t_enc)
-    c["skid_bound"] = (
-        noise_bound(encoder_counts, encoder_noise, rect.skid_false_alarm)
-        + rect.skid_floor * c["skid_window"] * t_enc
-    )
     st = new_record(RECTIFIER_STATE_DTYPE)
     s = st[0]
     pose = _checks.array("initial_pose", initial_pose, (3,))
@@ -382,22 +379,11 @@ def rectifier_fix(est, rec):
     v[2] = nu[2]
     allowance(st.doubt, cfg.gate_drift, al)
     d2 = mahalanobis_diag(v, cfg.r_xy + al[0], cfg.r_xy + al[1], cfg.r_heading + al[2])
-    reanchor = False
-    if d2 > cfg.gate_chi2:
-        verdict = on_reject(
-            st.doubt,
-            v,
-            cfg.r_xy,
-            cfg.r_heading,
-            cfg.gate_drift,
-            cfg.gate_chi2,
-            cfg.max_rejections,
-        )
-        if verdict == KEEP:
-            cnt.fixes_rejected += 1
-            return 1
-        reanchor = True
-        cnt.reanchors += 1
+    verdict = judge(st.doubt, v, d2, cfg, cnt)
+    if verdict == REJECTED:
+        return 1
+    reanchor = verdict != ACCEPTED
+    if reanchor:
         # lost: the learned factors are the likely cause (one interval of an undetectable
         # skid teaches the per-wheel learner factors at its bounds); they go back to 1
         for c in range(4):

@@ -50,6 +50,19 @@ def window_samples(window_s: float, encoder_period_s: float) -> int:
     return max(1, round(window_s / encoder_period_s))
 
 
+def configure(cfg, params, encoder_period_s, encoder_counts, encoder_noise) -> None:
+    """Set the skid-test fields of an estimator's config record ``cfg`` (``skid_threshold``,
+    ``skid_window`` samples, ``skid_bound`` rad) from ``params`` (its ``skid_*`` fields) and
+    the encoders (counts/rev per wheel, noise rad)."""
+    window = window_samples(params.skid_window, encoder_period_s)
+    cfg["skid_threshold"] = params.skid_threshold
+    cfg["skid_window"] = window
+    cfg["skid_bound"] = (
+        noise_bound(encoder_counts, encoder_noise, params.skid_false_alarm)
+        + params.skid_floor * window * encoder_period_s
+    )
+
+
 @njit
 def skid_step(acc, dtheta, threshold, bound, window):
     """Add one encoder increment dtheta (4,) rad to the block accumulator ``acc`` (3,):
