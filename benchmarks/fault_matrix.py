@@ -552,7 +552,7 @@ def headline(rows, plants, ests) -> list[str]:
 
 def markdown(rows, plants, ests, skipped, seeds, quick: bool, wall_s: float) -> str:
     from mecanum import __version__
-    from mecanum.estimation import registry
+    from mecanum.compare import skipped_lines
 
     idx = _index(rows)
     cmd = "python benchmarks/fault_matrix.py" + (" --quick" if quick else "")
@@ -580,13 +580,7 @@ def markdown(rows, plants, ests, skipped, seeds, quick: bool, wall_s: float) -> 
         + " Every estimator uses its defaults.",
         "",
     ]
-    if skipped:
-        lines += [
-            "Skipped, not installed here: "
-            + ", ".join(f"`{e}` ({registry.install_hint(registry.spec(e))})" for e in skipped)
-            + ".",
-            "",
-        ]
+    lines += skipped_lines(skipped)
     lines += ["## Headline", "", *headline(rows, plants, ests), ""]
     lines += _summary(rows, plants, ests, idx)
     lines += ["## Each fault", ""]

@@ -374,6 +374,19 @@ def scenario_summary(scenario: str, rows: Sequence[Mapping[str, Any]]) -> str:
     return " ".join(parts)
 
 
+def skipped_lines(skipped: Sequence[str]) -> list[str]:
+    """Markdown lines naming the estimators a report skipped because their extra is not
+    installed, with the install command of each (none: no lines)."""
+    if not skipped:
+        return []
+    return [
+        "Skipped, not installed here: "
+        + ", ".join(f"`{e}` ({registry.install_hint(registry.spec(e))})" for e in skipped)
+        + ".",
+        "",
+    ]
+
+
 def compare_markdown(rows: Sequence[Mapping[str, Any]], *, heading_level: int = 1) -> str:
     """compare.md: title, command, what was run, the table and one paragraph per scenario."""
     h = "#" * heading_level
@@ -400,13 +413,7 @@ def compare_markdown(rows: Sequence[Mapping[str, Any]], *, heading_level: int = 
     ]
     ran = {r["estimator"] for r in rows}
     skipped = [e for e in ESTIMATORS if e not in ran and not registry.available(registry.spec(e))]
-    if skipped:
-        lines += [
-            "Skipped, not installed here: "
-            + ", ".join(f"`{e}` ({registry.install_hint(registry.spec(e))})" for e in skipped)
-            + ".",
-            "",
-        ]
+    lines += skipped_lines(skipped)
     for scen in scen_names:
         lines += [scenario_summary(scen, rows), ""]
     return "\n".join(lines).rstrip("\n") + "\n"
