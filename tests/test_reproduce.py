@@ -86,7 +86,7 @@ def test_error_cells_units() -> None:
 
 def test_experiment_lists_are_valid_scenarios() -> None:
     matrix = reproduce.benchmark_matrix()
-    assert len(matrix) == len(reproduce.ESTIMATORS) * len(reproduce.SLIP_SCENARIOS) == 18
+    assert len(matrix) == len(reproduce.ESTIMATORS) * len(reproduce.SLIP_SCENARIOS) == 21
     steps = reproduce.step_experiments()
     names = [n for n, _ in reproduce.experiments()]
     assert len(set(names)) == len(names) == len(matrix) + len(steps)

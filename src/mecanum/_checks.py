@@ -13,16 +13,17 @@ SHOWN_CHARS = 80
 """A value quoted in a message is cut to about this many characters."""
 
 
-def show(value: object) -> str:
-    """``repr(value)`` cut to about :data:`SHOWN_CHARS` characters (a message never echoes a
-    whole huge value): ``'xxxx...' (1000000 characters)``."""
+def show(value: object, limit: int = 0) -> str:
+    """``repr(value)`` cut to about ``limit`` (default :data:`SHOWN_CHARS`) characters (a
+    message never echoes a whole huge value): ``'xxxx...' (1000000 characters)``."""
+    limit = limit or SHOWN_CHARS
     try:
         text = repr(value)
     except Exception:  # pragma: no cover - a repr that fails
         text = f"<{type(value).__name__}>"
-    if len(text) <= SHOWN_CHARS:
+    if len(text) <= limit:
         return text
-    return f"{text[: SHOWN_CHARS - 20]}... ({len(text)} characters)"
+    return f"{text[: max(limit - 20, 8)]}... ({len(text)} characters)"
 
 
 def _num(x: float) -> str:

@@ -90,7 +90,7 @@ class Scenario:
         if self.estimator not in ESTIMATORS:
             raise MecanumError(
                 f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got "
-                f"{_checks.show(self.estimator)}"
+                f"{_checks.show(self.estimator, 40)}"
             )
         if not (self.log_period >= 0.0):
             raise MecanumError(
@@ -866,7 +866,7 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     if "kind" in est and estimator not in ESTIMATORS:
         out.add(
             f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got "
-            f"{_checks.show(estimator)}"
+            f"{_checks.show(estimator, 40)}"  # the list is long: the value is cut shorter
         )
 
     warm = None

@@ -85,6 +85,7 @@ SYMPTOMATIC = "symptomatic"
 PREVENTIVE_PAPER = "preventive-paper"
 PREVENTIVE_PER_WHEEL = "preventive-per-wheel"
 BOTH = "both"
+BOTH_PAPER = "both-paper"
 WPILIB = "wpilib"
 KALMAN = "kalman"
 """Every estimator's name, spelled once (other modules use these constants)."""
@@ -162,6 +163,15 @@ _SPECS = (
         compared=True,
     ),
     EstimatorSpec(
+        BOTH_PAPER,
+        Family.RECTIFIER,
+        "symptomatic + the paper's own preventive, one beta for all wheels (paper Fig. 8, 9)",
+        uses_fixes=True,
+        rectification=(True, "paper"),
+        paper=True,
+        compared=True,
+    ),
+    EstimatorSpec(
         WPILIB,
         Family.PYTHON,
         "WPILib's MecanumDrivePoseEstimator (robotpy-wpimath)",
@@ -200,7 +210,7 @@ def spec(name: object, field: str = "estimator.kind") -> EstimatorSpec:
         return ESTIMATORS[name]  # type: ignore[index]
     except (KeyError, TypeError):
         raise MecanumError(
-            f"{field}: expected one of {', '.join(ESTIMATORS)}, got {str(name)[:80]!r}"
+            f"{field}: expected one of {', '.join(ESTIMATORS)}, got {str(name)[:40]!r}"
         ) from None
 
 
