@@ -398,6 +398,7 @@ def rectifier_fix(est, rec):
         # it onto the fix (without symptomatic rectification the estimate is the odometry)
         for j in range(3):
             e = held[j] + nu[j]
+            al[j] = e  # the shift, kept for the interval's start row below
             st.pose[j] += e
             held[j] = 0.0
             if cfg.symptomatic:
@@ -448,6 +449,9 @@ def rectifier_fix(est, rec):
     prev_pose[2] = fth
     for j in range(ROW_WIDTH):
         prev_row[j] = row[j]
+    if reanchor:  # the next interval starts from the shifted odometry
+        for j in range(3):
+            prev_row[Row.POSE + j] += al[j]
     return 0
 
 
