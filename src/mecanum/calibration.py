@@ -106,12 +106,6 @@ def load(path: str | os.PathLike[str]) -> Calibration:
         raise MecanumError(f"{p}: {str(exc)[:120]}") from None
 
 
-def learns(family_state_names: tuple[str, ...], preventive: bool) -> bool:
-    """Whether an estimator record with these state fields learns kappa: the Kalman filter
-    always (state ``x``), the rectifier when its preventive rectification is on."""
-    return "x" in family_state_names or ("kappa_prev" in family_state_names and preventive)
-
-
 def of_record(record, estimator: str) -> Calibration:
     """What an estimator record (a compiled family's NamedTuple with a ``state`` record) has
     learned: kappa and, where it keeps one, its 4 x 4 covariance."""

@@ -34,13 +34,16 @@ from ..estimation.family import (
     estimator_fix,
     estimator_from_blob,
     estimator_kappa,
+    estimator_truth,
     make_estimator,
 )
 from ..estimation.ring import Ring
+from ..faults import encoder_counts
 from ..kinematics import jacobian_pinv
 from ..layout import FIX_SIZE, Fix, new_record, put_fix, record_dict, record_dtype
 from ..params import (
     EncoderParams,
+    FaultParams,
     KalmanParams,
     PositionParams,
     RectificationParams,
@@ -230,7 +233,8 @@ class Controller:
     (4,) rad from the encoders, rates (4,) rad/s from the drives, the reference pose and rate
     (world), an optional fix ``(capture_time_s, (x, y, theta))`` and, for estimators that
     take the pose from outside (``oracle``, ``oracle-slip``), the pose (3,) (and for
-    ``oracle-slip`` the true slip ``slip=`` (4,), kappa = 1 - s); returns the torques (4,) N·m, or
+    ``oracle-slip`` the true slip ``slip=`` (4,), kappa = 1 - s clipped to [0.5, 1.2] as in the
+    simulator); returns the torques (4,) N·m, or
     with ``output="wheel_speeds"`` the kappa-corrected wheel-rate set-points (4,) rad/s for
     drives that run their own velocity loop. The same compiled tick runs inside the
     simulator, on the same records.
@@ -310,7 +314,7 @@ class Controller:
             history_s,
             initial_pose,
             (0.0, 0.0, 0.0, 0.0) if initial_angles is None else initial_angles,
-            encoder_counts=(encoder.counts_per_rev,) * 4 if encoder else (0, 0, 0, 0),
+            encoder_counts=encoder_counts(FaultParams(), encoder or EncoderParams()),
             encoder_noise=encoder.noise_rad if encoder else 0.0,
         )
         self.spec = spec
@@ -449,7 +453,7 @@ class Controller:
                 raise MecanumError(f"slip: the {self.spec.name!r} estimator takes no slip")
             s = self._vector("slip", slip, 4)
             if np.isfinite(s).all() and (np.abs(s) < 1.0).all():
-                self.record.estimator.state[0]["kappa"] = 1.0 - s
+                estimator_truth(self.record.estimator, s)  # as in the simulator
             else:
                 self._extra["bad_samples"] += 1
         bad = controller_tick_packed(self._blob, theta, rate, r, r_dot)
