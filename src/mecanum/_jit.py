@@ -78,3 +78,14 @@ def njit(func=None, *, inline: bool = True, nogil: bool = False, nrt: bool = Tru
     if func is None:
         return numba.njit(**opts)
     return numba.njit(**opts)(func)
+
+
+def cache_is_warm() -> bool:
+    """Whether the kernels of this installation are already compiled and cached (or the JIT
+    is off): False means the next simulation compiles them first (~15-25 s, once)."""
+    if numba.config.DISABLE_JIT:
+        return True
+    cache = Path(numba.config.CACHE_DIR or "")
+    if not str(numba.config.CACHE_DIR or "") or not cache.is_dir():
+        return False
+    return any(cache.rglob("*.nbi"))
