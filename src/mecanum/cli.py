@@ -284,6 +284,35 @@ def _shard(spec: str) -> tuple[int, int]:
     return i, n
 
 
+# --------------------------------------------------------------------------- tune
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .batch import parse_axis
+
+    tune = importlib.import_module("mecanum.tune")
+    param = parse_axis(args.param)
+    over = parse_axis(args.over)
+    averaged = tuple((k, tuple(v)) for k, v in (parse_axis(s) for s in args.set))
+    estimators = tuple(e.strip() for e in (args.estimator or "").split(",") if e.strip())
+    relative = None if args.relative_to in ("", "none") else args.relative_to
+    spec = tune.TuneSpec(
+        param=(param[0], tuple(param[1])),
+        over=(over[0], tuple(over[1])),
+        averaged=averaged,
+        estimators=estimators,
+        metric=args.metric,
+        relative_to=relative,
+    )
+    command = "mecanum " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else "mecanum tune"
+    engine = tune.local_engine(args.workers)
+    report = tune.run(
+        args.scenario, spec, args.out, command=command, engine=engine, progress=_progress
+    )
+    print(f"report: {report}")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -370,6 +399,58 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
     p.add_argument("--shard", default="0/1", metavar="INDEX/COUNT", help="this node's share")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "tune",
+        help="the best value of one parameter for each value of another, and the law between",
+        description="For each --over value, run every --param value on the scenario files "
+        "(averaged over the --set axes), score each by --metric (divided by the same run of "
+        "--relative-to), pick the best --param value and fit best = a * over^b. Writes "
+        "tune.csv, scores.csv, best.csv, law.json, tune.md, heatmap_<estimator>.png, law.png.",
+    )
+    p.add_argument("scenario", nargs="+", metavar="SCENARIO.toml", help="scenario files")
+    p.add_argument(
+        "--param",
+        required=True,
+        metavar="SECTION.KEY=VALUES",
+        help="the parameter to tune: positive values, e.g. "
+        "rectification.lowpass_time_constant=0.1,0.3,1,3",
+    )
+    p.add_argument(
+        "--over",
+        required=True,
+        metavar="SECTION.KEY=VALUES",
+        help="the parameter the best value depends on: positive values, e.g. "
+        "vision.period=1,2,3,6,10",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUES",
+        help="an axis the score is averaged over (seeds: vision.seed=0:5); repeat for more",
+    )
+    p.add_argument(
+        "--estimator",
+        default="",
+        metavar="E1,E2",
+        help="estimators to tune, each on its own (default: each file's [estimator] kind)",
+    )
+    p.add_argument(
+        "--metric",
+        default="tracking_position_rms_m",
+        help="the metric of metrics.json to minimise (tracking_position_rms_m)",
+    )
+    p.add_argument(
+        "--relative-to",
+        default="oracle",
+        metavar="ESTIMATOR",
+        help="divide each run's metric by this estimator's on the same scenario "
+        "(oracle; 'none': the raw metric)",
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
+    p.set_defaults(func=_cmd_tune)
     return parser
 
 
