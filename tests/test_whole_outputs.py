@@ -149,7 +149,7 @@ def test_a_new_output_directory_is_published_by_one_rename(
     calls = _count_renames(monkeypatch)
     assert cli.main(["simulate", str(scenario), "--out", str(out)]) == 0
     assert len(calls) == 1 and calls[0][0] == "rename" and calls[0][2] == str(out), calls
-    assert sorted(p.name for p in out.iterdir()) == ["log.csv", "metrics.json"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(output.RUN_FILES)
     assert _temps(out.parent) == [] and _temps(tmp_path) == []
 
 

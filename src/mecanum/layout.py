@@ -183,26 +183,87 @@ _WHEEL_COLUMNS = {
     Wheel.KAPPA: ("kappa{i}", "1"),
 }
 
-Log = IntEnum(
-    "Log",
-    [(name.upper(), i) for i, (name, _) in enumerate(LOG_POSE_COLUMNS)]
-    + [("WHEELS", len(LOG_POSE_COLUMNS))],
+LOG_CORRECTION_COLUMNS = (
+    ("c_x", "m"),
+    ("c_y", "m"),
+    ("c_theta", "rad"),
 )
-"""Column index of each leading log column; ``Log.WHEELS`` is where wheel 1's group starts."""
-Log.__doc__ = "Column indices of the log (leading columns; wheel groups from ``WHEELS``)."
+"""The log's last columns (name, unit): the symptomatic correction c of the rectifier family
+(estimate = odometry pose + c, world frame); 0 for estimators without one."""
 
 WHEEL_STRIDE = len(Wheel)
 """Columns per wheel group: wheel c's field f is column Log.WHEELS + WHEEL_STRIDE·c + f."""
 
-LOG_COLUMNS: list[str] = [n for n, _ in LOG_POSE_COLUMNS] + [
-    _WHEEL_COLUMNS[f][0].format(i=i) for i in range(1, 5) for f in Wheel
-]
+_CORRECTION_START = len(LOG_POSE_COLUMNS) + 4 * WHEEL_STRIDE
+
+Log = IntEnum(
+    "Log",
+    [(name.upper(), i) for i, (name, _) in enumerate(LOG_POSE_COLUMNS)]
+    + [("WHEELS", len(LOG_POSE_COLUMNS))]
+    + [(name.upper(), _CORRECTION_START + i) for i, (name, _) in enumerate(LOG_CORRECTION_COLUMNS)],
+)
+"""Column index of each leading log column; ``Log.WHEELS`` is where wheel 1's group starts;
+``Log.C_X`` .. ``Log.C_THETA`` the correction after the wheel groups."""
+Log.__doc__ = (
+    "Column indices of the log (leading columns; wheel groups from ``WHEELS``; then the "
+    "correction ``C_X``, ``C_Y``, ``C_THETA``)."
+)
+
+LOG_COLUMNS: list[str] = (
+    [n for n, _ in LOG_POSE_COLUMNS]
+    + [_WHEEL_COLUMNS[f][0].format(i=i) for i in range(1, 5) for f in Wheel]
+    + [n for n, _ in LOG_CORRECTION_COLUMNS]
+)
 """Columns of log.csv, in order (SI units, world frame; wheels FL, FR, RL, RR)."""
 
-LOG_UNITS: dict[str, str] = dict(LOG_POSE_COLUMNS) | {
-    _WHEEL_COLUMNS[f][0].format(i=i): _WHEEL_COLUMNS[f][1] for i in range(1, 5) for f in Wheel
+LOG_UNITS: dict[str, str] = (
+    dict(LOG_POSE_COLUMNS)
+    | {_WHEEL_COLUMNS[f][0].format(i=i): _WHEEL_COLUMNS[f][1] for i in range(1, 5) for f in Wheel}
+    | dict(LOG_CORRECTION_COLUMNS)
+)
+"""Unit of every log column ("1": dimensionless)."""
+
+_WHEEL_NAMES = ("front-left", "front-right", "rear-left", "rear-right")
+_POSE_MEANINGS = {
+    "ref": "reference pose",
+    "true": "true pose (the plant's)",
+    "est": "estimated pose (what the position loop uses)",
 }
-"""Unit of every log column."""
+_AXIS_MEANINGS = {
+    "x": "{what}, world x",
+    "y": "{what}, world y",
+    "theta": "{what}, heading (counter-clockwise from world +x, continuous: not wrapped)",
+}
+_WHEEL_MEANINGS = {
+    Wheel.W: "wheel {i} ({name}) rate (the plant's)",
+    Wheel.W_REF: "wheel {i} ({name}) rate reference from the position loop",
+    Wheel.TAU: "wheel {i} ({name}) torque commanded by the servo (before drive faults)",
+    Wheel.SLIP: "wheel {i} ({name}) true slip rate s (contact speed = (1 - s) R_w rate)",
+    Wheel.KAPPA: "wheel {i} ({name}) effective-radius factor kappa = 1 - beta in use",
+}
+
+
+def _pose_meaning(name: str) -> str:
+    if name == "t":
+        return "time since the start of the run"
+    axis, _, kind = name.partition("_")
+    return _AXIS_MEANINGS[axis].format(what=_POSE_MEANINGS[kind])
+
+
+LOG_MEANINGS: dict[str, str] = (
+    {n: _pose_meaning(n) for n, _ in LOG_POSE_COLUMNS}
+    | {
+        _WHEEL_COLUMNS[f][0].format(i=i): _WHEEL_MEANINGS[f].format(i=i, name=_WHEEL_NAMES[i - 1])
+        for i in range(1, 5)
+        for f in Wheel
+    }
+    | {
+        f"c_{q}": f"symptomatic correction c, {q.replace('theta', 'heading')} (estimate = "
+        "odometry + c; 0 for estimators without one)"
+        for q in ("x", "y", "theta")
+    }
+)
+"""What every log column is (one line each; the unit is :data:`LOG_UNITS`)."""
 
 LOG_WIDTH = len(LOG_COLUMNS)
 

@@ -1,4 +1,14 @@
-"""Run outputs: ``log.csv`` and ``metrics.json``, written atomically.
+"""Run outputs: ``log.csv``, ``fixes.csv``, their column sidecars and ``metrics.json``,
+written atomically.
+
+- ``log.csv``: one row per log sample, header :data:`~mecanum.layout.LOG_COLUMNS` (the names
+  alone, so readers that take columns by name keep working);
+- ``fixes.csv``: one row per planned vision fix (:data:`FIX_COLUMNS`): capture, stamp and
+  arrival times, the measured and the true pose at capture, and the estimator's verdict
+  (:data:`VERDICTS`);
+- ``log.units.csv`` and ``fixes.units.csv``: ``column,unit,meaning`` for every column of
+  the file they are named after (unit ``1``: dimensionless; ``text``: a word);
+- ``metrics.json``.
 
 Every file is written to a temporary file in its own directory and moved into place with
 :func:`os.replace`, so a reader (or a run interrupted by Ctrl-C) never sees a partial file:
@@ -10,6 +20,7 @@ run that builds beside it.
 
 from __future__ import annotations
 
+import csv
 import ctypes
 import ctypes.util
 import errno
@@ -22,7 +33,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,13 +41,57 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import MecanumError, SimulationDiverged
-from .layout import LOG_COLUMNS
+from .layout import LOG_COLUMNS, LOG_MEANINGS, LOG_UNITS
 
 if TYPE_CHECKING:
     from .sim import SimResult
 
 LOG_NAME = "log.csv"
+LOG_UNITS_NAME = "log.units.csv"
+FIXES_NAME = "fixes.csv"
+FIXES_UNITS_NAME = "fixes.units.csv"
 METRICS_NAME = "metrics.json"
+RUN_FILES = (LOG_NAME, LOG_UNITS_NAME, FIXES_NAME, FIXES_UNITS_NAME, METRICS_NAME)
+"""Every file of one run's output directory (``mecanum simulate``), in this order."""
+
+VERDICTS = {
+    "accepted": "used by the estimator",
+    "rejected": "failed the estimator's consistency test (doubt gate) and was not used",
+    "agreed": "failed the test but agreed with the rejected fix before it: used as a re-anchor",
+    "forced": "used as a re-anchor after max_rejections rejections in a row (the learned "
+    "factors are forgotten)",
+    "late": "older than the estimator's history when it arrived: not used",
+    "future": "stamped after the estimator's newest sample (a clock error): not used",
+    "unused": "the estimator uses no fixes (odometry, oracles)",
+    "dropped": "never arrived (vision dropout)",
+}
+"""The verdict column of ``fixes.csv``: what the estimator did with each fix."""
+
+FIX_COLUMNS = (
+    ("k", "1", "number of the fix, 0 first, in capture order"),
+    ("t_capture", "s", "time the pose was measured"),
+    (
+        "t_stamp",
+        "s",
+        "capture time the fix is stamped with (differs from t_capture only "
+        "for a future-stamped fault)",
+    ),
+    (
+        "t_arrival",
+        "s",
+        "time the fix reached the estimator (for a dropped fix: when it would have)",
+    ),
+    ("x_fix", "m", "measured pose, world x (true pose plus noise or outlier)"),
+    ("y_fix", "m", "measured pose, world y"),
+    ("theta_fix", "rad", "measured pose, heading (continuous)"),
+    ("x_true", "m", "true pose at t_capture, world x"),
+    ("y_true", "m", "true pose at t_capture, world y"),
+    ("theta_true", "rad", "true pose at t_capture, heading (continuous)"),
+    ("verdict", "text", "what the estimator did with it: " + ", ".join(VERDICTS)),
+)
+"""Columns of ``fixes.csv`` (name, unit, meaning); the verdicts are :data:`VERDICTS`."""
+
+FIX_NAMES = [c[0] for c in FIX_COLUMNS]
 
 
 def _file_mode() -> int:
@@ -78,13 +133,49 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
 def log_csv(result: SimResult) -> str:
     """The run's log as CSV: header ``LOG_COLUMNS``, one row per log sample (``%.9g``).
 
-    SI units, world frame (see :data:`mecanum.layout.LOG_COLUMNS`). A run with logging off
-    gives the header only.
+    SI units, world frame (see :data:`mecanum.layout.LOG_COLUMNS`; units and meanings in
+    :func:`log_units_csv`). A run with logging off gives the header only.
     """
     log = np.asarray(result.log, dtype=float).reshape(-1, len(LOG_COLUMNS))
     buf = io.StringIO()
     buf.write(",".join(LOG_COLUMNS) + "\n")
     np.savetxt(buf, log, fmt="%.9g", delimiter=",", newline="\n")
+    return buf.getvalue()
+
+
+def units_csv(columns: Sequence[tuple[str, str, str]]) -> str:
+    """A column sidecar: header ``column,unit,meaning``, one row per (name, unit, meaning)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["column", "unit", "meaning"])
+    w.writerows(columns)
+    return buf.getvalue()
+
+
+def log_units_csv() -> str:
+    """``log.units.csv``: unit (:data:`~mecanum.layout.LOG_UNITS`) and meaning
+    (:data:`~mecanum.layout.LOG_MEANINGS`) of every column of ``log.csv``, in order."""
+    return units_csv([(c, LOG_UNITS[c], LOG_MEANINGS[c]) for c in LOG_COLUMNS])
+
+
+def fixes_units_csv() -> str:
+    """``fixes.units.csv``: unit and meaning of every column of ``fixes.csv``, in order."""
+    return units_csv(FIX_COLUMNS)
+
+
+def fixes_csv(result: SimResult) -> str:
+    """The run's fixes as CSV: header :data:`FIX_COLUMNS`, one row per planned fix arriving
+    within the run (numbers ``%.9g``; an empty table: the header only)."""
+    table = getattr(result, "fix_table", None)
+    buf = io.StringIO()
+    buf.write(",".join(FIX_NAMES) + "\n")
+    if table is None:
+        return buf.getvalue()
+    for row in table:
+        cells = [str(int(row["k"]))]
+        cells += [f"{float(row[name]):.9g}" for name in FIX_NAMES[1:-1]]
+        cells.append(str(row["verdict"]))
+        buf.write(",".join(cells) + "\n")
     return buf.getvalue()
 
 
@@ -130,12 +221,18 @@ def check_finite_rows(rows: np.ndarray) -> None:
 
 
 def write_run(result: SimResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
-    """Write ``log.csv`` and ``metrics.json`` of one run into ``out_dir`` (created if needed).
+    """Write the files of one run (:data:`RUN_FILES`) into ``out_dir`` (created if needed).
 
-    Both are rendered before anything touches the disk, so a rendering failure writes
+    All are rendered before anything touches the disk, so a rendering failure writes
     nothing; each file is then written atomically. Returns the paths by file name.
     """
-    files = {LOG_NAME: log_csv(result), METRICS_NAME: metrics_json(result)}
+    files = {
+        LOG_NAME: log_csv(result),
+        LOG_UNITS_NAME: log_units_csv(),
+        FIXES_NAME: fixes_csv(result),
+        FIXES_UNITS_NAME: fixes_units_csv(),
+        METRICS_NAME: metrics_json(result),
+    }
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return {name: atomic_write_text(out / name, text) for name, text in files.items()}

@@ -17,10 +17,12 @@ import math
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from enum import IntEnum
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import overload
 
 from . import _checks, calibration
 from ._jit import njit
@@ -29,7 +31,9 @@ from .control.controller import ControllerRecord, controller_tick, make_controll
 from .control.servo import ServoGains
 from .errors import MecanumError
 from .estimation import registry
-from .estimation.family import estimator_kappa, estimator_truth, make_estimator
+from .estimation.doubt import Doubt
+from .estimation.family import Given, estimator_kappa, estimator_truth, make_estimator
+from .estimation.rectification import Rectifier
 from .faults import (
     FaultRecord,
     drive_torques,
@@ -54,10 +58,19 @@ from .layout import (
     record_dtype,
 )
 from .output import (
+    FIX_NAMES,
+    FIXES_NAME,
+    FIXES_UNITS_NAME,
     LOG_NAME,
+    LOG_UNITS_NAME,
     METRICS_NAME,
+    RUN_FILES,
+    VERDICTS,
     building,
     check_finite_rows,
+    fixes_csv,
+    fixes_units_csv,
+    log_units_csv,
     metrics_json,
     write_text,
 )
@@ -75,9 +88,41 @@ SENSOR_STATE_DTYPE = record_dtype(
         ("theta_meas", np.float64, (4,)),  # encoder reading, rad
         ("rate", np.float64, (4,)),  # the drives' wheel rates, rad/s
         ("fix", np.float64, (FIX_SIZE,)),  # the Fix record of this tick
+        ("arrived", np.int64),  # index of the planned fix in ``fix`` (when it arrived)
     ]
 )
 """State of the simulated sensors."""
+
+
+class FixRecord(IntEnum):
+    """Columns of ``Sensors.fix_record`` (F, FIX_RECORD_WIDTH), one row per planned fix:
+    the true pose at its capture (m, m, rad), then, once it arrived, the estimator's
+    counters after it (fixes_used, fixes_rejected, reanchors, late_fixes, future_fixes)
+    and its run of consecutive rejections after it (-1: an estimator without the doubt
+    test). A fix's verdict is the difference to the previous arrived fix (:func:`fix_table`):
+    counters change only when a fix is handed over."""
+
+    X_TRUE = 0
+    Y_TRUE = 1
+    THETA_TRUE = 2
+    USED = 3
+    REJECTED = 4
+    REANCHORS = 5
+    LATE = 6
+    FUTURE = 7
+    REJECTION_RUN = 8
+
+
+FIX_RECORD_WIDTH = len(FixRecord)
+
+_FIX_COUNTERS = {
+    FixRecord.USED: "fixes_used",
+    FixRecord.REJECTED: "fixes_rejected",
+    FixRecord.REANCHORS: "reanchors",
+    FixRecord.LATE: "late_fixes",
+    FixRecord.FUTURE: "future_fixes",
+}
+"""The counters a fix's verdict is read from (:class:`FixRecord` column: counter name)."""
 
 LOG_STATE_DTYPE = record_dtype(
     [
@@ -105,13 +150,16 @@ class FixPlan(NamedTuple):
 class Sensors(NamedTuple):
     """Encoders and vision: ``noise`` (n, 4) rad holds the encoder noise of this chunk's
     encoder samples from number ``noise_first`` on (empty: no noise); ``fix_log`` (F, 2)
-    [capture time s, arrived (0/1)] per planned fix. (Quantisation: ``faults``.)"""
+    [capture time s, arrived (0/1)] per planned fix; ``fix_record`` (F,
+    :data:`FIX_RECORD_WIDTH`) what became of each (:class:`FixRecord`). (Quantisation:
+    ``faults``.)"""
 
     plan: FixPlan
     noise: np.ndarray
     noise_first: int
     state: np.ndarray
     fix_log: np.ndarray
+    fix_record: np.ndarray
 
 
 class Reference(NamedTuple):
@@ -173,6 +221,53 @@ def _metrics_sample(m, r, pose, est):
         m.after_fix_samples += 1.0
 
 
+def _correction(est):
+    """The symptomatic correction c (3,) of a rectifier record as three floats (0 for the
+    other families)."""
+    if isinstance(est, Rectifier):
+        c = est.state[0].corr
+        return c[0], c[1], c[2]
+    return 0.0, 0.0, 0.0
+
+
+@overload(_correction)
+def _ov_correction(est):
+    if getattr(est, "instance_class", None) is Rectifier:
+
+        def corr(est):
+            c = est.state[0].corr
+            return c[0], c[1], c[2]
+
+        return corr
+    return lambda est: (0.0, 0.0, 0.0)
+
+
+def _rejection_run(est):
+    """Consecutive rejected fixes of the estimator's doubt test (-1.0: it has none)."""
+    if isinstance(est, Given):
+        return -1.0
+    return est.state[0].doubt[Doubt.REJECTED]
+
+
+@overload(_rejection_run)
+def _ov_rejection_run(est):
+    if getattr(est, "instance_class", None) is Given:
+        return lambda est: -1.0
+    return lambda est: est.state[0].doubt[Doubt.REJECTED]
+
+
+@njit
+def _record_fix(rec, k, cnt, run):
+    """The counters ``cnt`` (a COUNTERS_DTYPE element) and the rejection run after fix k
+    into row k of ``rec`` (:class:`FixRecord`)."""
+    rec[k, FixRecord.USED] = cnt.fixes_used
+    rec[k, FixRecord.REJECTED] = cnt.fixes_rejected
+    rec[k, FixRecord.REANCHORS] = cnt.reanchors
+    rec[k, FixRecord.LATE] = cnt.late_fixes
+    rec[k, FixRecord.FUTURE] = cnt.future_fixes
+    rec[k, FixRecord.REJECTION_RUN] = run
+
+
 @njit
 def sense(i, sim):
     """Sensors at tick i: encoders (with their faults), the drives' rates, fix capture and
@@ -196,6 +291,7 @@ def sense(i, sim):
         k = ss.next_capture
         for j in range(3):
             plan.captured[k, j] = pose[j] + plan.offset[k, j]
+            sen.fix_record[k, FixRecord.X_TRUE + j] = pose[j]
         ss.next_capture += 1
     fix = ss.fix
     fix[Fix.ARRIVED] = 0.0
@@ -205,6 +301,7 @@ def sense(i, sim):
         sen.fix_log[k, 0] = plan.capture[k] * ts
         if plan.ok[k]:
             sen.fix_log[k, 1] = 1.0
+            ss.arrived = k
             fix[Fix.ARRIVED] = 1.0
             fix[Fix.T] = plan.stamp[k]
             fix[Fix.X] = plan.captured[k, 0]
@@ -232,6 +329,10 @@ def act(i, sim, given):
     m = sim.metrics[0]
     if ss.fix[Fix.ARRIVED] > 0.5:
         m.fix_seen = True
+        est_rec = ctl.estimator
+        _record_fix(
+            sim.sensors.fix_record, ss.arrived, est_rec.counters[0], _rejection_run(est_rec)
+        )
     prev_est, prev_true = m.prev_est, m.prev_true
     if i > 0:
         jx = (est[0] - prev_est[0]) - (pose[0] - prev_true[0])
@@ -263,6 +364,7 @@ def act(i, sim, given):
             out[b + Wheel.TAU] = cs.tau[c]
             out[b + Wheel.SLIP] = slip[c]
             out[b + Wheel.KAPPA] = kappa[k0 + c]
+        out[Log.C_X], out[Log.C_Y], out[Log.C_THETA] = _correction(ctl.estimator)
         lst.next_row += 1
     if i < sim.n_ticks:
         drive_torques(sim.faults, i, cs.tau)
@@ -297,7 +399,9 @@ class SimResult:
     capture time s and arrived (0/1; whether the estimator used it is in ``counters``);
     ``kappa`` the final effective-radius factors;
     ``counters`` the estimator's decisions by name (:data:`~mecanum.layout.COUNTERS_DTYPE`);
-    ``gains`` the servo design used.
+    ``gains`` the servo design used; ``fix_table`` every planned fix with its verdict (a
+    structured array with the fields of :data:`~mecanum.output.FIX_COLUMNS`, see
+    :func:`fix_table`; None when not built by the simulator).
     """
 
     scenario: Scenario
@@ -311,6 +415,7 @@ class SimResult:
     calibration: Calibration | None = None
     """What the estimator learned (None for one that learns no kappa): see
     :mod:`mecanum.calibration`."""
+    fix_table: np.ndarray | None = None
 
     def column(self, name: str) -> np.ndarray:
         """One log column by its name (see LOG_COLUMNS)."""
@@ -374,7 +479,61 @@ class Prepared:
                 if est is None and self.scenario.learns_kappa
                 else None
             ),
+            fix_table=fix_table(rec.sensors, self.scenario.timing.servo_period, rec.controller),
         )
+
+
+FIX_TABLE_DTYPE = np.dtype(
+    [(name, np.int64 if name == "k" else np.float64) for name in FIX_NAMES[:-1]]
+    + [("verdict", f"U{max(len(v) for v in VERDICTS)}")]
+)
+"""One row of :func:`fix_table` (the columns of ``fixes.csv``)."""
+
+
+def fix_table(sensors: Sensors, servo_period: float, controller: ControllerRecord) -> np.ndarray:
+    """Every planned fix of a finished run (those arriving within it), in capture order:
+    times, measured and true pose, and the estimator's verdict (:data:`VERDICTS`).
+
+    The verdict is read from the estimator's counters after each arrival, differenced over
+    the arrivals in their order (they change only when a fix is handed over): a used fix is
+    a re-anchor when ``reanchors`` rose with it, ``forced`` when the estimator's run of
+    rejections before it had reached its ``max_rejections`` (the doubt test's own rule,
+    :func:`mecanum.estimation.doubt.on_reject`), else ``agreed``.
+    """
+    plan, rec = sensors.plan, sensors.fix_record
+    n = plan.capture.shape[0]
+    out = np.zeros(n, dtype=FIX_TABLE_DTYPE)
+    out["k"] = np.arange(n)
+    out["t_capture"] = plan.capture * servo_period
+    out["t_stamp"] = plan.stamp
+    out["t_arrival"] = plan.arrive * servo_period
+    for j, q in enumerate(("x", "y", "theta")):
+        out[f"{q}_fix"] = plan.captured[:, j]
+        out[f"{q}_true"] = rec[:, FixRecord.X_TRUE + j]
+    cfg = getattr(controller.estimator, "cfg", None)
+    names = cfg.dtype.names if cfg is not None else ()
+    max_rej = int(cfg[0]["max_rejections"]) if "max_rejections" in names else 0
+    out["verdict"] = "dropped"
+    arrived = plan.order[plan.ok[plan.order]]  # in arrival order
+    now = rec[arrived]
+    before = np.zeros_like(now)  # the record before each: the previous arrival's
+    before[1:] = now[:-1]
+    d = now - before
+    reanchor = d[:, FixRecord.REANCHORS] > 0
+    forced = reanchor & (max_rej > 0) & (before[:, FixRecord.REJECTION_RUN] >= max_rej)
+    out["verdict"][arrived] = np.select(
+        [
+            d[:, FixRecord.FUTURE] > 0,
+            d[:, FixRecord.LATE] > 0,
+            forced,
+            reanchor,
+            d[:, FixRecord.USED] > 0,
+            d[:, FixRecord.REJECTED] > 0,
+        ],
+        ["future", "late", "forced", "agreed", "accepted", "rejected"],
+        "unused",
+    )
+    return out
 
 
 def _python_estimator(spec: registry.EstimatorSpec, scenario: Scenario) -> object:
@@ -447,6 +606,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         vis.latency + sc.faults.fix_latency_jitter + 0.5,
         encoder_counts=encoder_counts(sc.faults, sc.encoder),
         encoder_noise=sc.encoder.noise_rad,
+        vision_period=vis.period,
     )
     if sc.calibration is not None:  # the warm start
         calibration.apply(est, sc.calibration)
@@ -458,6 +618,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         noise_first=0,
         state=new_record(SENSOR_STATE_DTYPE),
         fix_log=np.zeros((plan.capture.shape[0], 2)),
+        fix_record=np.zeros((plan.capture.shape[0], FIX_RECORD_WIDTH)),
     )
     plant_rec, python_plant = make_plant(sc.plant.kind, sc.vehicle, ts, sc.slip, **sc.plant.options)
     n_rows = (n_ticks // n_log + 1) if (n_log and keep_log) else 0
@@ -584,6 +745,12 @@ def _run_python(i0: int, i1: int, sim: SimRecord, est: object, plant: object) ->
             given[:] = est.estimate
             kappa[:] = est.kappa
             act(i, sim, given)
+            if fix[Fix.ARRIVED] > 0.5:  # the fix's verdict from the object's own counters
+                cnt = est.counters
+                row = sim.sensors.fix_record[int(ss["arrived"])]
+                for col, name in _FIX_COUNTERS.items():
+                    row[col] = cnt.get(name, 0)
+                row[FixRecord.REJECTION_RUN] = -1.0
         if plant is not None and i < sim.n_ticks:
             plant.apply(tau, locked)
             mirror_plant(plant, sim.plant)
@@ -634,9 +801,10 @@ def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, fl
 def simulate_to_dir(
     scenario: Scenario, out_dir: str | os.PathLike[str]
 ) -> tuple[SimResult, dict[str, Path]]:
-    """Run ``scenario`` and write ``log.csv`` and ``metrics.json`` (and, with ``[output]
-    calibration``, the learned kappa under that name) into ``out_dir``, streaming the log to
-    disk chunk by chunk (memory independent of the run's length).
+    """Run ``scenario`` and write ``log.csv``, ``fixes.csv``, their sidecars
+    ``log.units.csv`` and ``fixes.units.csv``, and ``metrics.json`` (:data:`RUN_FILES`; and,
+    with ``[output] calibration``, the learned kappa under that name) into ``out_dir``,
+    streaming the log to disk chunk by chunk (memory independent of the run's length).
 
     The files are built with :func:`building`: they appear only after the run succeeded; an
     error or Ctrl-C leaves no file and no directory behind.
@@ -651,10 +819,13 @@ def simulate_to_dir(
                 np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
 
             result = simulate(scenario, log_sink=sink)
+        write_text(tmp / LOG_UNITS_NAME, log_units_csv())
+        write_text(tmp / FIXES_NAME, fixes_csv(result))
+        write_text(tmp / FIXES_UNITS_NAME, fixes_units_csv())
         write_text(tmp / METRICS_NAME, metrics_json(result))
         if scenario.calibration_out is not None and result.calibration is not None:
             write_text(tmp / scenario.calibration_out, result.calibration.to_json())
-    names = [LOG_NAME, METRICS_NAME]
+    names = list(RUN_FILES)
     if scenario.calibration_out is not None:
         names.append(scenario.calibration_out)
     return result, {name: out / name for name in names}
