@@ -269,7 +269,7 @@ def test_sweep_settings_and_best() -> None:
 
 
 def test_run_writes_atomically_and_reuses(tmp_path, monkeypatch) -> None:
-    """compare.run on a stubbed simulator: files, one progress line per run, no temp dir."""
+    """compare.run on a stubbed simulator: files, a progress bar over the runs, no temp dir."""
     import mecanum.compare as cmp
 
     calls = []
@@ -284,8 +284,10 @@ def test_run_writes_atomically_and_reuses(tmp_path, monkeypatch) -> None:
     out = tmp_path / "cmp"
     assert cmp.run(out, progress=lines.append) == out / "compare.md"
     n = len(cmp.comparison_matrix())
-    assert len(lines) == len(calls) == n
-    assert lines[0].startswith(f"[1/{n}] constant-ideal oracle ... ")
+    assert len(calls) == n
+    lines = [ln for ln in lines if not ln.startswith("compiling kernels (first run only")]
+    assert lines[0].startswith(f"compare [{'.' * 24}] 0/{n}  ")
+    assert lines[-1].startswith(f"compare [{'#' * 24}] {n}/{n}  ")
     assert (out / "compare.csv").read_text().count("\n") == n + 1
     assert len(list((out / "scenarios").glob("*.toml"))) == n
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cmp"]
@@ -327,6 +329,7 @@ def test_without_wpimath_the_comparison_skips_wpilib_and_says_so(tmp_path, monke
     lines: list[str] = []
     cmp.run(tmp_path / "cmp", progress=lines.append)
     assert "wpilib" not in calls and "kalman" in calls
+    lines = [ln for ln in lines if not ln.startswith("compiling kernels (first run only")]
     assert lines[0].startswith("skipping wpilib: not installed (pip install 'mecanum[wpilib]')")
     md = (tmp_path / "cmp" / "compare.md").read_text()
     assert "Skipped, not installed here: `wpilib` (pip install 'mecanum[wpilib]')." in md

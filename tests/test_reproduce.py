@@ -146,11 +146,16 @@ def test_run_writes_every_figure_and_the_report(tmp_path: Path) -> None:
     lines: list[str] = []
     assert reproduce.run(out, quick=True, progress=lines.append) == out / "report.md"
     exps = reproduce.experiments()
-    assert len(lines) > len(exps)  # one line per experiment, then the comparison's runs
-    for k, line in enumerate(lines[: len(exps)], start=1):
-        assert re.fullmatch(rf"\[{k}/{len(exps)}\] .+ \.\.\. \d+\.\d\d s", line), line
-    for line in lines[len(exps) :]:
-        assert re.fullmatch(r"compare \[\d+/\d+\] .+ \.\.\. \d+\.\d\d s", line), line
+    lines = [ln for ln in lines if not ln.startswith("compiling kernels (first run only")]
+    # three bars, each a line at its start, at most one every 10 s, and one at its end
+    bars = [re.match(r"(\w+) \[[#.]{24}\] (\d+)/(\d+)  ", ln) for ln in lines]
+    assert all(bars), lines
+    names = [b.group(1) for b in bars]
+    assert names == sorted(names, key=["reproduce", "figures", "compare"].index), names
+    totals = {b.group(1): int(b.group(3)) for b in bars}
+    assert totals["reproduce"] == len(exps) and totals["figures"] == len(FIGURES)
+    for name, total in totals.items():
+        assert bars[len(names) - 1 - names[::-1].index(name)].group(2) == str(total), name
     for name in FIGURES:
         data = (out / name).read_bytes()
         assert data.startswith(PNG_SIGNATURE), name
@@ -158,6 +163,8 @@ def test_run_writes_every_figure_and_the_report(tmp_path: Path) -> None:
     report = (out / "report.md").read_text(encoding="utf-8")
     for name in FIGURES:
         assert f"]({name})" in report
+    assert "## Fig. 13: why odometry alone is far off" in report
+    assert "(#fig-13-why-odometry-alone-is-far-off)" in report
     for slip in reproduce.SLIP_SCENARIOS:
         for est in reproduce.ESTIMATORS:
             row = [ln for ln in report.splitlines() if ln.startswith(f"| {slip} | {est} |")]
@@ -200,7 +207,9 @@ def test_failed_run_leaves_no_output(
     lines: list[str] = []
     with pytest.raises(RuntimeError, match="figure failed"):
         reproduce.run(out, progress=lines.append)
-    assert len(lines) == len(reproduce.step_experiments())  # it failed midway
+    n = len(reproduce.step_experiments())
+    assert any(ln.startswith(f"reproduce [{'#' * 24}] {n}/{n}") for ln in lines), lines
+    assert re.match(r"figures \[[#.]{24}\] 3/9 ", lines[-1]), lines  # it failed midway
     if existing:
         assert [p.name for p in out.iterdir()] == ["keep.txt"]
     else:

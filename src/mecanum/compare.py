@@ -32,6 +32,7 @@ from .errors import MecanumError
 from .estimation import registry
 from .output import building, print_progress, write_text
 from .params import PLANT_KINDS
+from .progress import Reporter, as_reporter, compiling_notice
 from .report import tables
 from .scenario import dumps, from_dict
 from .sim import SimResult, simulate
@@ -204,17 +205,20 @@ def _silent(_: str) -> None:
 def run_matrix(
     matrix: Sequence[tuple[str, str, dict[str, Any]]] | None = None,
     *,
-    progress: Progress = _silent,
+    progress: Reporter | Progress | None = _silent,
     reuse: Mapping[str, SimResult] | None = None,
+    label: str = "compare",
 ) -> dict[tuple[str, str], SimResult]:
     """Simulate every cell of ``matrix`` (default :func:`comparison_matrix`).
 
     ``reuse`` maps :func:`scenario_key` of a scenario already simulated to its result: such
-    cells are not run again. ``progress`` gets one line per simulated cell ("[k/n] scenario
-    estimator ... seconds s"). Estimators whose extra is not installed are skipped (one
-    progress line each; their cells are absent). Returns the results by (scenario,
-    estimator).
+    cells are not run again. ``progress`` (a :class:`~mecanum.progress.Reporter`, a
+    ``progress(line)`` callable or None) shows a bar named ``label`` over the cells to
+    simulate, each step noted "scenario estimator seconds s". Estimators whose extra is not
+    installed are skipped (one line each, before the bar; their cells are absent). Returns
+    the results by (scenario, estimator).
     """
+    reporter = as_reporter(progress)
     cells = comparison_matrix() if matrix is None else list(matrix)
     reuse = reuse or {}
     missing = sorted(
@@ -222,21 +226,20 @@ def run_matrix(
         key=ESTIMATORS.index,
     )
     for est in missing:
-        progress(f"skipping {est}: not installed ({registry.install_hint(registry.spec(est))})")
+        reporter.say(f"skipping {est}: not installed ({registry.install_hint(registry.spec(est))})")
     cells = [c for c in cells if c[1] not in missing]
     todo = [c for c in cells if scenario_key(c[2]) not in reuse]
     results: dict[tuple[str, str], SimResult] = {}
-    k = 0
-    for scen, est, data in cells:
-        key = scenario_key(data)
-        if key in reuse:
-            results[scen, est] = reuse[key]
-            continue
-        k += 1
-        sc = from_dict(data, f"scenarios/{data['name']}.toml")
-        t0 = time.perf_counter()
-        results[scen, est] = simulate(sc)
-        progress(f"[{k}/{len(todo)}] {scen} {est} ... {time.perf_counter() - t0:.2f} s")
+    with reporter.bar(len(todo), label) as bar:
+        for scen, est, data in cells:
+            key = scenario_key(data)
+            if key in reuse:
+                results[scen, est] = reuse[key]
+                continue
+            sc = from_dict(data, f"scenarios/{data['name']}.toml")
+            t0 = time.perf_counter()
+            results[scen, est] = simulate(sc)
+            bar.step(note=f"{scen} {est} {time.perf_counter() - t0:.2f} s")
     return results
 
 
@@ -443,32 +446,35 @@ def sweep_matrix(state_std: float, vision_std: float) -> list[tuple[str, str, di
 def run_sweep(
     oracle: Mapping[str, float],
     *,
-    progress: Progress = _silent,
+    progress: Reporter | Progress | None = _silent,
     settings: Iterable[tuple[float, float]] | None = None,
 ) -> list[dict[str, Any]]:
     """Run WPILib on every compare scenario for each setting (default :func:`sweep_settings`).
 
     ``oracle`` maps each scenario name to the oracle's tracking RMS (m). Returns one dict
     per setting: ``state_std``, ``vision_std``, ``<scenario>`` (tracking RMS ratio to the
-    oracle) per scenario and ``mean_ratio``, in the order run.
+    oracle) per scenario and ``mean_ratio``, in the order run. ``progress`` shows a
+    "wpilib sweep" bar over the settings (as :func:`run_matrix`).
     """
     settings = list(sweep_settings() if settings is None else settings)
+    reporter = as_reporter(progress)
     rows = []
-    for k, (s, v) in enumerate(settings, start=1):
-        t0 = time.perf_counter()
-        res = run_matrix(sweep_matrix(s, v))
-        row: dict[str, Any] = {"state_std": s, "vision_std": v}
-        ratios = []
-        for scen in SCENARIOS:
-            ratio = res[scen, registry.WPILIB].metrics["tracking_position_rms_m"] / oracle[scen]
-            row[scen] = ratio
-            ratios.append(ratio)
-        row["mean_ratio"] = sum(ratios) / len(ratios)
-        rows.append(row)
-        progress(
-            f"[sweep {k}/{len(settings)}] wpilib state_std {s:g} vision_std {v:g}: mean ratio "
-            f"{row['mean_ratio']:.3f} ... {time.perf_counter() - t0:.2f} s"
-        )
+    with reporter.bar(len(settings), "wpilib sweep") as bar:
+        for s, v in settings:
+            t0 = time.perf_counter()
+            res = run_matrix(sweep_matrix(s, v))
+            row: dict[str, Any] = {"state_std": s, "vision_std": v}
+            ratios = []
+            for scen in SCENARIOS:
+                ratio = res[scen, registry.WPILIB].metrics["tracking_position_rms_m"] / oracle[scen]
+                row[scen] = ratio
+                ratios.append(ratio)
+            row["mean_ratio"] = sum(ratios) / len(ratios)
+            rows.append(row)
+            bar.step(
+                note=f"state_std {s:g} vision_std {v:g}: mean ratio {row['mean_ratio']:.3f} "
+                f"{time.perf_counter() - t0:.2f} s"
+            )
     return rows
 
 
@@ -544,7 +550,7 @@ def write_outputs(
 def run(
     out_dir: str | Path,
     *,
-    progress: Progress = print_progress,
+    progress: Reporter | Progress | None = print_progress,
     sweep_wpilib: bool = False,
     plants: Sequence[str] = ("kinematic",),
 ) -> Path:
@@ -552,7 +558,10 @@ def run(
 
     Writes ``compare.csv``, ``compare.md`` and ``scenarios/*.toml`` (and with
     ``sweep_wpilib`` ``wpilib_sweep.csv`` / ``.md``); ``plants`` adds the rows of the
-    physics plants (:func:`compare_scenarios`). ``progress`` gets one line per run.
+    physics plants (:func:`compare_scenarios`). ``progress`` (a
+    :class:`~mecanum.progress.Reporter`, a ``progress(line)`` callable or None) hears
+    "compiling kernels (first run only ...)" before the first run when the kernels are not
+    cached yet, then a "compare" bar over the runs (and a "wpilib sweep" bar).
     Output appears only when everything succeeded (temporary directory, moved in at the
     end); on failure ``out_dir`` is left as it was.
     """
@@ -561,8 +570,10 @@ def run(
     wp = registry.spec(registry.WPILIB)
     if sweep_wpilib and not registry.available(wp):
         raise MecanumError(f"--sweep-wpilib: needs robotpy-wpimath ({registry.install_hint(wp)})")
+    reporter = as_reporter(progress)
     with building(out) as tmp:
-        results = run_matrix(matrix, progress=progress)
+        compiling_notice(reporter)
+        results = run_matrix(matrix, progress=reporter)
         rows = write_outputs(tmp, results, matrix)
         if sweep_wpilib:
             oracle = {
@@ -570,11 +581,11 @@ def run(
                 for r in rows
                 if r["estimator"] == registry.ORACLE
             }
-            sweep = run_sweep(oracle, progress=progress)
+            sweep = run_sweep(oracle, progress=reporter)
             write_text(tmp / "wpilib_sweep.csv", sweep_csv(sweep))
             write_text(tmp / "wpilib_sweep.md", sweep_markdown(sweep))
             best = best_setting(sweep)
-            progress(
+            reporter.say(
                 f"best wpilib setting: state_std {best['state_std']:g}, vision_std "
                 f"{best['vision_std']:g} (mean ratio to oracle {best['mean_ratio']:.3f})"
             )

@@ -15,6 +15,7 @@ Command line: ``mecanum reproduce --out OUT_DIR [--quick]``.
 
 from __future__ import annotations
 
+import math
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -22,13 +23,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import __version__, compare
 from . import slip as slip_mod
 from . import trajectory as traj_mod
 from .compare import IDEAL_VISION
 from .estimation import registry
-from .estimation.registry import BOTH, ODOMETRY, RECTIFIED, SYMPTOMATIC
+from .estimation.registry import BOTH, BOTH_PAPER, ODOMETRY, RECTIFIED, SYMPTOMATIC
 from .output import building, print_progress, write_text
+from .progress import Reporter, as_reporter, compiling_notice
 from .report import figures, tables
 from .scenario import Scenario, dumps, from_dict
 from .sim import SimResult, simulate
@@ -133,13 +137,132 @@ def scenario_from_toml(text: str, source: str) -> Scenario:
 @dataclass(frozen=True)
 class _Plot:
     filename: str
-    caption: str
+    caption: str | Callable[[dict[str, SimResult]], str]
+    """The caption, or a function of the results giving it (captions that quote them)."""
     render: Callable[[dict[str, SimResult], bool], Any]
     detail: str = ""
     """Caption sentence for the optional panel (left out with ``quick``)."""
 
-    def text(self, quick: bool) -> str:
-        return self.caption if quick or not self.detail else f"{self.caption} {self.detail}"
+    def text(self, results: dict[str, SimResult], quick: bool) -> str:
+        caption = self.caption if isinstance(self.caption, str) else self.caption(results)
+        return caption if quick or not self.detail else f"{caption} {self.detail}"
+
+
+STEP_FIGURES = (
+    ("step_symptomatic_tf4", "symptomatic, $T_f$ = 4 s (Fig. 6)"),
+    ("step_both_tf4", "both, $T_f$ = 4 s (Fig. 8)"),
+    ("step_both_tf7", "both, $T_f$ = 7 s (Fig. 9)"),
+)
+"""The step responses of Fig. 6, 8 and 9 (experiment, legend label), drawn on shared axes."""
+
+SETTLE_TOLERANCE_M = 0.01
+"""The step figures' settling criterion: the vehicle stays within 10 mm of the target."""
+
+
+def settle_time(result: SimResult, tolerance: float = SETTLE_TOLERANCE_M) -> float:
+    """The time (s) from which the true x stays within ``tolerance`` m of the reference
+    (inf if it never does before the end of the run)."""
+    t = result.column("t")
+    gap = np.abs(result.column("x_true") - result.column("x_ref"))
+    bad = np.nonzero(gap > tolerance)[0]
+    if bad.size == 0:
+        return float(t[0])
+    if bad[-1] + 1 >= len(t):
+        return math.inf
+    return float(t[bad[-1] + 1])
+
+
+def _at(result: SimResult, name: str, t: float) -> float:
+    """Log column ``name`` at the last sample at or before ``t`` s."""
+    times = result.column("t")
+    return float(result.column(name)[max(int(np.searchsorted(times, t, side="right")) - 1, 0)])
+
+
+def _first_fix(result: SimResult) -> float:
+    f = np.asarray(result.fixes)
+    return float(f[f[:, 1] > 0.5, 0][0]) if f.size else math.inf
+
+
+def _seconds(t: float) -> str:
+    return f"{t:.1f} s" if math.isfinite(t) else "never (within the run)"
+
+
+def _step_caption(name: str) -> Callable[[dict[str, SimResult]], str]:
+    def caption(results: dict[str, SimResult]) -> str:
+        r = results[name]
+        t_fix = _first_fix(r)
+        x_fix = _at(r, "x_true", t_fix)
+        target = float(r.column("x_ref")[-1])
+        settle = {n: settle_time(results[n]) for n, _ in STEP_FIGURES}
+        tol = f"{1e3 * SETTLE_TOLERANCE_M:g} mm"
+        shared = (
+            "Panels: x; the gap to the target of Fig. 6, 8 and 9 on the same axes (this "
+            "figure's run bold); the factor kappa in use against the true 1 - s."
+        )
+        if name == "step_symptomatic_tf4":
+            return (
+                "Fig. 6 - step to x = 1 m under constant slip (5 % on every wheel), "
+                "symptomatic rectification (T_f = 4 s): nothing is rectified before the first "
+                f"fix at t = {t_fix:g} s; then the estimate is pulled towards each fix and the "
+                f"vehicle follows, within {tol} of the target from "
+                f"{_seconds(settle[name])}. kappa stays 1 (no preventive rectification). " + shared
+            )
+        kappa = _kappa_text(r)
+        if name == "step_both_tf4":
+            return (
+                "Fig. 8 - the same step with symptomatic and preventive rectification (paper "
+                f"mode: one kappa for all wheels), T_f = 4 s. kappa = {kappa} is learned at "
+                f"the first fix (t = {t_fix:g} s), exactly 1 - s; but the vehicle has "
+                f"by then covered {100 * x_fix / target:.1f} % of the step (x = {x_fix:.3f} m, "
+                "nearly at rest), so the learned kappa acts only on the last "
+                f"{1e3 * (target - x_fix):.0f} mm: within {tol} of the target from "
+                f"{_seconds(settle[name])} against "
+                f"{_seconds(settle['step_symptomatic_tf4'])} without it (Fig. 6). " + shared
+            )
+        return (
+            "Fig. 9 - symptomatic and preventive rectification with the slower filter "
+            f"T_f = 7 s (kappa = {kappa}, learned at t = {t_fix:g} s): within {tol} of the "
+            f"target from {_seconds(settle[name])} against "
+            f"{_seconds(settle['step_both_tf4'])} with T_f = 4 s (Fig. 8). " + shared
+        )
+
+    return caption
+
+
+def _step_figure(name: str, title: str) -> Callable[[dict[str, SimResult], bool], Any]:
+    def render(res: dict[str, SimResult], quick: bool) -> Any:
+        runs = [(label, res[n]) for n, label in STEP_FIGURES]
+        return figures.step_rectification(res[name], runs, title, detail=not quick)
+
+    return render
+
+
+def _fig13_caption(results: dict[str, SimResult]) -> str:
+    odo = results[benchmark_name("constant", ODOMETRY)].metrics
+    rect = results[benchmark_name("constant", BOTH_PAPER)].metrics
+    return (
+        "Fig. 13 - benchmark under constant slip (5 % on every wheel). Left: odometry "
+        "only; the estimate follows the reference while the vehicle ends "
+        f"{1e3 * odo['tracking_position_final_m']:.0f} mm off. Right: the paper's method "
+        "(symptomatic + one kappa for all wheels, `both-paper`), whose error is the paper's "
+        f'"slight error": RMS {1e3 * rect["tracking_position_rms_m"]:.1f} mm, final '
+        f"{1e3 * rect['tracking_position_final_m']:.1f} mm. Why odometry is this far off: "
+        "[below](#fig-13-why-odometry-alone-is-far-off)."
+    )
+
+
+def _fig15_caption(results: dict[str, SimResult]) -> str:
+    r = results[benchmark_name("varying", BOTH)]
+    kappa, truth = figures.kappa_columns(r)
+    after = r.column("t") >= _first_fix(r)
+    err = np.abs(kappa[after] - truth[after])
+    return (
+        "Fig. 15 - benchmark under varying slip (Fig. 14) with symptomatic + per-wheel "
+        "preventive rectification (`both`). Left: the paths. Right: the kappa_i it learned "
+        "against the true 1 - s_i (after the first fix |kappa_i - (1 - s_i)| is "
+        f"{1e3 * float(err.mean()):.1f} e-3 on average, {1e3 * float(err.max()):.1f} e-3 at "
+        "most: the front/rear split is not observable on every move), and the heading error."
+    )
 
 
 def _plots() -> list[_Plot]:
@@ -149,35 +272,29 @@ def _plots() -> list[_Plot]:
     return [
         _Plot(
             "fig06_step_symptomatic_tf4.png",
-            "Fig. 6 - step to x = 1 m under constant slip, symptomatic rectification "
-            "(T_f = 4 s): the estimate is pulled towards each fix and the vehicle follows.",
-            lambda res, quick: f.step_response(
-                res["step_symptomatic_tf4"],
-                "Fig. 6 - step, constant slip, symptomatic ($T_f$ = 4 s)",
-                detail=not quick,
+            _step_caption("step_symptomatic_tf4"),
+            _step_figure(
+                "step_symptomatic_tf4", "Fig. 6 - step, constant slip, symptomatic ($T_f$ = 4 s)"
             ),
-            "Below: the estimation error (estimate - true).",
+            "Below: the estimation error (estimate - true) of the three runs.",
         ),
         _Plot(
             "fig08_step_both_tf4.png",
-            "Fig. 8 - the same step with symptomatic and preventive (paper mode) "
-            "rectification, T_f = 4 s.",
-            lambda res, quick: f.step_response(
-                res["step_both_tf4"],
+            _step_caption("step_both_tf4"),
+            _step_figure(
+                "step_both_tf4",
                 "Fig. 8 - step, constant slip, symptomatic + preventive ($T_f$ = 4 s)",
-                detail=not quick,
             ),
-            "Below: the estimation error (estimate - true).",
+            "Below: the estimation error (estimate - true) of the three runs.",
         ),
         _Plot(
             "fig09_step_both_tf7.png",
-            "Fig. 9 - symptomatic and preventive rectification with the slower filter T_f = 7 s.",
-            lambda res, quick: f.step_response(
-                res["step_both_tf7"],
+            _step_caption("step_both_tf7"),
+            _step_figure(
+                "step_both_tf7",
                 "Fig. 9 - step, constant slip, symptomatic + preventive ($T_f$ = 7 s)",
-                detail=not quick,
             ),
-            "Below: the estimation error (estimate - true).",
+            "Below: the estimation error (estimate - true) of the three runs.",
         ),
         _Plot(
             "fig10_locus.png",
@@ -198,9 +315,11 @@ def _plots() -> list[_Plot]:
         ),
         _Plot(
             "fig13_constant_slip.png",
-            "Fig. 13 - benchmark under constant slip with odometry only: the estimate follows "
-            "the reference while the vehicle falls short.",
-            lambda res, quick: f.path_comparison(res[benchmark_name("constant", ODOMETRY)]),
+            _fig13_caption,
+            lambda res, quick: f.path_comparison(
+                res[benchmark_name("constant", ODOMETRY)],
+                res[benchmark_name("constant", BOTH_PAPER)],
+            ),
         ),
         _Plot(
             "fig14_slip_rates.png",
@@ -209,18 +328,120 @@ def _plots() -> list[_Plot]:
         ),
         _Plot(
             "fig15_varying_slip_rectified.png",
-            "Fig. 15 - benchmark under varying slip with symptomatic + preventive "
-            "(per-wheel) rectification.",
+            _fig15_caption,
             lambda res, quick: f.rectified_paths(
                 res[benchmark_name("varying", BOTH)],
                 None if quick else res[benchmark_name("varying", ODOMETRY)],
             ),
-            "Below: the tracking error against odometry only.",
+            "Top right: the tracking error against odometry only (whose heading error is drawn "
+            "too).",
         ),
     ]
 
 
 # --------------------------------------------------------------------------- report
+
+
+def drift_model(trajectory: traj_mod.Trajectory, slip: float, samples: int = 200_001) -> dict:
+    """Where odometry alone takes the vehicle under the same slip ``slip`` on every wheel,
+    from the reference alone: the estimate keeps to the reference, and the vehicle makes
+    (1 - s) of every displacement and rotation the odometry reports, so it drives
+    p(t) = (1 - s) * integral of Rot(-s * theta_r) dp_r.
+
+    Returns the final and largest distance (m) to the reference of that path (``full``)
+    and of its two parts alone: ``length`` (every displacement (1 - s) long, no heading
+    error) and ``heading`` (full length, the heading error -s * theta_r), each a
+    (final, max) pair; and ``heading_error`` (rad) at every move boundary."""
+    t = np.linspace(0.0, trajectory.duration, samples)
+    r, _ = trajectory.sample(t)
+    dp = np.diff(r[:, :2], axis=0)
+    th = 0.5 * (r[1:, 2] + r[:-1, 2])
+
+    def drive(scale: float, turn: float) -> tuple[float, float]:
+        c, s = np.cos(-turn * th), np.sin(-turn * th)
+        inc = scale * np.column_stack([c * dp[:, 0] - s * dp[:, 1], s * dp[:, 0] + c * dp[:, 1]])
+        p = np.vstack([r[:1, :2], r[:1, :2] + np.cumsum(inc, axis=0)])
+        e = np.hypot(*(p - r[:, :2]).T)
+        return float(e[-1]), float(e.max())
+
+    bounds = np.asarray(trajectory.move_boundaries)
+    ref_heading = trajectory.sample(bounds)[0][:, 2]
+    return {
+        "full": drive(1.0 - slip, slip),
+        "length": drive(1.0 - slip, 0.0),
+        "heading": drive(1.0, slip),
+        "heading_error": -slip * ref_heading,
+    }
+
+
+def odometry_story(results: dict[str, SimResult]) -> str:
+    """The report's section on Fig. 13: why odometry alone ends far from where the paper's
+    "slight error" would put it, with the numbers of this run (markdown)."""
+    odo = results[benchmark_name("constant", ODOMETRY)]
+    rect = results[benchmark_name("constant", BOTH_PAPER)]
+    s = float(np.mean(odo.scenario.slip.at(1.0)))
+    bench = odo.scenario.trajectory
+    model = drift_model(bench, s)
+    bounds = np.asarray(bench.move_boundaries)
+    m, mr = odo.metrics, rect.metrics
+    t = odo.column("t")
+    head = np.degrees(odo.column("theta_true") - odo.column("theta_ref"))
+    back_leg = (t >= bounds[2]) & (t <= bounds[6])
+    after_b = float(np.median(head[back_leg]))  # moves C-F: the heading stays put
+    err_est = np.hypot(
+        odo.column("x_est") - odo.column("x_ref"), odo.column("y_est") - odo.column("y_ref")
+    )
+    ref, _ = bench.sample(np.linspace(bounds[2], bounds[6], 20_001))
+    back = float(np.hypot(*np.diff(ref[:, :2], axis=0).T).sum())
+    far = float(np.hypot(*bench.sample(np.linspace(0, bench.duration, 2001))[0][:, :2].T).max())
+    rect_err = _tracking_norm(rect)
+    t_max = float(rect.column("t")[int(np.argmax(rect_err))])
+    mm = 1e3
+    return "\n".join(
+        [
+            "## Fig. 13: why odometry alone is far off",
+            "",
+            f'The paper says of its Fig. 13 (constant slip) that "there is a slight '
+            'positioning error during the motion". Odometry alone ends '
+            f"**{mm * m['tracking_position_final_m']:.0f} mm** from the target here (RMS "
+            f"{mm * m['tracking_position_rms_m']:.0f} mm), and that is no defect of the "
+            "simulation:",
+            "",
+            f"- With kappa = 1 and {100 * s:g} % slip on every wheel, the vehicle makes "
+            f"{100 * (1 - s):g} % of every displacement *and of every rotation* the odometry "
+            "reports, while the estimate keeps to the reference (within "
+            f"{mm * float(err_est.max()):.1f} mm of it throughout).",
+            f"- The lengths alone would do no harm at the end: the benchmark is a closed loop, "
+            f"and {100 * (1 - s):g} % of a closed loop is closed (final "
+            f"{mm * model['length'][0]:.0f} mm; at most {mm * model['length'][1]:.0f} mm on the "
+            f"way, {100 * s:g} % of the {far:.2f} m to the far corner).",
+            "- The rotations do the damage: the 90 deg arc of move A and the 90 deg turn B leave "
+            f"the true heading {abs(after_b):.1f} deg behind the estimate (measured, median "
+            "over moves C-F; "
+            f"{100 * s:g} % of 180 deg), so the whole way back (moves C-F, {back:.2f} m) is "
+            f"driven turned by that angle: the heading error alone ends "
+            f"{mm * model['heading'][0]:.0f} mm off.",
+            f"- Both together, computed from the reference alone: "
+            f"{mm * model['full'][0]:.1f} mm; simulated: "
+            f"{mm * m['tracking_position_final_m']:.1f} mm. The explanation is complete.",
+            "",
+            f"So the encoders alone cannot show a slight error on this benchmark at "
+            f"{100 * s:g} % slip. The paper's text does not say which system its Fig. 13 shows; "
+            'its "slight error" is what its own rectified system makes (right panel, '
+            f"`both-paper`): RMS {mm * mr['tracking_position_rms_m']:.1f} mm, final "
+            f"{mm * mr['tracking_position_final_m']:.1f} mm, at most "
+            f"{mm * mr['tracking_position_max_m']:.1f} mm at t = {t_max:.1f} s, when the "
+            "first fix has just arrived (dead reckoning before it).",
+            "",
+        ]
+    )
+
+
+def _tracking_norm(result: SimResult) -> np.ndarray:
+    return np.hypot(
+        result.column("x_true") - result.column("x_ref"),
+        result.column("y_true") - result.column("y_ref"),
+    )
 
 
 def _experiment_label(data: dict[str, Any]) -> str:
@@ -278,6 +499,9 @@ def render_report(
     ]
     for filename, caption in plots:
         lines += [f"![{caption}]({filename})", "", f"*{caption}*", ""]
+    story = (benchmark_name("constant", ODOMETRY), benchmark_name("constant", BOTH_PAPER))
+    if all(n in results for n in story):
+        lines += [odometry_story(results)]
 
     header = ["slip", "estimator", *(h for h, _, _ in tables.ERROR_COLUMNS), "scenario"]
     lines += [
@@ -382,13 +606,13 @@ def _comparison(
     results: dict[str, SimResult],
     exps: Sequence[tuple[str, dict[str, Any]]],
     directory: Path,
-    progress: Callable[[str], None],
+    progress: Reporter,
 ) -> list[dict[str, Any]]:
     """Run :mod:`mecanum.compare` reusing the benchmark results already simulated (only the
-    cells not among them run, each reported as "compare [k/n] ..."), write its output into
+    cells not among them run, under a "compare" progress bar), write its output into
     ``directory``; its rows."""
     reuse = {compare.scenario_key(d): results[name] for name, d in exps if name in results}
-    cmp_results = compare.run_matrix(reuse=reuse, progress=lambda line: progress(f"compare {line}"))
+    cmp_results = compare.run_matrix(reuse=reuse, progress=progress, label="compare")
     return compare.write_outputs(directory, cmp_results)
 
 
@@ -396,7 +620,7 @@ def run(
     out_dir: str | Path,
     *,
     quick: bool = False,
-    progress: Callable[[str], None] = print_progress,
+    progress: Reporter | Callable[[str], None] | None = print_progress,
 ) -> Path:
     """Run every experiment of :func:`experiments` and write the report into ``out_dir``.
 
@@ -404,32 +628,45 @@ def run(
     figures ``fig06_step_symptomatic_tf4.png`` ... ``fig15_varying_slip_rectified.png`` and
     ``compare/`` (the output of :mod:`mecanum.compare`, whose table report.md includes; the
     comparison reuses the benchmark runs and simulates only its other cells, after the
-    figures and without progress lines).
-    Calls ``progress`` once per experiment ("[k/n] <experiment> ... <seconds> s").
+    figures).
+
+    ``progress`` (a :class:`~mecanum.progress.Reporter`, a ``progress(line)`` callable or
+    None for silence) hears "compiling kernels (first run only ...)" before the first
+    simulation when the compiled kernels are not cached yet, then three bars: "reproduce"
+    over the experiments (each step noted "<experiment> <seconds> s"), "figures" over the
+    figures and "compare" over the comparison's own runs. On a terminal a bar redraws
+    itself; through a callable it is a line at its start, at most one every 10 s, and one at
+    its end.
     ``quick`` leaves out the optional second panels of the figures (every file is still
     written). Output appears only when everything succeeded: it is rendered into a temporary
     directory beside ``out_dir`` and moved in at the end; on failure that directory is
     removed and ``out_dir`` is left as it was. Returns the path of ``report.md``.
     """
     out = Path(out_dir)
+    reporter = as_reporter(progress)
     with building(out) as tmp:
         scen_dir = tmp / "scenarios"
         scen_dir.mkdir()
         exps = experiments()
         results: dict[str, SimResult] = {}
-        for k, (name, d) in enumerate(exps, start=1):
-            text = scenario_toml(d)
-            write_text(scen_dir / f"{name}.toml", text)
-            sc = scenario_from_toml(text, f"scenarios/{name}.toml")
-            t0 = time.perf_counter()
-            results[name] = simulate(sc)
-            dt = time.perf_counter() - t0
-            progress(f"[{k}/{len(exps)}] {_experiment_label(d)} ... {dt:.2f} s")
+        compiling_notice(reporter)
+        with reporter.bar(len(exps), "reproduce") as bar:
+            for name, d in exps:
+                text = scenario_toml(d)
+                write_text(scen_dir / f"{name}.toml", text)
+                sc = scenario_from_toml(text, f"scenarios/{name}.toml")
+                t0 = time.perf_counter()
+                results[name] = simulate(sc)
+                dt = time.perf_counter() - t0
+                bar.step(note=f"{_experiment_label(d)} {dt:.2f} s")
         captions = []
-        for p in _plots():
-            figures.save_png(p.render(results, quick), tmp / p.filename)
-            captions.append((p.filename, p.text(quick)))
-        rows = _comparison(results, exps, tmp / "compare", progress)
+        plots = _plots()
+        with reporter.bar(len(plots), "figures") as bar:
+            for p in plots:
+                figures.save_png(p.render(results, quick), tmp / p.filename)
+                captions.append((p.filename, p.text(results, quick)))
+                bar.step(note=p.filename)
+        rows = _comparison(results, exps, tmp / "compare", reporter)
         write_text(
             tmp / "report.md",
             render_report(results, captions, quick=quick, comparators=comparators_section(rows)),
