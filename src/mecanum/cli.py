@@ -1,8 +1,9 @@
 """The ``mecanum`` command line: parses arguments and calls library functions.
 
-Commands: ``simulate`` (one scenario file), ``model`` (the default vehicle's matrices and servo
-gains), ``reproduce`` (the paper's figures and tables), ``compare`` (estimator comparison),
-``sweep`` (one scenario over a grid of parameter values, on all cores or one shard).
+Commands: ``simulate`` (one scenario file), ``model`` (a scenario's or the default vehicle's
+matrices, servo gains, poles and their damping; ``--json``), ``reproduce`` (the paper's
+figures and tables), ``compare`` (estimator comparison),
+``sweep`` (one scenario over a grid of parameter values, on all cores or a Dask cluster).
 
 Exit codes: 0 success; 2 bad input (each problem on its own stderr line, prefixed
 ``mecanum: error:``; no output file written; ``--out`` is checked before anything runs) or a
@@ -142,60 +143,28 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- model
 
 
-def _num(x: float) -> str:
-    return f"{x:>12.6g}"
-
-
-def _cplx(z: complex) -> str:
-    if z.imag == 0.0:
-        return _num(z.real)
-    return f"{z.real:.6g}{z.imag:+.6g}j"
-
-
-_FORMAT = {"float_kind": _num, "complex_kind": _cplx}
-
-
-def _block(title: str, a: np.ndarray) -> str:
-    text = np.array2string(np.asarray(a), formatter=_FORMAT, max_line_width=120)
-    return f"{title}\n{text}\n"
-
-
-def _poles(title: str, poles: np.ndarray) -> str:
-    p = np.asarray(poles)
-    p = p[np.argsort(-np.abs(p), kind="stable")]
-    return f"{title} (largest |pole| {np.max(np.abs(p)):.6f})\n{_block('', p).lstrip()}"
-
-
 def _cmd_model(args: argparse.Namespace) -> int:
-    from . import _checks
-    from .control.servo import design
-    from .dynamics import discretize, mass_matrix
-    from .kinematics import jacobian, jacobian_pinv
+    from . import _checks, model_info
     from .params import ServoParams, VehicleParams
 
-    period = _checks.positive("--period", args.period)
-    vehicle, servo = VehicleParams(), ServoParams()
-    model = discretize(vehicle, period)
-    out = [
-        f"default vehicle: {vehicle}",
-        f"default servo: {servo}",
-        f"sample period T_s = {period:g} s",
-        "",
-        _block("J (4x3): wheel surface speeds [m/s] = J @ [v_x, v_y, omega_z]", jacobian(vehicle)),
-        _block("J+ (3x4) = (J^T J)^-1 J^T", jacobian_pinv(vehicle)),
-        _block("M (4x4, kg m^2): tau = M theta_ddot + D_theta theta_dot", mass_matrix(vehicle)),
-        _block("A_d (8x8): x = [theta; theta_dot], zero-order hold", model.A),
-        _block("B_d (8x4)", model.B),
-    ]
-    print("\n".join(out), flush=True)  # the model even when the servo design fails below
-    gains = design(vehicle, servo, period)
-    out = [
-        _block("h (4x8): u = -h x + k z (zeros on theta)", gains.h),
-        _block("k (4x4)", gains.k),
-        _poles("closed-loop poles, wheels locked to the chassis (M)", gains.poles_locked),
-        _poles("closed-loop poles, free wheels (diag(J_w))", gains.poles_free),
-    ]
-    print("\n".join(out).rstrip("\n"))
+    vehicle, servo, period, source, period_from = VehicleParams(), ServoParams(), 1e-3, None, ""
+    if args.scenario is not None:
+        from .scenario import load
+
+        sc = load(args.scenario)  # a bad file: one line per problem, exit 2
+        vehicle, servo, period, source = sc.vehicle, sc.servo, sc.timing.servo_period, args.scenario
+        period_from = " (timing.servo_period)"
+    if args.period is not None:
+        period, period_from = _checks.positive("--period", args.period), " (--period)"
+    model_info.report(
+        vehicle,
+        servo,
+        period,
+        source=source,
+        period_from=period_from if source is not None else "",
+        as_json=args.json,
+        write=lambda text: print(text, flush=True),
+    )
     return EXIT_OK
 
 
@@ -234,54 +203,30 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    import csv
-    import io
-
-    from .batch import parse_axis, shard, simulate_many, sweep_data
-    from .output import atomic_write_text
-    from .scenario import ScenarioError, from_dict, read
+    from .batch import parse_axis
+    from .progress import Reporter
+    from .scenario import read
 
     data = read(args.scenario)
+    if "name" not in data:  # named after the file, as `mecanum simulate` names it
+        data = {"name": Path(args.scenario).stem, **data}
     axes = [parse_axis(spec) for spec in args.set]
-    index, count = _shard(args.shard)
-    cells = shard(sweep_data(data, axes), index, count)
-    problems: list[str] = []
-    scenarios = []
-    for values, d in cells:
-        try:
-            scenarios.append(from_dict(d, f"{args.scenario} {values}"))
-        except ScenarioError as exc:
-            problems.extend(f"{exc.source}: {line}" for line in exc.problems)
-    if problems:
-        raise ScenarioError(sorted(set(problems)))
-    results = simulate_many(
-        scenarios, workers=args.workers, progress=lambda k, n: _progress(f"[{k}/{n}] done")
-    )
-    buf = io.StringIO()
-    keys = [k for k, _ in axes]
-    metric_names = list(results[0].metrics) if results else []
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["scenario", *keys, *metric_names])
-    for (values, _), r in zip(cells, results, strict=True):
-        w.writerow(
-            [r.scenario.name, *(values[k] for k in keys), *(r.metrics[m] for m in metric_names)]
-        )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    name = "sweep.csv" if count == 1 else f"sweep-{index}-of-{count}.csv"
-    path = atomic_write_text(out / name, buf.getvalue())
-    print(f"{len(results)} runs: {path}")
-    return EXIT_OK
-
-
-def _shard(spec: str) -> tuple[int, int]:
     try:
-        i, n = (int(x) for x in spec.split("/"))
-    except ValueError as exc:
-        raise MecanumError(f"--shard {spec!r}: expected INDEX/COUNT, e.g. 0/4") from exc
-    if n < 1 or not 0 <= i < n:
-        raise MecanumError(f"--shard {spec!r}: expected 0 <= INDEX < COUNT")
-    return i, n
+        from .sweep import sweep_to_dir
+    except ImportError as exc:
+        raise _CommandUnavailable(f"the 'sweep' command is not available ({exc})") from exc
+    rows, paths = sweep_to_dir(
+        data,
+        axes,
+        args.out,
+        source=args.scenario,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=Reporter(quiet=getattr(args, "quiet", False)),
+        resume=args.resume,
+    )
+    print(f"{len(rows)} runs: " + ", ".join(str(p) for p in paths.values()))
+    return EXIT_OK
 
 
 # --------------------------------------------------------------------------- tune
@@ -338,12 +283,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "model",
-        help="print the default vehicle's model matrices and servo gains",
-        description="Print J, J+, M, the discretised A_d, B_d, the default servo gains h, k "
-        "and the closed-loop poles on the locked and free-wheel models.",
+        help="print a vehicle's model matrices, servo gains, poles and their damping",
+        description="Print J, J+, M, the discretised A_d, B_d, the servo gains h, k, the "
+        "closed-loop poles on the locked and free-wheel models, and the natural frequency, "
+        "damping ratio and time constant of every pole (open loop and closed servo loop, both "
+        "models; python-control's damp) of the scenario's vehicle and servo (without a "
+        "scenario: the defaults).",
     )
     p.add_argument(
-        "--period", type=float, default=1e-3, metavar="S", help="servo period T_s, s (0.001)"
+        "scenario", nargs="?", metavar="SCENARIO.toml", help="scenario file (default vehicle)"
+    )
+    p.add_argument(
+        "--period",
+        type=float,
+        default=None,
+        metavar="S",
+        help="servo period T_s, s (default: the scenario's timing.servo_period, else 0.001)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="the same content as one JSON document on stdout"
     )
     p.set_defaults(func=_cmd_model)
 
@@ -382,9 +340,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "sweep",
-        help="run a scenario over a grid of parameter values, on all cores (or one shard)",
+        help="run a scenario over a grid of parameter values (all cores, or a Dask cluster)",
         description="Run SCENARIO.toml for every combination of the --set values and write "
-        "one CSV row of metrics per run. On a cluster, give each node --shard INDEX/COUNT.",
+        "sweep.parquet and sweep.csv: one row per run with its axis values, every metric, "
+        "kappa, the estimator's counters and its whole scenario (docs/sweep.md).",
     )
     p.add_argument("scenario", metavar="SCENARIO.toml", help="base scenario file")
     p.add_argument(
@@ -396,8 +355,19 @@ def build_parser() -> argparse.ArgumentParser:
         "range a:b; repeat for a grid",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
-    p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
-    p.add_argument("--shard", default="0/1", metavar="INDEX/COUNT", help="this node's share")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on an existing dask.distributed cluster (tcp://host:8786; needs "
+        "mecanum[sweep]); default: threads on this machine",
+    )
+    p.add_argument("--workers", type=int, default=None, help="local threads (default: all cores)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip the rows an interrupted sweep (or the published sweep.parquet) finished",
+    )
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser(
