@@ -382,7 +382,9 @@ class RectificationParams:
 
     Symptomatic: the error e_k = p_vis(t_k) - p_odo(t_k) is held (zero-order hold) and
     low-pass filtered with time constant ``lowpass_time_constant`` (T_f, s); the estimate is
-    odometry plus the filtered correction.
+    odometry plus the filtered correction. None (the default): the estimator's tuned law at
+    the vision period (:func:`mecanum.estimation.registry.default_lowpass`, fitted by
+    ``mecanum tune``).
 
     Preventive: the effective-radius factors kappa = 1 - beta are learned from the fixes and
     used in the odometry and in the inverse kinematics. ``paper``: one beta for all wheels by
@@ -413,7 +415,7 @@ class RectificationParams:
     """
 
     symptomatic: bool = False
-    lowpass_time_constant: float = 4.0
+    lowpass_time_constant: float | None = None
     preventive: str = "off"
     min_travel: float = 0.05
     smoothing: float = 1.0
@@ -448,7 +450,8 @@ class RectificationParams:
                 f"{_checks.show(self.symptomatic)}"
             )
         check_ranges(self, "rectification")
-        _checks.positive("rectification.lowpass_time_constant", self.lowpass_time_constant)
+        if self.lowpass_time_constant is not None:
+            _checks.positive("rectification.lowpass_time_constant", self.lowpass_time_constant)
         if self.preventive not in PREVENTIVE_MODES:
             raise MecanumError(
                 "rectification.preventive: expected one of "

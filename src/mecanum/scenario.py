@@ -127,8 +127,11 @@ class Scenario:
         return self.trajectory.duration + 5.0
 
     def effective_rectification(self) -> RectificationParams:
-        """The rectification settings the estimator name implies (its registry preset)."""
-        return registry.rectification_for(registry.spec(self.estimator), self.rectification)
+        """The rectification settings the estimator name implies (its registry preset; an
+        unset T_f from its tuned law at this scenario's vision period)."""
+        return registry.rectification_for(
+            registry.spec(self.estimator), self.rectification, self.vision.period
+        )
 
     @property
     def learns_kappa(self) -> bool:

@@ -579,7 +579,7 @@ def figures(result: TuneResult, directory: Path) -> list[Path]:
             )
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.4)
+    ax.grid(True, which="major", alpha=0.4)
     ax.set_xlabel(okey)
     ax.set_ylabel(f"best {pkey}")
     ax.set_title(f"best {pkey} against {okey}", fontsize=9)

@@ -256,7 +256,10 @@ class Controller:
     fix is dropped and counted (``bad_fixes``). ``initial_angles=None`` takes the first
     reading as the encoders' zero. ``encoder`` (:class:`~mecanum.params.EncoderParams`: its
     ``counts_per_rev`` and ``noise_rad``) tells the skid test what the encoders alone can do
-    (default: ideal encoders; give it, or quantisation reads as skids).
+    (default: ideal encoders; give it, or quantisation reads as skids). ``vision_period``
+    (s, default 3): the nominal period of your fixes; with ``lowpass_time_constant`` unset
+    in ``rectification``, T_f is the estimator's tuned law at that period
+    (:func:`mecanum.estimation.registry.default_lowpass`).
     """
 
     def __init__(
@@ -269,6 +272,7 @@ class Controller:
         estimator: str = registry.RECTIFIED,
         kalman: KalmanParams | None = None,
         encoder: EncoderParams | None = None,
+        vision_period: float = 3.0,
         history_s: float = 2.0,
         initial_pose: object = (0.0, 0.0, 0.0),
         initial_angles: object = (0.0, 0.0, 0.0, 0.0),
@@ -303,6 +307,7 @@ class Controller:
             or max_bad_ticks < 1
         ):
             raise MecanumError(f"max_bad_ticks: expected an integer >= 1, got {max_bad_ticks!r}")
+        _checks.bounded("vision_period", vision_period, 1e-3, 1e4, "s")
         timing = timing or TimingParams()
         self._first_angles = initial_angles is None
         est = make_estimator(
@@ -316,6 +321,7 @@ class Controller:
             (0.0, 0.0, 0.0, 0.0) if initial_angles is None else initial_angles,
             encoder_counts=encoder_counts(FaultParams(), encoder or EncoderParams()),
             encoder_noise=encoder.noise_rad if encoder else 0.0,
+            vision_period=float(vision_period),
         )
         self.spec = spec
         rec, self.gains = make_controller(

@@ -71,20 +71,22 @@ def make_estimator(
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
     encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
     encoder_noise: float = 0.0,
+    vision_period: float | None = None,
 ) -> EstimatorRecord:
     """The compiled record of ``estimator`` (a registry spec) for a vehicle and timing.
 
     ``rectification`` and ``kalman`` are the scenario's sections (the registry preset is
     applied here); ``history_s`` s of history are kept for late fixes; ``encoder_counts``
     (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) are the encoders the skid
-    test allows for.
+    test allows for; ``vision_period`` (s) picks the default T_f from the estimator's tuned
+    law when ``rectification.lowpass_time_constant`` is unset.
     """
     fam = estimator.family
     if fam in (Family.GIVEN, Family.PYTHON):
         return make_given(estimator.true_slip)
     if fam is Family.RECTIFIER:
         return make_rectifier(
-            rectification_for(estimator, rectification),
+            rectification_for(estimator, rectification, vision_period),
             timing.encoder_period,
             history_s,
             initial_pose,

@@ -184,7 +184,12 @@ def make_rectifier(
     c = cfg[0]
     c["symptomatic"] = bool(rect.symptomatic)
     c["heading_feedback"] = bool(rect.heading_feedback)
-    c["alpha"] = -math.expm1(-t_enc / rect.lowpass_time_constant)
+    t_f = rect.lowpass_time_constant
+    if t_f is None:  # unset and not resolved by an estimator's law: the paper's 4 s
+        from .registry import LOWPASS_FALLBACK
+
+        t_f = LOWPASS_FALLBACK
+    c["alpha"] = -math.expm1(-t_enc / t_f)
     c["preventive"] = int(rect.preventive_code)
     c["min_travel"] = rect.min_travel
     c["smoothing"] = rect.smoothing

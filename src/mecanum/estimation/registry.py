@@ -62,6 +62,10 @@ class EstimatorSpec:
     """One of the paper's own configurations (the rows of ``mecanum reproduce``)."""
     compared: bool = False
     """A column of ``mecanum compare``."""
+    lowpass_law: tuple[float, float] | None = None
+    """RECTIFIER with symptomatic rectification: ``(a, b)`` of its tuned default low-pass
+    time constant T_f = a * T_v ** b (s; T_v the vision period, s), used when
+    ``[rectification] lowpass_time_constant`` is not given (see :data:`TUNED_LOWPASS`)."""
     true_slip: bool = False
     """GIVEN family: the factors handed to the controller are the true ones, kappa = 1 - s
     (the simulator's slip of the last step; the Controller's ``tick(..., slip=...)``)."""
@@ -92,6 +96,31 @@ KALMAN = "kalman"
 
 DEFAULT = ODOMETRY
 """The estimator of a scenario that names none."""
+
+TUNED_LOWPASS: dict[str, tuple[float, float]] = {
+    BOTH: (0.567, 0.146),
+    BOTH_PAPER: (0.03, 0.0),
+    SYMPTOMATIC: (0.03, 0.0),
+}
+"""Default T_f = a * T_v ** b (s) of the estimators with symptomatic rectification, chosen by
+the procedure that chose WPILib's standard deviations (the lowest mean tracking-RMS ratio to
+the oracle over the comparison's scenarios, here with the benchmark on a mu = 0.3 traction
+floor too, three vision seeds each), as measured by::
+
+    mecanum tune examples/tune/*.toml \
+        --param rectification.lowpass_time_constant=0.03,0.1,0.3,1,3,10 \
+        --over vision.period=1,2,3,6,10 --set vision.seed=0:3 \
+        --estimator both,both-paper,symptomatic --out results/tune
+
+(docs/tune/: tune.md and law.json). ``both``: the power law through its interior optima
+(weak: R² 0.05, the scores are flat within ~10 % from 0.03 s to 1 s). ``symptomatic`` and
+``both-paper`` have no interior optimum: the shortest T_f of the grid wins at every T_v (the
+filter costs accuracy and buys smoothness), so their default is that T_f, for every T_v.
+"""
+
+LOWPASS_FALLBACK = 4.0
+"""T_f (s) of a rectifier without a tuned law (``rectified``, the preventive-only ones, where
+it does nothing): the paper's 4 s."""
 
 
 _SPECS = (
@@ -132,6 +161,7 @@ _SPECS = (
         "low-pass-filtered vision correction (paper Fig. 5)",
         uses_fixes=True,
         rectification=(True, "off"),
+        lowpass_law=TUNED_LOWPASS[SYMPTOMATIC],
         paper=True,
         compared=True,
     ),
@@ -159,6 +189,7 @@ _SPECS = (
         "symptomatic + per-wheel preventive (paper Fig. 8, 9, 15)",
         uses_fixes=True,
         rectification=(True, "per-wheel"),
+        lowpass_law=TUNED_LOWPASS[BOTH],
         paper=True,
         compared=True,
     ),
@@ -168,6 +199,7 @@ _SPECS = (
         "symptomatic + the paper's own preventive, one beta for all wheels (paper Fig. 8, 9)",
         uses_fixes=True,
         rectification=(True, "paper"),
+        lowpass_law=TUNED_LOWPASS[BOTH_PAPER],
         paper=True,
         compared=True,
     ),
@@ -214,11 +246,26 @@ def spec(name: object, field: str = "estimator.kind") -> EstimatorSpec:
         ) from None
 
 
-def rectification_for(estimator: EstimatorSpec, rect):
+def default_lowpass(estimator: EstimatorSpec, vision_period: float | None) -> float:
+    """The default T_f (s) of ``estimator`` at vision period ``vision_period`` (s): its tuned
+    law a * T_v ** b (:data:`TUNED_LOWPASS`), else :data:`LOWPASS_FALLBACK`; without a
+    period the law is read at the benchmark's 3 s."""
+    if estimator.lowpass_law is None:
+        return LOWPASS_FALLBACK
+    a, b = estimator.lowpass_law
+    t_v = 3.0 if vision_period is None else float(vision_period)
+    return float(a * t_v**b)
+
+
+def rectification_for(estimator: EstimatorSpec, rect, vision_period: float | None = None):
     """The :class:`~mecanum.params.RectificationParams` the estimator runs with: its preset
-    switches applied to ``rect`` (a non-rectifier runs with both rectifications off)."""
+    switches applied to ``rect`` (a non-rectifier runs with both rectifications off), and an
+    unset ``lowpass_time_constant`` replaced by :func:`default_lowpass` at ``vision_period``
+    (s)."""
     from dataclasses import replace
 
+    if rect.lowpass_time_constant is None:
+        rect = replace(rect, lowpass_time_constant=default_lowpass(estimator, vision_period))
     if estimator.family is not Family.RECTIFIER:
         return replace(rect, symptomatic=False, preventive="off")
     if estimator.rectification is None:
