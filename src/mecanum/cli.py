@@ -29,6 +29,7 @@ import numpy as np
 from . import __version__
 from .errors import MecanumError, MecanumWarning, SimulationDiverged
 from .estimation import registry
+from .progress import Reporter
 
 EXIT_OK = 0
 EXIT_IO = 1
@@ -81,8 +82,11 @@ def _err(line: str) -> None:
     print(f"{_PREFIX}{line}", file=sys.stderr)
 
 
-def _progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
+_progress: Reporter = Reporter()
+"""Progress lines and bars of the running command on stderr (a :class:`Reporter`, also
+callable as ``_progress(message)``); :func:`main` makes a new one for each run, writing
+nothing with ``--quiet``. Errors and warnings do not go through it: ``--quiet`` keeps them,
+and keeps the result lines on stdout."""
 
 
 # --------------------------------------------------------------------------- simulate
@@ -123,6 +127,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     scenario = load(args.scenario)  # before importing the simulator: bad files fail fast
 
+    from .progress import compiling_notice
     from .sim import simulate_to_dir
 
     out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
@@ -130,6 +135,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         from .output import check_out_dir
 
         check_out_dir(out_dir, "--out (default out/<scenario name>)")
+    compiling_notice(_progress)
     try:
         result, paths = simulate_to_dir(scenario, out_dir)
     except ImportError as exc:
@@ -258,6 +264,26 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- animate
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    try:
+        animate = importlib.import_module("mecanum.animate")
+    except ImportError as exc:
+        raise _CommandUnavailable(f"the 'animate' command is not available ({exc})") from exc
+    path, summary = animate.run(
+        args.scenario,
+        args.gif,
+        fps=args.fps,
+        speedup=args.speedup,
+        max_frames=args.max_frames,
+        progress=_progress,
+    )
+    print(f"animation: {path} ({summary})")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -269,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
         "rectification.",
     )
     parser.add_argument("--version", action="version", version=f"mecanum {__version__}")
+    parser.add_argument("-q", "--quiet", action="store_true", help=_QUIET_HELP)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser(
@@ -421,7 +448,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
     p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
     p.set_defaults(func=_cmd_tune)
+
+    p = sub.add_parser(
+        "animate",
+        help="animate one scenario as a GIF: vehicle, wheels, fixes and locus",
+        description="Simulate SCENARIO.toml and write an animated GIF of the run: the "
+        "reference path, the driven locus, the vehicle outline with its four wheels, the "
+        "estimate and every vision fix as it arrives (written whole, or not at all).",
+    )
+    p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
+    p.add_argument("--out", dest="gif", metavar="F.gif", required=True, help="the GIF to write")
+    p.add_argument("--fps", type=float, default=None, help="frames per second (12)")
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=None,
+        metavar="X",
+        help="simulated seconds per second of GIF (default: the smallest, at least 1, that "
+        "fits --max-frames)",
+    )
+    p.add_argument(
+        "--max-frames", type=int, default=None, metavar="N", help="most frames (300)"
+    )
+    p.set_defaults(func=_cmd_animate)
+    _quiet_everywhere(sub)
     return parser
+
+
+_QUIET_HELP = "no progress lines or bars on stderr (errors, warnings and results still shown)"
+
+
+def _quiet_everywhere(sub: argparse._SubParsersAction) -> None:
+    """``-q/--quiet`` after any command's name too (``mecanum sweep ... --quiet``), the same
+    as before it (``mecanum --quiet sweep ...``): without a default of its own, so it never
+    overrides the global one."""
+    for p in sub.choices.values():
+        if not {"-q", "--quiet"} & set(p._option_string_actions):
+            p.add_argument(
+                "-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help=_QUIET_HELP
+            )
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -437,6 +502,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     from . import output
 
+    global _progress
+    _progress = Reporter(quiet=bool(getattr(args, "quiet", False)))
     output.abort_with(None)
     previous = _install_handlers()
     try:
