@@ -1,4 +1,4 @@
-"""Batches of scenarios: same results as one at a time, sweeps, shards, the sweep command."""
+"""Batches of scenarios: same results as one at a time, sweeps, the sweep command."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from mecanum import MecanumError, TimingParams, cli, slip, trajectory
-from mecanum.batch import parse_axis, shard, simulate_many, sweep_data, variants
+from mecanum.batch import parse_axis, simulate_many, sweep_data, variants
 from mecanum.scenario import Scenario
 from mecanum.sim import simulate
 
@@ -42,14 +42,6 @@ def test_variants_are_the_cartesian_product_and_named():
         variants(BASE, vision__sead=[1])
 
 
-def test_shards_partition_the_list():
-    items = list(range(10))
-    parts = [shard(items, i, 3) for i in range(3)]
-    assert sorted(x for p in parts for x in p) == items
-    with pytest.raises(MecanumError):
-        shard(items, 3, 3)
-
-
 def test_parse_axis():
     assert parse_axis("vision.seed=0:3") == ("vision.seed", [0, 1, 2])
     assert parse_axis("rectification.lowpass_time_constant=2, 4.5") == (
@@ -58,7 +50,8 @@ def test_parse_axis():
     )
     assert parse_axis('rectification.preventive="off","paper"')[1] == ["off", "paper"]
     assert parse_axis("slip.values=[0.1, 0.1, 0.1, 0.1],[0, 0, 0, 0]")[1][1] == [0, 0, 0, 0]
-    for bad in ("seed=1", "vision.seed", "vision.seed=", "vision.seed=a:b", "x.y=nope"):
+    bad_specs = ("seed=1", "vision.seed", "vision.seed=", "vision.seed=a:b", "x.y=nope")
+    for bad in (*bad_specs, "vision.seed=5:5", "vision.seed=5:3"):
         with pytest.raises(MecanumError):
             parse_axis(bad)
 
@@ -105,10 +98,8 @@ def test_sweep_command_writes_one_row_per_run(tmp_path: Path):
     assert [r["scenario"] for r in rows] == ["sw-0", "sw-1", "sw-2", "sw-3"]
     assert [r["rectification.preventive"] for r in rows] == ["off", "paper", "off", "paper"]
     assert all(float(r["tracking_position_rms_m"]) > 0 for r in rows)
-    # node 1 of 2 gets the odd cells, under the same names
-    assert cli.main([*argv, "--shard", "1/2"]) == 0
-    part = list(csv.DictReader((out / "sweep-1-of-2.csv").read_text().splitlines()))
-    assert [r["scenario"] for r in part] == ["sw-1", "sw-3"]
+    # --shard is gone: a Dask scheduler (--scheduler) is the one way to split a sweep
+    assert cli.main([*argv, "--shard", "1/2"]) == 2
 
 
 def test_sweep_with_a_bad_value_exits_2_and_writes_nothing(tmp_path: Path, capsys):

@@ -1,13 +1,10 @@
-"""Many scenarios through the same compiled loop: a laptop's cores, or a cluster's nodes.
+"""Many scenarios through the same compiled loop on a laptop's cores.
 
 :func:`simulate_many` prepares each scenario (Python: trajectory sampling, servo design,
 fix plans), then runs the compiled loops on a pool of threads; the loop releases the GIL, so
 ``workers`` threads use ``workers`` cores. Every run is exactly what :func:`mecanum.sim.simulate`
-would compute (same kernels, same seeds), whatever the number of workers or the order.
-
-For a cluster, split the list: :func:`shard` gives node ``index`` of ``count`` its share
-(a round-robin slice, stable for a given list), and every node runs :func:`simulate_many`
-on it; the results are independent and can be merged by scenario name.
+would compute (same kernels, same seeds), whatever the number of workers or the order. On a
+cluster, :mod:`mecanum.sweep` runs a grid on ``dask.distributed``.
 
 :func:`variants` builds the scenario list of a sweep: the cartesian product of replacements
 of named parameters, e.g. slip profiles x seeds x gains.
@@ -66,13 +63,6 @@ def simulate_many(
     return [r for r in results if r is not None]
 
 
-def shard(items: Sequence[Scenario], index: int, count: int) -> list[Scenario]:
-    """The share of node ``index`` (0-based) of ``count`` nodes: items[index::count]."""
-    if count < 1 or not 0 <= index < count:
-        raise MecanumError(f"shard: expected 0 <= index < count, got {index} of {count}")
-    return list(items[index::count])
-
-
 def variants(base: Scenario, **axes: Iterable[object]) -> list[Scenario]:
     """Every combination of the given field replacements of ``base``.
 
@@ -117,7 +107,7 @@ def parse_axis(spec: str) -> tuple[str, list[object]]:
     """``"section.key=v1,v2,..."`` or ``"section.key=a:b"`` (integers a..b-1) as a sweep axis.
 
     Values are TOML literals (``2.5``, ``true``, ``"paper"``, ``[0.05, 0.05, 0.05, 0.05]``);
-    a comma inside brackets does not split.
+    a comma inside brackets does not split. An empty range (``5:5``, ``5:3``) is refused.
     """
     import tomllib
 
@@ -129,9 +119,14 @@ def parse_axis(spec: str) -> tuple[str, list[object]]:
     if ":" in text and not text.startswith(("[", '"')):
         lo, _, hi = text.partition(":")
         try:
-            return key, list(range(int(lo), int(hi)))
+            values_range = list(range(int(lo), int(hi)))
         except ValueError as exc:
             raise MecanumError(f"--set {spec!r}: expected integers around ':'") from exc
+        if not values_range:
+            raise MecanumError(
+                f"--set {spec!r}: an empty range (a:b is the integers a..b-1, so b > a)"
+            )
+        return key, values_range
     try:
         parsed = tomllib.loads(f"v = [{text}]")["v"]
     except tomllib.TOMLDecodeError as exc:

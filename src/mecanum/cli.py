@@ -467,9 +467,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated seconds per second of GIF (default: the smallest, at least 1, that "
         "fits --max-frames)",
     )
-    p.add_argument(
-        "--max-frames", type=int, default=None, metavar="N", help="most frames (300)"
-    )
+    p.add_argument("--max-frames", type=int, default=None, metavar="N", help="most frames (300)")
     p.set_defaults(func=_cmd_animate)
     _quiet_everywhere(sub)
     return parser

@@ -1,0 +1,899 @@
+"""The sweep engine: one scenario over a grid of parameter values, on ``dask.distributed``.
+
+:func:`run_sweep` builds every row of the grid (the cartesian product of the axes, as
+:func:`mecanum.batch.sweep_data`), validates all of them before anything runs (every
+problem of every row in one :class:`~mecanum.scenario.ScenarioError`), warns about an axis
+that changes nothing, runs the rows and returns one :class:`SweepRow` each, in grid order.
+:func:`write_tables` writes them as ``sweep.parquet`` and ``sweep.csv``; :func:`sweep_to_dir`
+is the whole ``mecanum sweep`` command (resume, run, publish).
+
+**Where the rows run.** ``scheduler="tcp://host:8786"`` connects a ``distributed.Client`` to
+an existing cluster (its workers need the same mecanum installation: results are keyed by
+it). Without a scheduler the rows run on a local ``LocalCluster(processes=False)``:
+``workers`` threads (default: the machine's cores) in this process. Threads, not worker
+processes, because the compiled loop releases the GIL (``nogil``, see
+:func:`mecanum.batch.simulate_many`), so threads use every core for the part of a run that
+costs, while a process cluster pays for spawning each worker, importing numpy, numba and
+mecanum there and loading the compiled kernels from the disk cache, and holds a copy of
+all of it per worker. Measured on this 2-core machine (shared with other jobs, so the figures
+are noisy; wall time including the cluster's start), 8 runs of
+``examples/benchmark_constant_both.toml`` with ``vision.seed=0:8``: serial 0.3-0.9 s,
+threads 0.4-0.9 s after a 0.3 s start, processes 4-10 s (about 2-4 s of it to start the
+workers; more when the workers first have to compile). 8 runs of 400 s each: serial
+1.3-2.5 s, threads 1.6-2.9 s, processes 8-15 s. The part of a run that holds the GIL
+(preparing it: trajectory sampling, the servo design; ~1/3 of these short runs) does not run
+in parallel on threads; for rows whose estimator or plant runs in Python (``wpilib``,
+``mujoco``: the GIL is held every tick) start a cluster of single-threaded worker processes
+yourself and give its address. Without ``dask`` installed (``pip install 'mecanum[sweep]'``)
+the same local default runs on a plain thread pool (same results); only ``scheduler`` needs
+the extra.
+
+**Exactly the serial results.** Every row is one :func:`mecanum.sim.simulate` of the row's
+scenario (seeded), wherever it runs; only its log is not kept. Rows whose scenarios are
+identical (see :func:`row_key`) run once.
+
+**Resume.** Each finished row is saved at once as one small TOML file in the ``checkpoints``
+directory (for the command: :func:`checkpoint_dir`, a hidden directory beside ``--out``),
+named by its :func:`row_key`: a hash of the row's built scenario (its name left out) and of
+the code and library versions that ran it. ``resume`` takes finished rows (the checkpoints
+and a previously published ``sweep.parquet``, :func:`finished_rows`); a row whose key is
+among them is not run again. The command removes the checkpoints once the sweep is published.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import hashlib
+import io
+import itertools
+import json
+import logging
+import os
+import shutil
+import tomllib
+import uuid
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import MecanumError, MecanumWarning
+from .progress import Reporter, as_reporter, compiling_notice
+
+EXTRA = "pip install 'mecanum[sweep]'"
+"""What installs the sweep's optional dependencies (dask.distributed, pyarrow)."""
+PARQUET_NAME = "sweep.parquet"
+CSV_NAME = "sweep.csv"
+TABLE_NAMES = (PARQUET_NAME, CSV_NAME)
+WHEELS = ("fl", "fr", "rl", "rr")
+"""Column suffixes of kappa (per wheel: front left, front right, rear left, rear right)."""
+_META_KEY = b"mecanum.sweep"
+_CONNECT_TIMEOUT_S = 10.0
+
+Axes = Sequence[tuple[str, Sequence[Any]]]
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One run of a sweep: where it sits in the grid, its scenario and what it gave."""
+
+    index: int
+    """Position in the grid (row-major over the axes, as :func:`mecanum.batch.sweep_data`)."""
+    name: str
+    """The row's scenario name: ``<base name>-<index>``."""
+    values: dict[str, Any]
+    """The axis values of the row, by key (``"vision.seed": 3``)."""
+    metrics: dict[str, float]
+    """Every metric of the run (:attr:`mecanum.sim.SimResult.metrics`)."""
+    kappa: tuple[float, ...]
+    """The final effective-radius factors, per wheel (FL, FR, RL, RR)."""
+    counters: dict[str, int]
+    """The estimator's counters (:attr:`mecanum.sim.SimResult.counters`)."""
+    scenario: dict[str, Any]
+    """The row's scenario data (what :func:`mecanum.scenario.from_dict` built it from)."""
+    key: str
+    """:func:`row_key` of the row's scenario: rows with equal keys give equal results."""
+
+
+# --------------------------------------------------------------------------- axes
+
+
+def check_axes(axes: Axes) -> list[tuple[str, list[Any]]]:
+    """The axes as lists; a :class:`MecanumError` naming the ``--set`` axis for a key that is
+    not ``section.field``, a key given twice, or an axis without values (an empty range)."""
+    out: list[tuple[str, list[Any]]] = []
+    seen: set[str] = set()
+    for key, values in axes:
+        if not isinstance(key, str) or "." not in key or key.startswith(".") or key.endswith("."):
+            raise MecanumError(f"--set {key!r}: expected section.key")
+        if key in seen:
+            raise MecanumError(f"--set {key}: given twice (one --set per key)")
+        seen.add(key)
+        vals = list(values)
+        if not vals:
+            raise MecanumError(f"--set {key}: no values (an empty range or list)")
+        out.append((key, vals))
+    return out
+
+
+def cells(data: Mapping[str, Any], axes: Axes) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """``(values by key, scenario data)`` of every row, in grid order (see
+    :func:`mecanum.batch.sweep_data`), after :func:`check_axes`."""
+    from .batch import sweep_data
+
+    return sweep_data(data, check_axes(axes))
+
+
+def build(
+    row_cells: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]], source: str
+) -> list[Any]:
+    """The :class:`~mecanum.scenario.Scenario` of every cell; every problem of every cell
+    in one :class:`~mecanum.scenario.ScenarioError` (``<source> {values}: <problem>``)."""
+    from .scenario import ScenarioError, from_dict
+
+    problems: list[str] = []
+    scenarios = []
+    for values, d in row_cells:
+        try:
+            scenarios.append(from_dict(d, f"{source} {dict(values)}"))
+        except ScenarioError as exc:
+            problems.extend(f"{exc.source}: {line}" for line in exc.problems)
+    if problems:
+        raise ScenarioError(sorted(set(problems)))
+    return scenarios
+
+
+# --------------------------------------------------------------------------- identity
+
+
+def _feed(h: Any, obj: Any) -> None:
+    """Feed a canonical, exact encoding of ``obj`` into the hash ``h`` (dataclasses field by
+    field, arrays by their bytes, floats by their hex form)."""
+    if obj is None:
+        h.update(b"N;")
+    elif isinstance(obj, (bool, np.bool_)):
+        h.update(b"B1;" if obj else b"B0;")
+    elif isinstance(obj, (int, np.integer)):
+        h.update(b"I%d;" % int(obj))
+    elif isinstance(obj, (float, np.floating)):
+        h.update(b"F" + float(obj).hex().encode() + b";")
+    elif isinstance(obj, str):
+        b = obj.encode("utf-8", "surrogatepass")
+        h.update(b"S%d:" % len(b) + b)
+    elif isinstance(obj, Enum):
+        h.update(f"E{type(obj).__qualname__}.{obj.name};".encode())
+    elif isinstance(obj, np.ndarray):
+        h.update(f"A{obj.dtype.descr!r}{obj.shape!r}:".encode())
+        if obj.dtype.hasobject:
+            _feed(h, obj.tolist())
+        else:
+            h.update(np.ascontiguousarray(obj).tobytes())
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        _feed_fields(h, obj, {})
+    elif isinstance(obj, Mapping):
+        h.update(b"M%d{" % len(obj))
+        for k in sorted(obj, key=repr):
+            _feed(h, k)
+            _feed(h, obj[k])
+        h.update(b"}")
+    elif isinstance(obj, (list, tuple)):
+        h.update(b"L%d[" % len(obj))
+        for v in obj:
+            _feed(h, v)
+        h.update(b"]")
+    elif isinstance(obj, (set, frozenset)):
+        _feed(h, sorted(obj, key=repr))
+    elif callable(obj) and hasattr(obj, "__qualname__"):
+        h.update(f"C{getattr(obj, '__module__', '')}.{obj.__qualname__};".encode())
+    elif hasattr(obj, "__dict__"):
+        h.update(f"O{type(obj).__qualname__}".encode())
+        _feed(h, vars(obj))
+    else:
+        h.update(f"R{obj!r};".encode())
+
+
+def _feed_fields(h: Any, obj: Any, overrides: Mapping[str, Any]) -> None:
+    h.update(f"D{type(obj).__module__}.{type(obj).__qualname__}(".encode())
+    for f in dataclasses.fields(obj):
+        h.update(f.name.encode() + b"=")
+        _feed(h, overrides[f.name] if f.name in overrides else getattr(obj, f.name))
+    h.update(b")")
+
+
+@functools.lru_cache(maxsize=1)
+def code_identity() -> str:
+    """Hash of what computes a run: every source file of the package and the versions of
+    Python and of the libraries a run goes through. A result saved under another identity
+    is never reused."""
+    import platform
+    from importlib import metadata
+
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256(platform.python_version().encode())
+    for dist in ("numpy", "numba", "llvmlite", "scipy", "control", "robotpy-wpimath", "mujoco"):
+        try:
+            version = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            version = "-"
+        h.update(f"{dist}={version};".encode())
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0")
+        h.update(hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def row_key(scenario: Any) -> str:
+    """The identity of a run: a hash of the built :class:`~mecanum.scenario.Scenario` (every
+    field but its name, exactly: arrays by their bytes, floats bit for bit) and of
+    :func:`code_identity`. Two rows with the same key give the same results."""
+    h = hashlib.sha256(code_identity().encode())
+    _feed_fields(h, scenario, {"name": ""})
+    return h.hexdigest()[:40]
+
+
+def effective_overrides(scenario: Any) -> dict[str, Any]:
+    """The scenario's parameters as its estimator runs them, where they differ from the
+    sections as written: a section the estimator does not read (``[rectification]`` for a
+    non-rectifier, ``[kalman]`` and ``[wpilib]`` for all but their own estimator) at its
+    defaults; a rectifier's ``[rectification]`` with the preset's switches applied
+    (:meth:`~mecanum.scenario.Scenario.effective_rectification`) and, without symptomatic
+    rectification, the default low-pass time constant (the kernel reads it only then). The
+    name is left out."""
+    from .estimation import registry
+    from .params import RectificationParams
+
+    spec = registry.spec(scenario.estimator)
+    out: dict[str, Any] = {"name": ""}
+    if spec.family is registry.Family.RECTIFIER:
+        rect = scenario.effective_rectification()
+        if not rect.symptomatic:
+            default = RectificationParams().lowpass_time_constant
+            rect = dataclasses.replace(rect, lowpass_time_constant=default)
+        out["rectification"] = rect
+    else:
+        out["rectification"] = RectificationParams()
+    for section in ("kalman", "wpilib"):
+        if spec.params_section != section:
+            out[section] = type(getattr(scenario, section))()
+    return out
+
+
+def _effective_digest(scenario: Any) -> bytes:
+    h = hashlib.sha256()
+    _feed_fields(h, scenario, effective_overrides(scenario))
+    return h.digest()
+
+
+def idle_axes(axes: Axes, scenarios: Sequence[Any]) -> list[tuple[str, str]]:
+    """``(key, why)`` of every axis with more than one value along which the scenarios, as
+    their estimators run them (:func:`effective_overrides`), never change: for every
+    combination of the other axes, all its values build the same effective scenario."""
+    axes = [(k, list(v)) for k, v in axes]
+    if not scenarios:
+        return []
+    digests = [_effective_digest(sc) for sc in scenarios]
+    grid = list(itertools.product(*(range(len(v)) for _, v in axes)))
+    idle = []
+    for a, (key, values) in enumerate(axes):
+        if len(values) < 2:
+            continue
+        groups: dict[tuple[int, ...], bytes] = {}
+        changes = False
+        for pos, digest in zip(grid, digests, strict=True):
+            other = pos[:a] + pos[a + 1 :]
+            if groups.setdefault(other, digest) != digest:
+                changes = True
+                break
+        if not changes:
+            idle.append((key, _why_idle(key, values, scenarios)))
+    return idle
+
+
+def _why_idle(key: str, values: Sequence[Any], scenarios: Sequence[Any]) -> str:
+    from .estimation import registry
+
+    def digest(v: Any) -> bytes:
+        h = hashlib.sha256()
+        _feed(h, v)
+        return h.digest()
+
+    if len({digest(v) for v in values}) == 1:
+        return "its values are all the same"
+    section, field = key.split(".", 1)
+    ests = sorted({sc.estimator for sc in scenarios})
+    names = ", ".join(ests)
+    specs = [registry.spec(e) for e in ests]
+    if section == "rectification":
+        if all(s.family is not registry.Family.RECTIFIER for s in specs):
+            return f"the {names} estimator does not use [rectification]"
+        if field in ("symptomatic", "preventive") and all(s.rectification for s in specs):
+            return f"the {names} estimator sets {field} itself"
+        if field == "lowpass_time_constant":
+            return f"the {names} estimator runs without symptomatic rectification"
+    if section in ("kalman", "wpilib") and all(s.params_section != section for s in specs):
+        return f"the {names} estimator does not use [{section}]"
+    return "every value builds the same scenario"
+
+
+def warn_idle_axes(axes: Axes, scenarios: Sequence[Any]) -> list[str]:
+    """One :class:`~mecanum.errors.MecanumWarning` per axis of :func:`idle_axes`; returns
+    their keys."""
+    found = idle_axes(axes, scenarios)
+    for key, why in found:
+        warnings.warn(
+            MecanumWarning(f"--set {key}: changes nothing ({why}); its rows are identical runs"),
+            stacklevel=3,
+        )
+    return [k for k, _ in found]
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _discard(rows: np.ndarray) -> None:
+    """The log sink of a sweep's runs: the rows are not kept."""
+
+
+def run_one(scenario: Any) -> tuple[dict[str, float], tuple[float, ...], dict[str, int]]:
+    """``(metrics, kappa, counters)`` of :func:`mecanum.sim.simulate` of ``scenario`` (the
+    log is streamed away, not kept): the task a worker runs."""
+    from . import sim
+
+    res = sim.simulate(scenario, log_sink=_discard)
+    kappa = tuple(float(k) for k in np.asarray(res.kappa, dtype=float).ravel())
+    counters = {str(k): int(v) for k, v in res.counters.items()}
+    return dict(res.metrics), kappa, counters
+
+
+Outcome = tuple[dict[str, float], tuple[float, ...], dict[str, int]]
+Done = Callable[[str, Outcome], None]
+
+
+def dask_available() -> bool:
+    """Whether ``dask.distributed`` can be imported here."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _local_workers(workers: int | None) -> int:
+    w = (os.cpu_count() or 1) if workers is None else workers
+    if isinstance(w, bool) or not isinstance(w, int) or w < 1:
+        raise MecanumError(f"--workers: expected an integer >= 1, got {workers!r}")
+    return w
+
+
+def check_backend(scheduler: str | None, workers: int | None) -> None:
+    """Refuse, before anything runs, ``workers`` together with ``scheduler`` (a cluster has
+    its own workers), a ``workers`` below 1, and ``scheduler`` without dask installed."""
+    if scheduler is not None and workers is not None:
+        raise MecanumError(
+            "--workers: sets the threads of the local cluster; with --scheduler the "
+            "cluster's own workers run the sweep"
+        )
+    if scheduler is None:
+        _local_workers(workers)
+    elif not dask_available():
+        raise MecanumError(f"--scheduler needs dask.distributed: {EXTRA}")
+
+
+Execute = Callable[[Sequence[tuple[str, Any]], Done], None]
+
+
+@contextmanager
+def backend(scheduler: str | None, workers: int | None) -> Iterator[Execute]:
+    """Where the rows run, opened (a cluster connected or started) before the first one:
+    yields ``execute(jobs, done)``, which runs ``(key, scenario)`` jobs and calls
+    ``done(key, (metrics, kappa, counters))`` in this thread as each one ends."""
+    check_backend(scheduler, workers)
+    if not dask_available():
+        w = _local_workers(workers)
+        yield lambda jobs, done: _execute_threads(jobs, w, done)
+        return
+    from distributed import Client, LocalCluster
+
+    with ExitStack() as stack:
+        if scheduler is None:
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=1,
+                    threads_per_worker=_local_workers(workers),
+                    processes=False,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            )
+            client = stack.enter_context(Client(cluster, set_as_default=False))
+        else:
+            try:
+                client = Client(scheduler, timeout=_CONNECT_TIMEOUT_S, set_as_default=False)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                why = str(exc)[:160] or type(exc).__name__
+                raise MecanumError(f"--scheduler {scheduler}: cannot connect ({why})") from exc
+            stack.enter_context(client)
+        yield lambda jobs, done: _execute_dask(client, scheduler, jobs, done)
+
+
+def _execute_threads(jobs: Sequence[tuple[str, Any]], workers: int, done: Done) -> None:
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mecanum-sweep")
+    try:
+        futures = {pool.submit(run_one, sc): key for key, sc in jobs}
+        for f in as_completed(futures):
+            done(futures[f], f.result())
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _execute_dask(
+    client: Any, scheduler: str | None, jobs: Sequence[tuple[str, Any]], done: Done
+) -> None:
+    from distributed import as_completed
+
+    tag = uuid.uuid4().hex[:8]
+    futures = {
+        client.submit(run_one, sc, key=f"mecanum-row-{key[:16]}-{tag}", pure=False): key
+        for key, sc in jobs
+    }
+    try:
+        for f in as_completed(list(futures), loop=client.loop):
+            try:
+                outcome = f.result()
+            except ImportError as exc:
+                raise MecanumError(
+                    f"a worker of {scheduler or 'the local cluster'} cannot import "
+                    f"{getattr(exc, 'name', None) or exc}: every worker needs the same "
+                    "mecanum installation"
+                ) from exc
+            done(futures[f], outcome)
+    except BaseException:
+        client.cancel(list(futures))
+        raise
+
+
+def _as_finished(resume: Any) -> dict[str, SweepRow]:
+    if resume is None or resume is False:
+        return {}
+    if isinstance(resume, (str, os.PathLike)):
+        resume = finished_rows(resume)
+    if isinstance(resume, Mapping):
+        resume = resume.values()
+    return {r.key: r for r in resume}
+
+
+def run_cells(
+    row_cells: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]],
+    *,
+    source: str,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Reporter | Callable[[str], None] | None = None,
+    resume: Any = None,
+    checkpoints: str | os.PathLike[str] | None = None,
+    scenarios: Sequence[Any] | None = None,
+) -> list[SweepRow]:
+    """Run given ``(values, scenario data)`` cells (any list, not only a grid; see
+    :func:`run_sweep` for the arguments). ``scenarios``: the cells' built scenarios, if
+    already built (else :func:`build` builds them, raising every problem at once)."""
+    row_cells = [(dict(v), dict(d)) for v, d in row_cells]
+    if scenarios is None:
+        scenarios = build(row_cells, source)
+    keys = [row_key(sc) for sc in scenarios]
+    finished = _as_finished(resume)
+    outcomes: dict[str, Outcome] = {
+        k: (dict(r.metrics), tuple(r.kappa), dict(r.counters))
+        for k, r in finished.items()
+        if k in set(keys)
+    }
+    jobs: dict[str, Any] = {}
+    for k, sc in zip(keys, scenarios, strict=True):
+        if k not in outcomes and k not in jobs:
+            jobs[k] = sc
+    rep = as_reporter(progress)
+    if outcomes:
+        reused = sum(k in outcomes for k in keys)
+        rep.say(f"resume: {reused} of {len(keys)} rows finished before, {len(jobs)} to run")
+    ckpt = Path(checkpoints) if checkpoints is not None else None
+    by_key = {k: i for i, k in reversed(list(enumerate(keys)))}
+
+    def row(i: int, outcome: Outcome) -> SweepRow:
+        values, data = row_cells[i]
+        metrics, kappa, counters = outcome
+        return SweepRow(
+            index=i,
+            name=str(data.get("name", scenarios[i].name)),
+            values=dict(values),
+            metrics=dict(metrics),
+            kappa=tuple(kappa),
+            counters=dict(counters),
+            scenario=data,
+            key=keys[i],
+        )
+
+    if jobs:
+        with backend(scheduler, workers) as execute:
+            if scheduler is None:
+                compiling_notice(rep)
+            with rep.bar(len(jobs), "sweep") as bar:
+
+                def done(key: str, outcome: Outcome) -> None:
+                    outcomes[key] = outcome
+                    r = row(by_key[key], outcome)
+                    if ckpt is not None:
+                        save_checkpoint(r, ckpt)
+                    bar.step(note=r.name)
+
+                execute(list(jobs.items()), done)
+    return [row(i, outcomes[k]) for i, k in enumerate(keys)]
+
+
+def run_sweep(
+    data: Mapping[str, Any],
+    axes: Axes,
+    *,
+    source: str,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Reporter | Callable[[str], None] | None = None,
+    resume: Any = None,
+    checkpoints: str | os.PathLike[str] | None = None,
+) -> list[SweepRow]:
+    """Run ``data`` (scenario data, as :func:`mecanum.scenario.read` gives it) for every
+    combination of ``axes`` (``[(key, values)]``, as :func:`mecanum.batch.parse_axis`);
+    one :class:`SweepRow` per combination, in grid order.
+
+    Before anything runs: the axes are checked (:func:`check_axes`: an empty range is
+    refused), every row is built and validated (all problems of all rows in one
+    :class:`~mecanum.scenario.ScenarioError`, each line ``<source> {values}: ...``), and an
+    axis that changes nothing gets a :class:`~mecanum.errors.MecanumWarning`
+    (:func:`warn_idle_axes`).
+
+    ``scheduler``: the address of a ``dask.distributed`` scheduler to run on; None: a local
+    cluster of ``workers`` threads (default: the machine's cores; see the module docstring).
+    ``progress``: a :class:`~mecanum.progress.Reporter`, a callable(str) or None (quiet);
+    a bar over the runs. ``resume``: finished rows to reuse (an iterable of
+    :class:`SweepRow`, or an output directory: its :func:`finished_rows`); a row whose
+    :func:`row_key` is among theirs is not run again. ``checkpoints``: a directory where each
+    row is saved as it finishes (:func:`save_checkpoint`; created when the first one
+    finishes), None: not saved.
+    """
+    axes = check_axes(axes)
+    check_backend(scheduler, workers)
+    row_cells = cells(data, axes)
+    scenarios = build(row_cells, source)
+    warn_idle_axes(axes, scenarios)
+    return run_cells(
+        row_cells,
+        source=source,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        resume=resume,
+        checkpoints=checkpoints,
+        scenarios=scenarios,
+    )
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def checkpoint_dir(out: str | os.PathLike[str]) -> Path:
+    """Where a sweep into ``out`` saves its finished rows: ``.<name>.sweep-resume`` beside
+    ``out`` (outside it, because ``out`` is published whole by one rename)."""
+    o = Path(os.path.abspath(os.fspath(out)))
+    return o.parent / f".{o.name}.sweep-resume"
+
+
+def _row_toml(r: SweepRow) -> str:
+    from .scenario import dumps
+
+    return dumps(
+        {
+            "key": r.key,
+            "index": r.index,
+            "name": r.name,
+            "kappa": list(r.kappa),
+            "metrics": r.metrics,
+            "counters": r.counters,
+            "values": r.values,
+            "scenario": r.scenario,
+        }
+    )
+
+
+def save_checkpoint(r: SweepRow, directory: str | os.PathLike[str]) -> Path:
+    """Save one finished row as ``<key>.toml`` in ``directory`` (created if needed), written
+    atomically: an interrupted sweep leaves whole files only."""
+    from .output import atomic_write_text
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    return atomic_write_text(d / f"{r.key}.toml", _row_toml(r))
+
+
+def _row_from_mapping(m: Mapping[str, Any]) -> SweepRow:
+    kappa = tuple(float(k) for k in m["kappa"])
+    metrics = dict(m["metrics"])
+    counters = {str(k): int(v) for k, v in m["counters"].items()}
+    if not all(isinstance(v, (int, float)) for v in metrics.values()):
+        raise ValueError("metrics: expected numbers")
+    return SweepRow(
+        index=int(m["index"]),
+        name=str(m["name"]),
+        values=dict(m["values"]),
+        metrics=metrics,
+        kappa=kappa,
+        counters=counters,
+        scenario=dict(m["scenario"]),
+        key=str(m["key"]),
+    )
+
+
+def read_checkpoints(directory: str | os.PathLike[str]) -> list[SweepRow]:
+    """The rows saved in a checkpoint directory (a file that cannot be read as one, or
+    whose name is not its key, is ignored: that row runs again)."""
+    d = Path(directory)
+    rows = []
+    for p in sorted(d.glob("*.toml")) if d.is_dir() else []:
+        try:
+            r = _row_from_mapping(tomllib.loads(p.read_text(encoding="utf-8")))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, tomllib.TOMLDecodeError):
+            continue
+        if r.key == p.stem:
+            rows.append(r)
+    return rows
+
+
+def finished_rows(out: str | os.PathLike[str]) -> list[SweepRow]:
+    """Every row a sweep into ``out`` can reuse: its checkpoints (:func:`checkpoint_dir`) and
+    the rows of a published ``out/sweep.parquet`` (when pyarrow is installed)."""
+    rows = read_checkpoints(checkpoint_dir(out))
+    table = Path(out) / PARQUET_NAME
+    if table.is_file():
+        try:
+            rows += read_table(table)
+        except ImportError:
+            pass
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise MecanumError(f"--resume: {table}: not a sweep table ({str(exc)[:120]})") from exc
+    return rows
+
+
+def clear_checkpoints(out: str | os.PathLike[str]) -> None:
+    """Remove the checkpoints of a sweep into ``out`` (after it was published)."""
+    shutil.rmtree(checkpoint_dir(out), ignore_errors=True)
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _axis_kind(values: Sequence[Any]) -> str:
+    """How an axis column holds its values: ``bool``, ``int``, ``float``, ``str`` (one
+    scalar type; ints among floats as floats) or ``toml`` (the TOML literal of each)."""
+    types = {type(v) for v in values}
+    if types == {bool}:
+        return "bool"
+    if types == {int}:
+        return "int"
+    if types and types <= {int, float}:
+        return "float"
+    if types == {str}:
+        return "str"
+    return "toml"
+
+
+def _inline(value: Any) -> str:
+    from .scenario import _toml_value
+
+    return _toml_value(value)
+
+
+def _axis_value(kind: str, value: Any) -> Any:
+    if kind == "toml":
+        return _inline(value)
+    if kind == "float":
+        return float(value)
+    return value
+
+
+def _columns(rows: Sequence[SweepRow], keys: Sequence[str]) -> tuple[dict[str, Any], dict]:
+    """The table's columns (name -> list of cells) and the metadata that reads them back."""
+    metric_names: list[str] = []
+    counter_names: list[str] = []
+    for r in rows:
+        metric_names += [m for m in r.metrics if m not in metric_names]
+        counter_names += [c for c in r.counters if c not in counter_names]
+    n_kappa = max((len(r.kappa) for r in rows), default=len(WHEELS))
+    kappa_names = [
+        f"kappa_{WHEELS[i]}" if n_kappa == len(WHEELS) else f"kappa_{i}" for i in range(n_kappa)
+    ]
+    kinds = {k: _axis_kind([r.values.get(k) for r in rows]) for k in keys}
+    from .scenario import dumps
+
+    cols: dict[str, list[Any]] = {
+        "index": [r.index for r in rows],
+        "scenario": [r.name for r in rows],
+        "estimator": [_estimator(r.scenario) for r in rows],
+    }
+    for k in keys:
+        cols[k] = [_axis_value(kinds[k], r.values.get(k)) for r in rows]
+    for m in metric_names:
+        cols[m] = [r.metrics.get(m) for r in rows]
+    for i, name in enumerate(kappa_names):
+        cols[name] = [r.kappa[i] if i < len(r.kappa) else None for r in rows]
+    for c in counter_names:
+        cols[f"counters.{c}"] = [r.counters.get(c) for r in rows]
+    cols["row_key"] = [r.key for r in rows]
+    cols["scenario_toml"] = [dumps(r.scenario) for r in rows]
+    meta = {
+        "version": 1,
+        "axes": {k: kinds[k] for k in keys},
+        "metrics": metric_names,
+        "kappa": kappa_names,
+        "counters": counter_names,
+    }
+    return cols, meta
+
+
+def _estimator(data: Mapping[str, Any]) -> str:
+    from .estimation import registry
+
+    table = data.get("estimator")
+    kind = table.get("kind") if isinstance(table, Mapping) else None
+    return str(kind) if kind is not None else registry.DEFAULT
+
+
+def _csv_cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def tables_csv(rows: Sequence[SweepRow], axes: Axes | Sequence[str]) -> str:
+    """``sweep.csv``: one row per run (columns as :func:`write_tables`); floats exactly
+    (``repr``), booleans ``true``/``false``, a missing counter empty."""
+    cols, _ = _columns(rows, _keys(axes))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(list(cols))
+    for i in range(len(rows)):
+        w.writerow([_csv_cell(c[i]) for c in cols.values()])
+    return buf.getvalue()
+
+
+def _keys(axes: Axes | Sequence[str]) -> list[str]:
+    return [a if isinstance(a, str) else a[0] for a in axes]
+
+
+def _pyarrow():
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError as exc:
+        raise ImportError(f"sweep.parquet needs pyarrow: {EXTRA}") from exc
+    return pa, pq
+
+
+def write_tables(
+    rows: Sequence[SweepRow], axes: Axes | Sequence[str], directory: str | os.PathLike[str]
+) -> dict[str, Path]:
+    """Write ``sweep.parquet`` and ``sweep.csv`` into ``directory`` (a directory being built:
+    see :func:`mecanum.output.building`); returns the paths by file name.
+
+    One row per run, in grid order: ``index``, ``scenario`` (the row's name), ``estimator``,
+    one column per axis (its value; a list or a mix of types as its TOML literal), every
+    metric, ``kappa_fl`` ... ``kappa_rr``, ``counters.<name>`` for every counter,
+    ``row_key`` (:func:`row_key`) and ``scenario_toml`` (the row's whole scenario as TOML:
+    ``mecanum simulate`` runs it as it is). Without pyarrow only ``sweep.csv`` is written,
+    with a :class:`~mecanum.errors.MecanumWarning` naming the extra."""
+    d = Path(directory)
+    keys = _keys(axes)
+    paths = {}
+    try:
+        pa, pq = _pyarrow()
+    except ImportError as exc:
+        warnings.warn(MecanumWarning(f"{PARQUET_NAME} not written: {exc}"), stacklevel=2)
+    else:
+        cols, meta = _columns(rows, keys)
+        table = pa.table({name: pa.array(c) for name, c in cols.items()})
+        table = table.replace_schema_metadata({_META_KEY: json.dumps(meta).encode()})
+        pq.write_table(table, d / PARQUET_NAME)
+        paths[PARQUET_NAME] = d / PARQUET_NAME
+    from .output import write_text
+
+    write_text(d / CSV_NAME, tables_csv(rows, keys))
+    paths[CSV_NAME] = d / CSV_NAME
+    return dict(sorted(paths.items(), key=lambda kv: TABLE_NAMES.index(kv[0])))
+
+
+def read_table(path: str | os.PathLike[str]) -> list[SweepRow]:
+    """The rows of a ``sweep.parquet`` written by :func:`write_tables` (needs pyarrow)."""
+    _, pq = _pyarrow()
+    table = pq.read_table(path)
+    meta = json.loads((table.schema.metadata or {})[_META_KEY])
+    rows = []
+    for rec in table.to_pylist():
+        values = {}
+        for k, kind in meta["axes"].items():
+            v = rec[k]
+            values[k] = tomllib.loads(f"v = {v}")["v"] if kind == "toml" else v
+        rows.append(
+            SweepRow(
+                index=int(rec["index"]),
+                name=str(rec["scenario"]),
+                values=values,
+                metrics={m: rec[m] for m in meta["metrics"] if rec[m] is not None},
+                kappa=tuple(float(rec[k]) for k in meta["kappa"] if rec[k] is not None),
+                counters={
+                    c: int(rec[f"counters.{c}"])
+                    for c in meta["counters"]
+                    if rec[f"counters.{c}"] is not None
+                },
+                scenario=tomllib.loads(rec["scenario_toml"]),
+                key=str(rec["row_key"]),
+            )
+        )
+    return rows
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def sweep_to_dir(
+    data: Mapping[str, Any],
+    axes: Axes,
+    out: str | os.PathLike[str],
+    *,
+    source: str,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Reporter | Callable[[str], None] | None = None,
+    resume: bool = False,
+) -> tuple[list[SweepRow], dict[str, Path]]:
+    """``mecanum sweep``: :func:`run_sweep` into the output directory ``out``, published
+    whole (:func:`mecanum.output.building`) with :func:`write_tables`.
+
+    Each row is saved as it finishes in :func:`checkpoint_dir` ``(out)``; with ``resume``,
+    the rows found there and in a published ``out/sweep.parquet`` (:func:`finished_rows`)
+    are not run again. The checkpoints are removed once the tables are published; an
+    interrupted or failed sweep keeps them (and says so)."""
+    from .output import building, check_out_dir
+
+    target = check_out_dir(out, "--out")
+    rep = as_reporter(progress)
+    done = finished_rows(target) if resume else None
+    ckpt = checkpoint_dir(target)
+    try:
+        rows = run_sweep(
+            data,
+            axes,
+            source=source,
+            scheduler=scheduler,
+            workers=workers,
+            progress=rep,
+            resume=done,
+            checkpoints=ckpt,
+        )
+    except BaseException:
+        saved = len(list(ckpt.glob("*.toml"))) if ckpt.is_dir() else 0
+        if saved:
+            rep.say(f"{saved} finished rows saved in {ckpt}: --resume skips them")
+        raise
+    with building(target, "--out") as tmp:
+        names = write_tables(rows, axes, tmp)
+    clear_checkpoints(target)
+    return rows, {name: target / name for name in names}
