@@ -180,3 +180,24 @@ def test_the_logged_correction_is_the_papers_low_pass() -> None:
     assert np.all(np.abs(d) > 0.0)
     np.testing.assert_allclose(d[1:] / d[:-1], math.exp(-0.01 / tf), rtol=1e-6)
     assert abs(cx[np.searchsorted(t, 5.99)]) > 0.005  # the slip's drift is being corrected
+
+
+def test_the_outputs_are_documented_column_by_column() -> None:
+    import re
+
+    from mecanum.layout import LOG_UNITS
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenario.md").read_text("utf-8")
+    body = text.split("\n## Outputs\n", 1)[1].split("\n## ", 1)[0]
+    for name in output.RUN_FILES:
+        assert f"| `{name}` |" in body, name
+    for c in LOG_COLUMNS:
+        group = re.sub(r"[1-4]", "1", c), re.sub(r"[1-4]", "4", c)
+        assert (
+            f"| `{c}` | {LOG_UNITS[c]} |" in body
+            or f"| `{group[0]}` … `{group[1]}` | {LOG_UNITS[c]} |" in body
+        ), c
+    for name, unit, _ in output.FIX_COLUMNS:
+        assert f"| `{name}` | {unit} |" in body, name
+    for verdict in output.VERDICTS:
+        assert f"| `{verdict}` |" in body, verdict

@@ -58,8 +58,7 @@ VERDICTS = {
     "accepted": "used by the estimator",
     "rejected": "failed the estimator's consistency test (doubt gate) and was not used",
     "agreed": "failed the test but agreed with the rejected fix before it: used as a re-anchor",
-    "forced": "used as a re-anchor after max_rejections rejections in a row (the learned "
-    "factors are forgotten)",
+    "forced": "used as a re-anchor after max_rejections rejections in a row",
     "late": "older than the estimator's history when it arrived: not used",
     "future": "stamped after the estimator's newest sample (a clock error): not used",
     "unused": "the estimator uses no fixes (odometry, oracles)",
