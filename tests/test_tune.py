@@ -185,3 +185,59 @@ def test_tune_bad_input_exits_2_without_output(tmp_path, capsys, extra, needle) 
     assert code == 2
     assert needle in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_default_lowpass_is_the_tuned_law_at_the_vision_period() -> None:
+    from mecanum.estimation import registry
+    from mecanum.params import RectificationParams
+
+    both = registry.spec(registry.BOTH)
+    assert registry.default_lowpass(both, 3.0) == pytest.approx(0.567 * 3.0**0.146)
+    assert registry.default_lowpass(both, 10.0) == pytest.approx(0.567 * 10.0**0.146)
+    sym = registry.spec(registry.SYMPTOMATIC)
+    assert registry.default_lowpass(sym, 7.0) == pytest.approx(0.03)
+    assert registry.default_lowpass(registry.spec(registry.RECTIFIED), 3.0) == 4.0
+    unset = RectificationParams()
+    assert unset.lowpass_time_constant is None
+    got = registry.rectification_for(both, unset, 6.0).lowpass_time_constant
+    assert got == pytest.approx(0.567 * 6.0**0.146)
+    given = RectificationParams(lowpass_time_constant=2.5)
+    assert registry.rectification_for(both, given, 6.0).lowpass_time_constant == 2.5
+
+
+def test_a_scenario_without_tf_runs_the_law_of_its_vision_period() -> None:
+    base = {
+        "name": "law",
+        "timing": {"duration": 3.0},
+        "trajectory": {"kind": "step", "target": [0.3, 0.0, 0.0]},
+        "slip": {"kind": "constant"},
+        "vision": {"period": 1.0},
+        "estimator": {"kind": "both"},
+    }
+    sc = from_dict(base)
+    assert sc.effective_rectification().lowpass_time_constant == pytest.approx(0.567)
+    explicit = dict(base, rectification={"lowpass_time_constant": 0.567})
+    # the run with T_f unset is the run with the law's T_f written out
+    a = simulate(sc).metrics
+    b = simulate(from_dict({**explicit, "rectification": {"lowpass_time_constant": 0.567}}))
+    assert a == b.metrics
+
+
+def test_the_documented_law_is_the_one_the_estimators_use() -> None:
+    from pathlib import Path
+
+    from mecanum.estimation import registry
+
+    doc = json.loads(
+        (Path(__file__).resolve().parents[1] / "docs" / "tune" / "law.json").read_text()
+    )
+    assert doc["param"] == TF and doc["over"] == TV and doc["relative_to"] == "oracle"
+    law = doc["laws"]["both"]
+    a, b = registry.TUNED_LOWPASS[registry.BOTH]
+    assert a == pytest.approx(law["a"], abs=5e-4) and b == pytest.approx(law["b"], abs=5e-4)
+    for name in (registry.SYMPTOMATIC, registry.BOTH_PAPER):
+        fitted = doc["laws"][name]
+        assert fitted["a"] is None  # no interior optimum: the grid's shortest T_f everywhere
+        shortest = {o["grid"] for o in fitted["optima"]}
+        assert registry.TUNED_LOWPASS[name] == (min(shortest), 0.0)
+        assert all(o["edge"] for o in fitted["optima"])

@@ -31,7 +31,7 @@ from . import __version__
 from .errors import MecanumError
 from .estimation import registry
 from .output import building, print_progress, write_text
-from .params import PLANT_KINDS
+from .params import PLANT_KINDS, WpilibParams
 from .progress import Reporter, as_reporter, compiling_notice
 from .report import tables
 from .scenario import dumps, from_dict
@@ -390,6 +390,28 @@ def skipped_lines(skipped: Sequence[str]) -> list[str]:
     ]
 
 
+def tuning_paragraph(vision_period: float = IDEAL_VISION["period"]) -> str:
+    """How the defaults of the tuned estimators were chosen (one paragraph): WPILib's
+    standard deviations by :func:`run_sweep`, every symptomatic T_f by ``mecanum tune``,
+    both by the lowest mean tracking-RMS ratio to the oracle."""
+    wp = WpilibParams()
+    tfs = ", ".join(
+        f"`{name}` {registry.default_lowpass(registry.spec(name), vision_period):.3g} s"
+        for name in registry.TUNED_LOWPASS
+    )
+    laws = "; ".join(
+        f"`{name}` {a:g} x T_v^{b:g}" if b else f"`{name}` {a:g} s at every T_v"
+        for name, (a, b) in registry.TUNED_LOWPASS.items()
+    )
+    return (
+        "Tuned defaults, one procedure for all: the setting with the lowest mean tracking-RMS "
+        "ratio to the oracle over these scenarios. WPILib: state std "
+        f"{wp.state_std[0]:g}, vision std {wp.vision_std[0]:g} (`--sweep-wpilib`). The "
+        f"symptomatic low-pass T_f at T_v = {vision_period:g} s: {tfs} (`mecanum tune` over "
+        f"T_v = 1-10 s, with the traction floor and three seeds: {laws}; docs/tune/tune.md)."
+    )
+
+
 def compare_markdown(rows: Sequence[Mapping[str, Any]], *, heading_level: int = 1) -> str:
     """compare.md: title, command, what was run, the table and one paragraph per scenario."""
     h = "#" * heading_level
@@ -411,6 +433,8 @@ def compare_markdown(rows: Sequence[Mapping[str, Any]], *, heading_level: int = 
         "settings on every scenario. Tracking = true - reference, estimation = estimate - "
         "true (Euclidean, sampled every position-loop period); jump = largest change of "
         "(estimate - true) between servo samples; ratio = tracking RMS / the oracle's.",
+        "",
+        tuning_paragraph(),
         "",
         compare_table(rows),
     ]
