@@ -196,6 +196,11 @@ def test_step_figures_plot_the_logged_kappa_on_shared_axes(plots, results) -> No
     limits = [[(ax.get_xlim(), ax.get_ylim()) for ax in plots[f].axes] for f in STEP_FILES]
     assert limits[0] == limits[1] == limits[2]
     assert len(limits[0]) == 4
+    # ... and the same place on the page (legends of the same width), so they overlay
+    for f in STEP_FILES:
+        plots[f].canvas.draw()
+    boxes = [[ax.get_window_extent().bounds for ax in plots[f].axes] for f in STEP_FILES]
+    assert boxes[0] == boxes[1] == boxes[2]
 
 
 def test_step_captions_quote_the_runs(results) -> None:

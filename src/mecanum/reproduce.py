@@ -260,8 +260,8 @@ def _fig15_caption(results: dict[str, SimResult]) -> str:
         "Fig. 15 - benchmark under varying slip (Fig. 14) with symptomatic + per-wheel "
         "preventive rectification (`both`). Left: the paths. Right: the kappa_i it learned "
         "against the true 1 - s_i (after the first fix |kappa_i - (1 - s_i)| is "
-        f"{1e3 * float(err.mean()):.1f} e-3 on average, {1e3 * float(err.max()):.1f} e-3 at "
-        "most: the front/rear split is not observable on every move), and the heading error."
+        f"{float(err.mean()):.3f} on average, {float(err.max()):.3f} at most: the front/rear "
+        "split is not observable on every move), and the heading error."
     )
 
 
@@ -396,6 +396,7 @@ def odometry_story(results: dict[str, SimResult]) -> str:
     far = float(np.hypot(*bench.sample(np.linspace(0, bench.duration, 2001))[0][:, :2].T).max())
     rect_err = _tracking_norm(rect)
     t_max = float(rect.column("t")[int(np.argmax(rect_err))])
+    t_fix = _first_fix(rect)
     mm = 1e3
     return "\n".join(
         [
@@ -430,8 +431,12 @@ def odometry_story(results: dict[str, SimResult]) -> str:
             'its "slight error" is what its own rectified system makes (right panel, '
             f"`both-paper`): RMS {mm * mr['tracking_position_rms_m']:.1f} mm, final "
             f"{mm * mr['tracking_position_final_m']:.1f} mm, at most "
-            f"{mm * mr['tracking_position_max_m']:.1f} mm at t = {t_max:.1f} s, when the "
-            "first fix has just arrived (dead reckoning before it).",
+            f"{mm * mr['tracking_position_max_m']:.1f} mm at t = {t_max:.1f} s"
+            + (
+                f", the end of the dead reckoning before the first fix (t = {t_fix:g} s)."
+                if abs(t_max - t_fix) <= 0.5
+                else "."
+            ),
             "",
         ]
     )

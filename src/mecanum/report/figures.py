@@ -238,7 +238,7 @@ def step_rectification(
             color=_RUN_COLORS[k % len(_RUN_COLORS)],
             linewidth=2.2 if own else 1.0,
             alpha=1.0 if own else 0.8,
-            label=label + (" (this figure)" if own else ""),
+            label=label,
         )
     ax.axhline(0.0, color="0.3", linewidth=0.6)
     ax.axvspan(0.0, first_fix, color="0.85", alpha=0.5, label="before the first fix")
@@ -246,7 +246,7 @@ def step_rectification(
     lo, hi = _limits([*gaps, np.zeros(1)], pad=0.08, floor=5.0)
     ax.set_ylim(lo, hi)
     ax.set_ylabel(f"true {axis} - target (mm)")
-    _legend_beside(ax)
+    _legend_beside(ax, title="bold: this figure's run", title_fontsize="small")
 
     ax = axes[2]
     kappa, truth = kappa_columns(result)
