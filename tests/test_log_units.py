@@ -201,3 +201,18 @@ def test_the_outputs_are_documented_column_by_column() -> None:
         assert f"| `{name}` | {unit} |" in body, name
     for verdict in output.VERDICTS:
         assert f"| `{verdict}` |" in body, verdict
+
+
+@pytest.mark.skipif(
+    __import__("importlib").util.find_spec("wpimath") is None,
+    reason="robotpy-wpimath is not installed (pip install 'mecanum[wpilib]')",
+)
+def test_a_python_level_estimator_gets_its_verdicts_from_its_own_counters() -> None:
+    """WPILib (stepped from Python) trusts every fix it gets, and ignores those older than
+    its 1.5 s history: 2 s of latency makes every fix late."""
+    for latency, verdict in ((0.0, "accepted"), (2.0, "late")):
+        r = _bench("wpilib", timing={"duration": 12.0}, vision={"period": 3.0, "latency": latency})
+        v = list(r.fix_table["verdict"])
+        assert v and set(v) == {verdict}, (latency, v)
+        key = "fixes_used" if verdict == "accepted" else "late_fixes"
+        assert len(v) == r.counters[key]

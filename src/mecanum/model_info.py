@@ -222,8 +222,8 @@ def damp_block(table: dict[str, object]) -> str:
 
 
 DAMP_NOTE = (
-    "natural frequency wn, damping ratio zeta and time constant tau = 1/(zeta wn) of every "
-    "pole (python-control damp;\na discrete pole z through its equivalent continuous pole "
+    "natural frequency wn, damping ratio zeta and time constant tau = 1/(zeta wn) of every pole\n"
+    "(python-control damp; a discrete pole z through its equivalent continuous pole\n"
     "s = ln(z)/T_s; an integrator: wn 0, zeta -, tau inf)\n"
 )
 
