@@ -442,3 +442,35 @@ def test_without_pyarrow_only_the_csv_is_written_with_a_warning(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MecanumWarning)
         assert sweep.finished_rows(out) == []  # the CSV is not read back: nothing to resume
+
+
+def test_a_failing_row_names_itself_and_keeps_the_finished_rows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    real = mecanum.sim.simulate
+
+    def failing(scenario, log_sink=None):
+        if scenario.name == "sw-3":
+            raise MecanumError("timing.servo_period: boom\nsecond line")
+        return real(scenario, log_sink=log_sink)
+
+    monkeypatch.setattr(mecanum.sim, "simulate", failing)
+    scenario = _write(tmp_path)
+    out = tmp_path / "out"
+    argv = ["sweep", str(scenario), "--set", "vision.seed=0:4", "--workers", "1"]
+    assert cli.main([*argv, "--out", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("mecanum:")]
+    assert err == [
+        "mecanum: error: sw-3: timing.servo_period: boom",
+        "mecanum: error: sw-3: second line",
+    ]
+    assert not out.exists() and len(list(sweep.checkpoint_dir(out).glob("*.toml"))) == 3
+
+
+def test_the_command_line_imports_no_dask() -> None:
+    import subprocess
+
+    heavy = "{'distributed', 'dask', 'pyarrow', 'mecanum.sweep'}"
+    code = f"import sys, mecanum.cli; print(sorted({heavy} & set(sys.modules)))"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"

@@ -15,17 +15,17 @@ processes, because the compiled loop releases the GIL (``nogil``, see
 :func:`mecanum.batch.simulate_many`), so threads use every core for the part of a run that
 costs, while a process cluster pays for spawning each worker, importing numpy, numba and
 mecanum there and loading the compiled kernels from the disk cache, and holds a copy of
-all of it per worker. Measured on this 2-core machine (shared with other jobs, so the figures
-are noisy; wall time including the cluster's start), 8 runs of
-``examples/benchmark_constant_both.toml`` with ``vision.seed=0:8``: serial 0.3-0.9 s,
-threads 0.4-0.9 s after a 0.3 s start, processes 4-10 s (about 2-4 s of it to start the
-workers; more when the workers first have to compile). 8 runs of 400 s each: serial
-1.3-2.5 s, threads 1.6-2.9 s, processes 8-15 s. The part of a run that holds the GIL
-(preparing it: trajectory sampling, the servo design; ~1/3 of these short runs) does not run
-in parallel on threads; for rows whose estimator or plant runs in Python (``wpilib``,
+all of it per worker. Measured on the 2-core development machine (shared with other jobs,
+load ~4: noisy figures), wall time of a fresh process including dask's import and the
+cluster's start, 8 runs of ``examples/benchmark_constant_both.toml`` with
+``vision.seed=0:8``: serial 0.63 s, ``LocalCluster(processes=False)`` with 2 threads 1.1 s,
+``LocalCluster(processes=True)`` with 2 single-threaded workers 7.5 s; the same 8 runs at
+400 s each: 2.0 s, 1.3 s and 5.3 s (docs/sweep.md). The part of a run that holds the GIL
+(preparing it: trajectory sampling, the servo design; ~1/3 of a short run) does not run in
+parallel on threads; for rows whose estimator or plant runs in Python (``wpilib``,
 ``mujoco``: the GIL is held every tick) start a cluster of single-threaded worker processes
-yourself and give its address. Without ``dask`` installed (``pip install 'mecanum[sweep]'``)
-the same local default runs on a plain thread pool (same results); only ``scheduler`` needs
+and give its address. Without ``dask`` installed (``pip install 'mecanum[sweep]'``) the
+local default runs on a plain thread pool (same results); only ``scheduler`` needs
 the extra.
 
 **Exactly the serial results.** Every row is one :func:`mecanum.sim.simulate` of the row's
@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import MecanumError, MecanumWarning
+from .errors import MecanumError, MecanumWarning, SimulationDiverged
 from .progress import Reporter, as_reporter, compiling_notice
 
 EXTRA = "pip install 'mecanum[sweep]'"
@@ -423,14 +423,26 @@ def backend(scheduler: str | None, workers: int | None) -> Iterator[Execute]:
         yield lambda jobs, done: _execute_dask(client, scheduler, jobs, done)
 
 
+def _result(future: Any, scenario: Any) -> Outcome:
+    """A finished job's outcome; a :class:`MecanumError` of the run names its row."""
+    try:
+        return future.result()
+    except SimulationDiverged:
+        raise
+    except MecanumError as exc:
+        lines = str(exc).splitlines() or [type(exc).__name__]
+        raise MecanumError("\n".join(f"{scenario.name}: {ln}" for ln in lines)) from exc
+
+
 def _execute_threads(jobs: Sequence[tuple[str, Any]], workers: int, done: Done) -> None:
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mecanum-sweep")
     try:
-        futures = {pool.submit(run_one, sc): key for key, sc in jobs}
+        futures = {pool.submit(run_one, sc): (key, sc) for key, sc in jobs}
         for f in as_completed(futures):
-            done(futures[f], f.result())
+            key, sc = futures[f]
+            done(key, _result(f, sc))
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
 
@@ -442,20 +454,21 @@ def _execute_dask(
 
     tag = uuid.uuid4().hex[:8]
     futures = {
-        client.submit(run_one, sc, key=f"mecanum-row-{key[:16]}-{tag}", pure=False): key
+        client.submit(run_one, sc, key=f"mecanum-row-{key[:16]}-{tag}", pure=False): (key, sc)
         for key, sc in jobs
     }
     try:
         for f in as_completed(list(futures), loop=client.loop):
+            key, sc = futures[f]
             try:
-                outcome = f.result()
+                outcome = _result(f, sc)
             except ImportError as exc:
                 raise MecanumError(
                     f"a worker of {scheduler or 'the local cluster'} cannot import "
                     f"{getattr(exc, 'name', None) or exc}: every worker needs the same "
                     "mecanum installation"
                 ) from exc
-            done(futures[f], outcome)
+            done(key, outcome)
     except BaseException:
         client.cancel(list(futures))
         raise
@@ -490,10 +503,11 @@ def run_cells(
         scenarios = build(row_cells, source)
     keys = [row_key(sc) for sc in scenarios]
     finished = _as_finished(resume)
+    wanted = set(keys)
     outcomes: dict[str, Outcome] = {
         k: (dict(r.metrics), tuple(r.kappa), dict(r.counters))
         for k, r in finished.items()
-        if k in set(keys)
+        if k in wanted
     }
     jobs: dict[str, Any] = {}
     for k, sc in zip(keys, scenarios, strict=True):
@@ -853,6 +867,10 @@ def read_table(path: str | os.PathLike[str]) -> list[SweepRow]:
 # --------------------------------------------------------------------------- the command
 
 
+def _saved(directory: Path) -> set[str]:
+    return {p.name for p in directory.glob("*.toml")} if directory.is_dir() else set()
+
+
 def sweep_to_dir(
     data: Mapping[str, Any],
     axes: Axes,
@@ -877,6 +895,7 @@ def sweep_to_dir(
     rep = as_reporter(progress)
     done = finished_rows(target) if resume else None
     ckpt = checkpoint_dir(target)
+    before = _saved(ckpt)
     try:
         rows = run_sweep(
             data,
@@ -889,9 +908,9 @@ def sweep_to_dir(
             checkpoints=ckpt,
         )
     except BaseException:
-        saved = len(list(ckpt.glob("*.toml"))) if ckpt.is_dir() else 0
-        if saved:
-            rep.say(f"{saved} finished rows saved in {ckpt}: --resume skips them")
+        saved = _saved(ckpt)
+        if saved - before:  # rows of this run among them
+            rep.say(f"{len(saved)} finished rows saved in {ckpt}: --resume skips them")
         raise
     with building(target, "--out") as tmp:
         names = write_tables(rows, axes, tmp)
