@@ -11,8 +11,10 @@ every 3 s the same fix of the true pose (ideal, or 10 mm / 0.01 rad noise, 100 m
 WPILib is best-tuned per scenario: its state and vision standard deviations are swept
 ({0.01, 0.03, 0.1, 0.3} x {0.003, 0.01, 0.03, 0.1, 0.3, 0.9}) and the lowest estimation RMS
 is kept. ``SlipAwareMecanumDrivePoseEstimator`` runs with its defaults and the fixes' true
-standard deviation. Printed: estimation RMS (estimate - true, m), the largest estimate
-jump (|change of (estimate - true)| between samples, m) and the ratio WPILib / ours.
+standard deviation. Printed: estimation RMS (estimate - true, m) over the whole run and
+from the first fix's arrival on (before it nobody has seen a fix: both dead-reckon the
+first 3 s, which dominates whole-run figures), the largest estimate jump (|change of
+(estimate - true)| between samples, m) and the ratios WPILib / ours.
 """
 
 from __future__ import annotations
@@ -63,14 +65,16 @@ def fixes(rec, period: float, latency: float, sigma: float, seed: int = 0):
     return out
 
 
-def _score(est_poses, true_poses):
+def _score(est_poses, true_poses, first: int = 0):
+    """(estimation RMS, largest jump, estimation RMS from sample ``first`` on), m."""
     err = est_poses[:, :2] - true_poses[:, :2]
-    rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    sq = np.sum(err**2, axis=1)
+    rms = float(np.sqrt(np.mean(sq)))
     jump = float(np.max(np.hypot(*np.diff(err, axis=0).T)))
-    return rms, jump
+    return rms, jump, float(np.sqrt(np.mean(sq[first:])))
 
 
-def run(estimator_factory, rec, fx) -> tuple[float, float]:
+def run(estimator_factory, rec, fx) -> tuple[float, float, float]:
     from wpimath.geometry import Pose2d, Rotation2d
     from wpimath.kinematics import MecanumDriveWheelPositions
 
@@ -93,7 +97,7 @@ def run(estimator_factory, rec, fx) -> tuple[float, float]:
             est.addVisionMeasurement(Pose2d(p[0], p[1], Rotation2d(float(p[2]))), float(tc) + 1.0)
         e = est.getEstimatedPosition()
         out[i] = (e.X(), e.Y(), e.rotation().radians())
-    return _score(out, poses)
+    return _score(out, poses, min(fx) if fx else 0)
 
 
 def main() -> int:
@@ -120,7 +124,7 @@ def main() -> int:
         for label, latency, sigma in (("ideal", 0.0, 0.0), ("noisy", 0.1, 0.01)):
             fx = fixes(rec, 3.0, latency, sigma)
             best = min(
-                (
+                (  # best-tuned: the lowest whole-run estimation RMS
                     run(
                         lambda g, w, p, s=s, v=v, kin=kin: MecanumDrivePoseEstimator(
                             kin, g, w, p, (s, s, s), (v, v, v)
@@ -143,13 +147,15 @@ def main() -> int:
             )
             rows.append((f"{slip_name}-{label}", best, ours))
     print(
-        f"{'scenario':<18} {'WPILib rms':>11} {'jump':>8} {'(state, vision)':>16} "
-        f"{'ours rms':>9} {'jump':>8} {'ratio':>6}"
+        f"{'scenario':<18} {'WPILib rms':>11} {'jump':>8} {'after fix 1':>11} "
+        f"{'(state, vision)':>16} {'ours rms':>9} {'jump':>8} {'after fix 1':>11} "
+        f"{'ratio':>6} {'after':>6}"
     )
-    for name, ((w_rms, w_jump), s, v), (o_rms, o_jump) in rows:
+    for name, ((w_rms, w_jump, w_after), s, v), (o_rms, o_jump, o_after) in rows:
         print(
-            f"{name:<18} {1e3 * w_rms:9.2f}mm {1e3 * w_jump:6.2f}mm {f'({s:g}, {v:g})':>16} "
-            f"{1e3 * o_rms:7.2f}mm {1e3 * o_jump:6.2f}mm {w_rms / o_rms:6.2f}"
+            f"{name:<18} {1e3 * w_rms:9.2f}mm {1e3 * w_jump:6.2f}mm {1e3 * w_after:9.2f}mm "
+            f"{f'({s:g}, {v:g})':>16} {1e3 * o_rms:7.2f}mm {1e3 * o_jump:6.2f}mm "
+            f"{1e3 * o_after:9.2f}mm {w_rms / o_rms:6.2f} {w_after / o_after:6.2f}"
         )
     return 0
 
