@@ -119,7 +119,7 @@ def kappa_columns(result: SimResult) -> tuple[np.ndarray, np.ndarray]:
 
 def method_name(result: SimResult) -> str:
     """What estimated the pose of a run, in words with its scenario name:
-    "symptomatic (T_f = 4 s) + per-wheel preventive ('both')"."""
+    "symptomatic (T_f = 4 s) + per-wheel preventive" and the name, quoted, in brackets."""
     sc = result.scenario
     spec = registry.spec(sc.estimator)
     if spec.family is registry.Family.RECTIFIER:
