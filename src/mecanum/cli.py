@@ -440,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--relative-to",
-        default="oracle",
+        default=registry.ORACLE,
         metavar="ESTIMATOR",
         help="divide each run's metric by this estimator's on the same scenario "
         "(oracle; 'none': the raw metric)",
