@@ -241,3 +241,14 @@ def test_the_documented_law_is_the_one_the_estimators_use() -> None:
         shortest = {o["grid"] for o in fitted["optima"]}
         assert registry.TUNED_LOWPASS[name] == (min(shortest), 0.0)
         assert all(o["edge"] for o in fitted["optima"])
+
+
+def test_tune_refuses_workers_with_a_scheduler(tmp_path, capsys) -> None:
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT)
+    out = tmp_path / "out"
+    args = ["tune", str(path), "--param", f"{TF}=1,2", "--over", f"{TV}=1", "--out", str(out)]
+    code = cli.main([*args, "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--workers" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()

@@ -256,7 +256,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         relative_to=relative,
     )
     command = "mecanum " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else "mecanum tune"
-    engine = tune.local_engine(args.workers)
+    engine = tune.sweep_engine(args.scheduler, args.workers)
     report = tune.run(
         args.scenario, spec, args.out, command=command, engine=engine, progress=_progress
     )
@@ -446,7 +446,14 @@ def build_parser() -> argparse.ArgumentParser:
         "(oracle; 'none': the raw metric)",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
-    p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="a dask.distributed scheduler (tcp://host:8786) to run on (default: this "
+        "machine, threads); needs mecanum[sweep]",
+    )
+    p.add_argument("--workers", type=int, default=None, help="local threads (default: all cores)")
     p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser(

@@ -43,6 +43,11 @@ ESTIMATORS = registry.names(paper=True)
 SLIP_SCENARIOS = ("constant", "uneven", "varying")
 """Slip scenarios of the benchmark matrix (see :func:`mecanum.slip.scenario`)."""
 
+PAPER_LOWPASS_S = 4.0
+"""T_f (s) of every symptomatic row of the benchmark matrix: the paper's configuration (the
+design reference's 4 s), not the estimators' tuned defaults (``mecanum compare`` runs those;
+:data:`mecanum.estimation.registry.TUNED_LOWPASS`)."""
+
 STEP_TARGET = (1.0, 0.0, 0.0)
 """Target pose of the step experiments (x m, y m, theta rad)."""
 
@@ -97,7 +102,8 @@ def benchmark_name(slip: str, estimator: str) -> str:
 def benchmark_matrix() -> list[tuple[str, dict[str, Any]]]:
     """Every estimator of :data:`ESTIMATORS` on every slip scenario of
     :data:`SLIP_SCENARIOS`: benchmark trajectory (ending 5 s after move G), ideal fixes
-    every 3 s, default vehicle and controller. Ordered by slip scenario, then estimator."""
+    every 3 s, default vehicle and controller, the paper's T_f = 4 s for the symptomatic
+    rows (:data:`PAPER_LOWPASS_S`). Ordered by slip scenario, then estimator."""
     out = []
     for slip in SLIP_SCENARIOS:
         for est in ESTIMATORS:
@@ -109,6 +115,8 @@ def benchmark_matrix() -> list[tuple[str, dict[str, Any]]]:
                 "vision": dict(IDEAL_VISION),
                 "estimator": {"kind": est},
             }
+            if registry.spec(est).lowpass_law is not None:
+                data["rectification"] = {"lowpass_time_constant": PAPER_LOWPASS_S}
             out.append((name, data))
     return out
 

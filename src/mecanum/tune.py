@@ -22,7 +22,8 @@ deviations, so every estimator is tuned the same way:
   law is fitted, and the report says so.
 
 Every run is an ordinary simulation (:func:`mecanum.sim.simulate` results, seeded): the
-cells run through :mod:`mecanum.batch` on the machine's cores.
+cells run on the sweep engine (:mod:`mecanum.sweep`: a ``dask.distributed`` cluster given
+by its address, else this machine's cores), identical runs once.
 
 Outputs (published whole, see :mod:`mecanum.output`): ``tune.csv`` (every run: estimator,
 outer, inner, scenario, the ``--set`` values, the metric and the reference's),
@@ -206,7 +207,7 @@ Engine = Callable[[Sequence[Mapping[str, Any]], Reporter], list[Mapping[str, flo
 
 
 def local_engine(workers: int | None = None) -> Engine:
-    """Runs on this machine's cores with :func:`mecanum.batch.simulate_many`."""
+    """Runs on this machine's cores with :func:`mecanum.batch.simulate_many` (no dask)."""
 
     def engine(datas: Sequence[Mapping[str, Any]], rep: Reporter) -> list[Mapping[str, float]]:
         from .batch import simulate_many
@@ -215,6 +216,27 @@ def local_engine(workers: int | None = None) -> Engine:
         with rep.bar(len(scenarios), "tune") as bar:
             results = simulate_many(scenarios, workers=workers, progress=lambda k, n: bar.step())
         return [r.metrics for r in results]
+
+    return engine
+
+
+def sweep_engine(scheduler: str | None = None, workers: int | None = None) -> Engine:
+    """Runs on the sweep engine (:func:`mecanum.sweep.run_cells`): ``scheduler`` a
+    ``dask.distributed`` cluster's address, else the local default (threads); runs whose
+    scenarios are identical (a seed an ideal-fix file does not use) run once."""
+    from . import sweep
+
+    sweep.check_backend(scheduler, workers)
+
+    def engine(datas: Sequence[Mapping[str, Any]], rep: Reporter) -> list[Mapping[str, float]]:
+        rows = sweep.run_cells(
+            [({}, d) for d in datas],
+            source="tune",
+            scheduler=scheduler,
+            workers=workers,
+            progress=rep,
+        )
+        return [r.metrics for r in rows]
 
     return engine
 
@@ -356,7 +378,7 @@ def tune(
     """Run the tune (see the module docstring); ``files`` are ``(name, scenario data)``."""
     rep = as_reporter(progress)
     runs = plan(files, spec)
-    run_engine = local_engine() if engine is None else engine
+    run_engine = sweep_engine() if engine is None else engine
     compiling_notice(rep)
     metrics = run_engine([r.data for r in runs], rep)
     rows = measure(runs, spec, metrics)
