@@ -177,6 +177,16 @@ def _cmd_model(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- reproduce / compare
 
 
+PLOTS_EXTRA = "pip install 'mecanum[plots]'"
+"""What installs matplotlib, which the figure-writing commands need."""
+
+
+def _is_matplotlib(exc: ImportError) -> bool:
+    """Whether an ImportError is matplotlib missing (or blocked)."""
+    name = getattr(exc, "name", None) or ""
+    return name == "matplotlib" or name.startswith("matplotlib.") or "matplotlib" in str(exc)
+
+
 def _lazy(module: str, command: str) -> Callable[..., Path]:
     """``mecanum.<module>.run``, imported only when the command runs."""
     try:
@@ -184,6 +194,8 @@ def _lazy(module: str, command: str) -> Callable[..., Path]:
     except ImportError as exc:
         if isinstance(exc, ModuleNotFoundError) and exc.name == f"mecanum.{module}":
             why = f"mecanum.{module} is not part of this installation"
+        elif _is_matplotlib(exc):
+            why = f"it draws figures with matplotlib: {PLOTS_EXTRA}"
         else:
             why = f"importing mecanum.{module} failed: {exc}"
         raise _CommandUnavailable(f"the {command!r} command is not available ({why})") from exc
@@ -271,7 +283,8 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     try:
         animate = importlib.import_module("mecanum.animate")
     except ImportError as exc:
-        raise _CommandUnavailable(f"the 'animate' command is not available ({exc})") from exc
+        why = f"it draws with matplotlib: {PLOTS_EXTRA}" if _is_matplotlib(exc) else str(exc)
+        raise _CommandUnavailable(f"the 'animate' command is not available ({why})") from exc
     path, summary = animate.run(
         args.scenario,
         args.gif,

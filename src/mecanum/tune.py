@@ -636,6 +636,12 @@ def run(
     the path of tune.md."""
     from .scenario import read
 
+    try:  # the figures come last: refuse before the runs, not after
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise MecanumError(
+            "tune: writes its heatmaps with matplotlib: pip install 'mecanum[plots]'"
+        ) from exc
     files = [(Path(p).stem, read(p)) for p in paths]
     if len({name for name, _ in files}) != len(files):
         raise MecanumError("tune: two scenario files have the same name")

@@ -1,0 +1,127 @@
+"""matplotlib is an extra (``mecanum[plots]``): only the figure-writing modules import it,
+the commands that draw refuse in one line without it, and the rest runs."""
+
+from __future__ import annotations
+
+import ast
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from mecanum import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "mecanum"
+
+DRAWING = {"report/figures.py", "animate.py", "tune.py"}
+"""The modules allowed to import matplotlib (tune only inside its figure function)."""
+
+
+def _imports_matplotlib(tree: ast.AST) -> list[ast.AST]:
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import) and any(
+            a.name.split(".")[0] == "matplotlib" for a in node.names
+        ):
+            out.append(node)
+        if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "matplotlib":
+            out.append(node)
+    return out
+
+
+def test_only_the_drawing_modules_import_matplotlib() -> None:
+    users = {
+        p.relative_to(SRC).as_posix()
+        for p in SRC.rglob("*.py")
+        if _imports_matplotlib(ast.parse(p.read_text("utf-8")))
+    }
+    assert users == DRAWING
+    # tune imports it only inside functions (its tables and laws need no matplotlib)
+    tree = ast.parse((SRC / "tune.py").read_text("utf-8"))
+    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+    assert _imports_matplotlib(ast.Module(body=top, type_ignores=[])) == []
+
+
+def test_matplotlib_is_an_extra_not_a_dependency() -> None:
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["project"]
+    assert not any(d.startswith("matplotlib") for d in meta["dependencies"])
+    assert any(d.startswith("matplotlib") for d in meta["optional-dependencies"]["plots"])
+    readme = (ROOT / "README.md").read_text("utf-8")
+    first_command = next(line for line in readme.splitlines() if "mecanum reproduce" in line)
+    assert "plots" in first_command
+
+
+@pytest.fixture
+def no_matplotlib(monkeypatch):
+    """matplotlib missing: blocked, and the modules that already imported it forgotten.
+
+    python-control imports matplotlib itself (see the last test), so it is imported first:
+    what is checked is that our drawing commands name the extra."""
+    import control  # noqa: F401
+
+    from mecanum import batch, scenario, sim  # noqa: F401
+
+    for name in list(sys.modules):
+        if name.split(".")[0] == "matplotlib" or name in (
+            "mecanum.reproduce",
+            "mecanum.report.figures",
+            "mecanum.animate",
+        ):
+            monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+
+
+SHORT = """\
+name = "short"
+
+[timing]
+duration = 1.0
+
+[trajectory]
+kind = "step"
+target = [0.2, 0.0, 0.0]
+
+[estimator]
+kind = "symptomatic"
+"""
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["reproduce", "--out", "{out}"],
+        ["animate", "{scenario}", "--out", "{out}.gif"],
+        [
+            "tune",
+            "{scenario}",
+            "--param",
+            "rectification.lowpass_time_constant=1,2",
+            "--over",
+            "vision.period=1",
+            "--out",
+            "{out}",
+        ],
+    ],
+)
+def test_drawing_commands_without_matplotlib_name_the_extra(
+    tmp_path, capsys, no_matplotlib, argv
+) -> None:
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SHORT)
+    out = tmp_path / "out"
+    code = cli.main([a.format(scenario=scenario, out=out) for a in argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "mecanum[plots]" in err[0], err
+    assert not list(tmp_path.glob("out*"))
+
+
+def test_python_control_still_requires_matplotlib() -> None:
+    """Why a vehicle install is not lean yet: python-control (the servo design) requires
+    matplotlib and imports pyplot on ``import control``. When this fails, python-control has
+    made matplotlib optional: check that ``mecanum simulate`` runs without it and say so."""
+    from importlib.metadata import requires
+
+    assert any(r.split(";")[0].strip().startswith("matplotlib") for r in requires("control"))
