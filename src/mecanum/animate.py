@@ -42,7 +42,7 @@ from PIL import Image
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 from .kinematics import jacobian
-from .output import atomic_write_bytes
+from .output import atomic_write_bytes, check_writable_parent
 from .progress import Reporter, as_reporter, compiling_notice
 from .sim import SimResult, simulate
 
@@ -93,13 +93,7 @@ def check_gif_path(path: str | os.PathLike[str], option: str = "--out") -> Path:
         raise MecanumError(f"{option}: {text}: expected a file name ending in .gif")
     if out.is_dir():
         raise MecanumError(f"{option}: {text} is an existing directory, expected a .gif file")
-    base = out.parent
-    while not base.exists() and base.parent != base:
-        base = base.parent
-    if not base.is_dir():
-        raise MecanumError(f"{option}: {text}: {base} is a file, not a directory")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise MecanumError(f"{option}: {text}: cannot write in {base} (permission denied)")
+    check_writable_parent(out, option, text)
     return out
 
 

@@ -328,6 +328,13 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
             f"{option}: {text} is the working directory or one of its parents; expected a "
             "directory of its own"
         )
+    check_writable_parent(out, option, text)
+    return out
+
+
+def check_writable_parent(out: Path, option: str, text: str) -> None:
+    """Refuse (naming ``option`` and the path as given, ``text``) an absolute output path
+    whose nearest existing ancestor is a file, or a directory we cannot write in."""
     base = out.parent
     while not base.exists() and base.parent != base:
         base = base.parent
@@ -335,7 +342,6 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
         raise MecanumError(f"{option}: {text}: {base} is a file, not a directory")
     if not os.access(base, os.W_OK | os.X_OK):
         raise MecanumError(f"{option}: {text}: cannot write in {base} (permission denied)")
-    return out
 
 
 @contextmanager
