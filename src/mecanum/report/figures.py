@@ -227,19 +227,12 @@ def step_rectification(
     _legend_beside(ax)
 
     ax = axes[1]
-    gaps = []
-    for k, (label, r) in enumerate(runs):
-        gap = 1e3 * (r.column(f"{axis}_true") - r.column(f"{axis}_ref"))
-        gaps.append(gap[r.column("t") >= first_fix])
-        own = r is result
-        ax.plot(
-            r.column("t"),
-            gap,
-            color=_RUN_COLORS[k % len(_RUN_COLORS)],
-            linewidth=2.2 if own else 1.0,
-            alpha=1.0 if own else 0.8,
-            label=label,
+    gaps = [
+        gap[r.column("t") >= first_fix]
+        for r, gap in _plot_runs(
+            ax, runs, result, lambda r: r.column(f"{axis}_true") - r.column(f"{axis}_ref")
         )
+    ]
     ax.axhline(0.0, color="0.3", linewidth=0.6)
     ax.axvspan(0.0, first_fix, color="0.85", alpha=0.5, label="before the first fix")
     _mark_fixes(ax, fixes, label=False)
@@ -258,17 +251,7 @@ def step_rectification(
 
     if detail:
         ax = axes[3]
-        for k, (label, r) in enumerate(runs):
-            err = 1e3 * (r.column(f"{axis}_est") - r.column(f"{axis}_true"))
-            own = r is result
-            ax.plot(
-                r.column("t"),
-                err,
-                color=_RUN_COLORS[k % len(_RUN_COLORS)],
-                linewidth=2.2 if own else 1.0,
-                alpha=1.0 if own else 0.8,
-                label=label,
-            )
+        _plot_runs(ax, runs, result, lambda r: r.column(f"{axis}_est") - r.column(f"{axis}_true"))
         ax.axhline(0.0, color="0.3", linewidth=0.6)
         _mark_fixes(ax, fixes, label=False)
         ax.set_ylim(
@@ -279,6 +262,25 @@ def step_rectification(
     axes[-1].set_xlabel("time (s)")
     axes[-1].set_xlim(0.0, max(float(r.column("t")[-1]) for _, r in runs))
     return fig
+
+
+def _plot_runs(ax: Axes, runs, result: SimResult, quantity) -> list[tuple[SimResult, np.ndarray]]:
+    """``quantity(run)`` (m) of every run in mm against time, this figure's run (``result``)
+    bold; returns (run, values in mm)."""
+    out = []
+    for k, (label, r) in enumerate(runs):
+        values = 1e3 * quantity(r)
+        own = r is result
+        ax.plot(
+            r.column("t"),
+            values,
+            color=_RUN_COLORS[k % len(_RUN_COLORS)],
+            linewidth=2.2 if own else 1.0,
+            alpha=1.0 if own else 0.8,
+            label=label,
+        )
+        out.append((r, values))
+    return out
 
 
 def _plot_kappa(ax: Axes, t: np.ndarray, kappa: np.ndarray, truth: np.ndarray) -> None:
