@@ -521,7 +521,10 @@ def render_report(
         "## Benchmark: every estimator on every slip scenario",
         "",
         "Benchmark trajectory (moves A-G, then 5 s at rest), default vehicle and "
-        "controller, ideal fixes every 3 s. `both` = symptomatic + per-wheel preventive.",
+        "controller, ideal fixes every 3 s. `both` = symptomatic + per-wheel preventive, "
+        "`both-paper` = symptomatic + the paper's one beta. The paper's configuration: "
+        f"T_f = {PAPER_LOWPASS_S:g} s for every symptomatic row; the estimators' tuned "
+        "defaults run in the comparison below.",
         "",
     ]
     rows = []
