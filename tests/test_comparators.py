@@ -209,13 +209,18 @@ def test_comparison_matrix_is_data() -> None:
 
 
 def test_ideal_cells_are_the_reproduce_benchmark_cells() -> None:
-    """reproduce can hand its benchmark results to the comparison (same simulation)."""
+    """reproduce can hand its benchmark results to the comparison (same simulation), except
+    the symptomatic rows: reproduce runs the paper's T_f = 4 s, the comparison the tuned
+    defaults."""
     from mecanum import reproduce
+    from mecanum.estimation import registry
 
     bench = {compare.scenario_key(d) for _, d in reproduce.benchmark_matrix()}
     ideal = [(s, e, d) for s, e, d in compare.comparison_matrix() if s.endswith("-ideal")]
     shared = [e for _, e, d in ideal if compare.scenario_key(d) in bench]
-    assert sorted(shared) == sorted(list(reproduce.ESTIMATORS) * 3)
+    untuned = [e for e in reproduce.ESTIMATORS if registry.spec(e).lowpass_law is None]
+    assert set(untuned) == {"oracle", "odometry", "preventive-paper", "preventive-per-wheel"}
+    assert sorted(shared) == sorted(untuned * 3)
 
 
 def _fake_result(rms: float, counters: dict | None = None) -> SimpleNamespace:
