@@ -474,3 +474,33 @@ def test_the_command_line_imports_no_dask() -> None:
     code = f"import sys, mecanum.cli; print(sorted({heavy} & set(sys.modules)))"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    ("sections", "axis", "idle"),
+    [
+        ({"vision": {"period": 0.5}}, "vision.seed", True),  # exact fixes: nothing drawn
+        ({"vision": {"period": 0.5, "dropout": 0.2}}, "vision.seed", False),
+        ({"vision": {"period": 0.5, "outliers": 0.2}}, "vision.seed", False),
+        ({"vision": {"period": 0.5, "noise_heading": 0.01}}, "vision.seed", False),
+        ({"encoder": {}}, "encoder.seed", True),
+        ({"encoder": {"noise_rad": 1e-4}}, "encoder.seed", False),
+        ({"faults": {}}, "faults.seed", True),
+        ({"faults": {"glitch_rate": 0.5}}, "faults.seed", False),
+        ({"faults": {"fix_latency_jitter": 0.05}}, "faults.seed", False),
+    ],
+)
+def test_a_seed_that_draws_nothing_changes_nothing(sections, axis, idle) -> None:
+    data = {**BASE, **sections}
+    axes = [(axis, [0, 1, 2])]
+    found = sweep.idle_axes(axes, _built(data, axes))
+    assert [k for k, _ in found] == ([axis] if idle else [])
+    if idle:
+        assert "seed draws nothing" in found[0][1]
+    if idle:  # and it really is so: the runs are identical
+        section = axis.split(".")[0]
+        a, b = (
+            simulate(from_dict({**data, section: {**data.get(section, {}), "seed": s}}))
+            for s in (0, 1)
+        )
+        assert a.metrics == b.metrics

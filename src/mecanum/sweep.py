@@ -244,8 +244,9 @@ def effective_overrides(scenario: Any) -> dict[str, Any]:
     non-rectifier, ``[kalman]`` and ``[wpilib]`` for all but their own estimator) at its
     defaults; a rectifier's ``[rectification]`` with the preset's switches applied
     (:meth:`~mecanum.scenario.Scenario.effective_rectification`) and, without symptomatic
-    rectification, the default low-pass time constant (the kernel reads it only then). The
-    name is left out."""
+    rectification, the default low-pass time constant (the kernel reads it only then); the
+    seed of a section that draws nothing at random (:data:`_SEED_DRAWS`) as 0. The name is
+    left out."""
     from .estimation import registry
     from .params import RectificationParams
 
@@ -262,7 +263,30 @@ def effective_overrides(scenario: Any) -> dict[str, Any]:
     for section in ("kalman", "wpilib"):
         if spec.params_section != section:
             out[section] = type(getattr(scenario, section))()
+    for section, draws in _SEED_DRAWS.items():
+        params = getattr(scenario, section)
+        if not draws(params):  # nothing is drawn at random: the seed changes nothing
+            out[section] = dataclasses.replace(out.get(section, params), seed=0)
     return out
+
+
+_SEED_DRAWS: dict[str, Callable[[Any], bool]] = {
+    "vision": lambda v: (
+        v.enabled and (v.noise_xy > 0 or v.noise_heading > 0 or v.dropout > 0 or v.outliers > 0)
+    ),
+    "encoder": lambda e: e.noise_rad > 0,
+    "faults": lambda f: (
+        f.glitch_rate > 0
+        or f.rate_noise > 0
+        or f.fix_latency_jitter > 0
+        or f.stale_fraction > 0
+        or f.future_fraction > 0
+        or f.burst_length > 1.0
+    ),
+}
+"""Whether a section's seed draws anything: the vision fixes' noise, dropouts and outliers
+(``sensors.plan_fixes``), the encoders' angle noise, the faults' glitches, rate noise and fix
+timing. A seed that draws nothing is compared as 0."""
 
 
 def _effective_digest(scenario: Any) -> bytes:
@@ -319,6 +343,13 @@ def _why_idle(key: str, values: Sequence[Any], scenarios: Sequence[Any]) -> str:
             return f"the {names} estimator runs without symptomatic rectification"
     if section in ("kalman", "wpilib") and all(s.params_section != section for s in specs):
         return f"the {names} estimator does not use [{section}]"
+    if field == "seed" and section in _SEED_DRAWS:
+        what = {
+            "vision": "the fixes have no noise, dropouts or outliers",
+            "encoder": "the encoders have no noise",
+            "faults": "no fault draws anything at random",
+        }[section]
+        return f"{what}, so the seed draws nothing"
     return "every value builds the same scenario"
 
 
