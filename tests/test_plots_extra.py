@@ -70,6 +70,9 @@ def no_matplotlib(monkeypatch):
             "mecanum.animate",
         ):
             monkeypatch.delitem(sys.modules, name)
+    import mecanum.report
+
+    monkeypatch.delattr(mecanum.report, "figures", raising=False)  # the loaded submodule
     monkeypatch.setitem(sys.modules, "matplotlib", None)
 
 
