@@ -525,10 +525,12 @@ def run_cells(
     resume: Any = None,
     checkpoints: str | os.PathLike[str] | None = None,
     scenarios: Sequence[Any] | None = None,
+    label: str = "sweep",
 ) -> list[SweepRow]:
     """Run given ``(values, scenario data)`` cells (any list, not only a grid; see
     :func:`run_sweep` for the arguments). ``scenarios``: the cells' built scenarios, if
-    already built (else :func:`build` builds them, raising every problem at once)."""
+    already built (else :func:`build` builds them, raising every problem at once);
+    ``label``: the progress bar's."""
     row_cells = [(dict(v), dict(d)) for v, d in row_cells]
     if scenarios is None:
         scenarios = build(row_cells, source)
@@ -569,7 +571,7 @@ def run_cells(
         with backend(scheduler, workers) as execute:
             if scheduler is None:
                 compiling_notice(rep)
-            with rep.bar(len(jobs), "sweep") as bar:
+            with rep.bar(len(jobs), label) as bar:
 
                 def done(key: str, outcome: Outcome) -> None:
                     outcomes[key] = outcome

@@ -235,6 +235,7 @@ def sweep_engine(scheduler: str | None = None, workers: int | None = None) -> En
             scheduler=scheduler,
             workers=workers,
             progress=rep,
+            label="tune",
         )
         return [r.metrics for r in rows]
 
