@@ -342,3 +342,25 @@ def test_without_wpimath_the_comparison_skips_wpilib_and_says_so(tmp_path, monke
     with pytest.raises(MecanumError, match="--sweep-wpilib"):
         cmp.run(tmp_path / "cmp2", progress=lines.append, sweep_wpilib=True)
     assert not (tmp_path / "cmp2").exists()
+
+
+def test_without_wpimath_the_reproduce_report_says_what_it_skipped(monkeypatch) -> None:
+    """report.md's comparators section names the missing extra, and how each tuned default
+    was chosen."""
+    import sys
+
+    from mecanum import reproduce
+
+    monkeypatch.setitem(sys.modules, "wpimath", None)
+    rows = compare.compare_rows(
+        {
+            ("constant-ideal", "oracle"): _fake_result(0.001),
+            ("constant-ideal", "kalman"): _fake_result(0.002),
+        }
+    )
+    text = reproduce.comparators_section(rows)
+    assert "Skipped, not installed here: `wpilib` (pip install 'mecanum[wpilib]')." in text
+    assert "Tuned defaults, one procedure for all" in text
+    monkeypatch.delitem(sys.modules, "wpimath")
+    if importlib.util.find_spec("wpimath") is not None:
+        assert "Skipped" not in reproduce.comparators_section(rows)

@@ -583,12 +583,23 @@ def comparators_section(rows: Sequence[dict[str, Any]]) -> str:
         "filter against the oracle (true pose) on the benchmark, each with its default "
         "settings: the table of `mecanum compare` (its full output, with the scenario "
         "files, is in [compare/compare.md](compare/compare.md)). `*-ideal` rows are the "
-        "benchmark runs above; `varying-realistic` has noisy (10 mm, 0.5 deg), late "
+        "benchmark runs above but for the symptomatic estimators, which run their tuned T_f "
+        "here; `varying-realistic` has noisy (10 mm, 0.5 deg), late "
         "(100 ms), dropped (10 %) and outlying (2 %, 0.5 m) fixes. Ratio = tracking RMS / "
         "the oracle's on the same scenario.",
         "",
+        compare.tuning_paragraph(),
+        "",
         compare.compare_table(rows),
     ]
+    ran = {r["estimator"] for r in rows}
+    lines += compare.skipped_lines(
+        [
+            e
+            for e in compare.ESTIMATORS
+            if e not in ran and not registry.available(registry.spec(e))
+        ]
+    )
     for scen in scenarios:
         lines += [compare.scenario_summary(scen, rows), ""]
     return "\n".join(lines)
