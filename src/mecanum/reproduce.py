@@ -594,11 +594,7 @@ def comparators_section(rows: Sequence[dict[str, Any]]) -> str:
     ]
     ran = {r["estimator"] for r in rows}
     lines += compare.skipped_lines(
-        [
-            e
-            for e in compare.ESTIMATORS
-            if e not in ran and not registry.available(registry.spec(e))
-        ]
+        [e for e in compare.ESTIMATORS if e not in ran and not registry.available(registry.spec(e))]
     )
     for scen in scenarios:
         lines += [compare.scenario_summary(scen, rows), ""]
