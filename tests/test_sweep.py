@@ -504,3 +504,16 @@ def test_a_seed_that_draws_nothing_changes_nothing(sections, axis, idle) -> None
             for s in (0, 1)
         )
         assert a.metrics == b.metrics
+
+
+def test_a_problem_of_every_row_is_one_line(tmp_path: Path, capsys) -> None:
+    scenario = _write(tmp_path, BASE)
+    argv = ["sweep", str(scenario), "--set", "rectification.lowpas=1,2", "--set", "vision.seed=0:3"]
+    assert cli.main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith("(every row)") and "rectification.lowpas" in err[0]
+    argv = ["sweep", str(scenario), "--set", "vision.period=0.5,1e9,2e9,3e9,4e9"]
+    assert cli.main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4  # four distinct problems (the value is in each line), one each
+    assert not (tmp_path / "o").exists()

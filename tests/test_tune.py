@@ -56,10 +56,10 @@ def _synthetic_engine(calls: list[int]):
     """Metric = 1 + (ln T_f - ln(0.4 T_v^0.6))^2 for a rectifier (exactly quadratic in
     log T_f, so the refined optimum is exact), 2 for the oracle: score = metric / 2."""
 
-    def engine(datas, rep):
-        calls.append(len(datas))
+    def engine(runs, rep):
+        calls.append(len(runs))
         out = []
-        for d in datas:
+        for d in (r.data for r in runs):
             tv = d["vision"]["period"]
             if d["estimator"]["kind"] == "oracle":
                 out.append({"tracking_position_rms_m": 2.0})
@@ -252,3 +252,17 @@ def test_tune_refuses_workers_with_a_scheduler(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert code == 2 and "--workers" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_scenario_problem_names_at_most_three_runs(tmp_path, capsys) -> None:
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT)
+    args = ["tune", str(path), "--out", str(tmp_path / "o"), "--over", f"{TV}=1,2"]
+    assert cli.main([*args, "--param", "rectification.lowpas=1,2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()  # 4 runs set it (not the oracle's)
+    assert len(err) == 3 and all("rectification.lowpas: unknown key" in e for e in err)
+    assert err[-1].endswith("(and 1 more rows)")
+    assert cli.main([*args, "--param", f"{TF}=1,2e9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("rectification.lowpass_time_constant" in e for e in err)
+    assert all("'file': 'short'" in e and "2000000000.0" in e for e in err)

@@ -268,7 +268,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         relative_to=relative,
     )
     command = "mecanum " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else "mecanum tune"
-    engine = tune.sweep_engine(args.scheduler, args.workers)
+    engine = tune.sweep_engine(args.scheduler, args.workers, spec)
     report = tune.run(
         args.scenario, spec, args.out, command=command, engine=engine, progress=_progress
     )

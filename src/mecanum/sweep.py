@@ -135,19 +135,35 @@ def build(
     row_cells: Sequence[tuple[Mapping[str, Any], Mapping[str, Any]]], source: str
 ) -> list[Any]:
     """The :class:`~mecanum.scenario.Scenario` of every cell; every problem of every cell
-    in one :class:`~mecanum.scenario.ScenarioError` (``<source> {values}: <problem>``)."""
+    in one :class:`~mecanum.scenario.ScenarioError`, one line per distinct problem:
+    ``<source>: <problem>`` when every row has it, else ``<source> {values}: <problem>``
+    for up to :data:`SHOWN_ROWS` rows (``(and N more rows)`` after them)."""
     from .scenario import ScenarioError, from_dict
 
-    problems: list[str] = []
+    where: dict[str, list[str]] = {}
     scenarios = []
     for values, d in row_cells:
+        label = str(dict(values))
         try:
-            scenarios.append(from_dict(d, f"{source} {dict(values)}"))
+            scenarios.append(from_dict(d, f"{source} {label}"))
         except ScenarioError as exc:
-            problems.extend(f"{exc.source}: {line}" for line in exc.problems)
-    if problems:
-        raise ScenarioError(sorted(set(problems)))
+            for line in exc.problems:
+                where.setdefault(line, []).append(label)
+    if where:
+        lines = []
+        for problem, labels in sorted(where.items()):
+            if len(labels) == len(row_cells) and len(labels) > 1:
+                lines.append(f"{source}: {problem} (every row)")
+                continue
+            lines += [f"{source} {label}: {problem}" for label in labels[:SHOWN_ROWS]]
+            if len(labels) > SHOWN_ROWS:
+                lines[-1] += f" (and {len(labels) - SHOWN_ROWS} more rows)"
+        raise ScenarioError(lines)
     return scenarios
+
+
+SHOWN_ROWS = 3
+"""Rows named per problem when a scenario problem is in some rows of a sweep, not all."""
 
 
 # --------------------------------------------------------------------------- identity

@@ -50,7 +50,6 @@ from .estimation import registry
 from .output import building, write_text
 from .progress import Reporter, as_reporter, compiling_notice
 from .report import tables
-from .scenario import ScenarioError, from_dict
 
 DEFAULT_METRIC = "tracking_position_rms_m"
 """The score of a run unless ``--metric`` says otherwise: tracking position RMS (m)."""
@@ -202,17 +201,28 @@ def plan(files: Sequence[tuple[str, Mapping[str, Any]]], spec: TuneSpec) -> list
     return runs
 
 
-Engine = Callable[[Sequence[Mapping[str, Any]], Reporter], list[Mapping[str, float]]]
-"""Runs scenario data and returns each run's metrics, in order."""
+Engine = Callable[[Sequence["Run"], Reporter], list[Mapping[str, float]]]
+"""Runs the tune's runs (their ``data``) and returns each run's metrics, in order."""
+
+
+def run_label(run: Run, spec: TuneSpec) -> dict[str, Any]:
+    """What names one run in a message: its file, estimator and axis values."""
+    out: dict[str, Any] = {"file": run.scenario, "estimator": run.estimator}
+    out[spec.over[0]] = run.outer
+    if run.inner is not None:
+        out[spec.param[0]] = run.inner
+    out.update(zip((k for k, _ in spec.averaged), run.averaged, strict=True))
+    return out
 
 
 def local_engine(workers: int | None = None) -> Engine:
     """Runs on this machine's cores with :func:`mecanum.batch.simulate_many` (no dask)."""
 
-    def engine(datas: Sequence[Mapping[str, Any]], rep: Reporter) -> list[Mapping[str, float]]:
+    def engine(runs: Sequence[Run], rep: Reporter) -> list[Mapping[str, float]]:
         from .batch import simulate_many
+        from .sweep import build
 
-        scenarios = _scenarios(datas)
+        scenarios = build([({"run": r.data["name"]}, r.data) for r in runs], "tune")
         with rep.bar(len(scenarios), "tune") as bar:
             results = simulate_many(scenarios, workers=workers, progress=lambda k, n: bar.step())
         return [r.metrics for r in results]
@@ -220,17 +230,24 @@ def local_engine(workers: int | None = None) -> Engine:
     return engine
 
 
-def sweep_engine(scheduler: str | None = None, workers: int | None = None) -> Engine:
+def sweep_engine(
+    scheduler: str | None = None, workers: int | None = None, spec: TuneSpec | None = None
+) -> Engine:
     """Runs on the sweep engine (:func:`mecanum.sweep.run_cells`): ``scheduler`` a
     ``dask.distributed`` cluster's address, else the local default (threads); runs whose
-    scenarios are identical (a seed an ideal-fix file does not use) run once."""
+    scenarios are identical (a seed an ideal-fix file does not use) run once. With ``spec``,
+    a scenario problem names the runs that have it by file and axis values."""
     from . import sweep
 
     sweep.check_backend(scheduler, workers)
 
-    def engine(datas: Sequence[Mapping[str, Any]], rep: Reporter) -> list[Mapping[str, float]]:
+    def engine(runs: Sequence[Run], rep: Reporter) -> list[Mapping[str, float]]:
+        cells = [
+            (run_label(r, spec) if spec is not None else {"run": r.data["name"]}, r.data)
+            for r in runs
+        ]
         rows = sweep.run_cells(
-            [({}, d) for d in datas],
+            cells,
             source="tune",
             scheduler=scheduler,
             workers=workers,
@@ -240,19 +257,6 @@ def sweep_engine(scheduler: str | None = None, workers: int | None = None) -> En
         return [r.metrics for r in rows]
 
     return engine
-
-
-def _scenarios(datas: Sequence[Mapping[str, Any]]) -> list:
-    problems: list[str] = []
-    out = []
-    for d in datas:
-        try:
-            out.append(from_dict(d, str(d.get("name"))))
-        except ScenarioError as exc:
-            problems.extend(exc.problems)
-    if problems:
-        raise ScenarioError(sorted(set(problems)))
-    return out
 
 
 def measure(
@@ -379,9 +383,9 @@ def tune(
     """Run the tune (see the module docstring); ``files`` are ``(name, scenario data)``."""
     rep = as_reporter(progress)
     runs = plan(files, spec)
-    run_engine = sweep_engine() if engine is None else engine
+    run_engine = sweep_engine(spec=spec) if engine is None else engine
     compiling_notice(rep)
-    metrics = run_engine([r.data for r in runs], rep)
+    metrics = run_engine(runs, rep)
     rows = measure(runs, spec, metrics)
     table = scores(rows)
     best = best_per_outer(table)
