@@ -266,3 +266,25 @@ def test_a_scenario_problem_names_at_most_three_runs(tmp_path, capsys) -> None:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all("rectification.lowpass_time_constant" in e for e in err)
     assert all("'file': 'short'" in e and "2000000000.0" in e for e in err)
+
+
+def test_the_controller_takes_its_tf_from_the_law_at_its_vision_period() -> None:
+    from mecanum.control.controller import Controller
+    from mecanum.params import RectificationParams, TimingParams, VehicleParams
+
+    v, timing = VehicleParams(), TimingParams()
+    for period in (1.0, 10.0):
+        ctl = Controller(v, estimator="both", vision_period=period)
+        tf = 0.567 * period**0.146
+        alpha = float(ctl.record.estimator.cfg[0]["alpha"])
+        assert alpha == pytest.approx(-math.expm1(-timing.encoder_period / tf), rel=1e-12)
+    given = Controller(
+        v,
+        estimator="both",
+        vision_period=10.0,
+        rectification=RectificationParams(lowpass_time_constant=4.0),
+    )
+    alpha = float(given.record.estimator.cfg[0]["alpha"])
+    assert alpha == pytest.approx(-math.expm1(-timing.encoder_period / 4.0), rel=1e-12)
+    with pytest.raises(MecanumError, match="vision_period"):
+        Controller(v, estimator="both", vision_period=0.0)
