@@ -215,21 +215,6 @@ def run_label(run: Run, spec: TuneSpec) -> dict[str, Any]:
     return out
 
 
-def local_engine(workers: int | None = None) -> Engine:
-    """Runs on this machine's cores with :func:`mecanum.batch.simulate_many` (no dask)."""
-
-    def engine(runs: Sequence[Run], rep: Reporter) -> list[Mapping[str, float]]:
-        from .batch import simulate_many
-        from .sweep import build
-
-        scenarios = build([({"run": r.data["name"]}, r.data) for r in runs], "tune")
-        with rep.bar(len(scenarios), "tune") as bar:
-            results = simulate_many(scenarios, workers=workers, progress=lambda k, n: bar.step())
-        return [r.metrics for r in results]
-
-    return engine
-
-
 def sweep_engine(
     scheduler: str | None = None, workers: int | None = None, spec: TuneSpec | None = None
 ) -> Engine:
