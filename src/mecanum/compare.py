@@ -377,6 +377,13 @@ def scenario_summary(scenario: str, rows: Sequence[Mapping[str, Any]]) -> str:
     return " ".join(parts)
 
 
+def not_installed(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The estimators of :data:`ESTIMATORS` absent from ``rows`` because their extra is not
+    installed here, in table order."""
+    ran = {r["estimator"] for r in rows}
+    return [e for e in ESTIMATORS if e not in ran and not registry.available(registry.spec(e))]
+
+
 def skipped_lines(skipped: Sequence[str]) -> list[str]:
     """Markdown lines naming the estimators a report skipped because their extra is not
     installed, with the install command of each (none: no lines)."""
@@ -438,9 +445,7 @@ def compare_markdown(rows: Sequence[Mapping[str, Any]], *, heading_level: int = 
         "",
         compare_table(rows),
     ]
-    ran = {r["estimator"] for r in rows}
-    skipped = [e for e in ESTIMATORS if e not in ran and not registry.available(registry.spec(e))]
-    lines += skipped_lines(skipped)
+    lines += skipped_lines(not_installed(rows))
     for scen in scen_names:
         lines += [scenario_summary(scen, rows), ""]
     return "\n".join(lines).rstrip("\n") + "\n"

@@ -592,10 +592,7 @@ def comparators_section(rows: Sequence[dict[str, Any]]) -> str:
         "",
         compare.compare_table(rows),
     ]
-    ran = {r["estimator"] for r in rows}
-    lines += compare.skipped_lines(
-        [e for e in compare.ESTIMATORS if e not in ran and not registry.available(registry.spec(e))]
-    )
+    lines += compare.skipped_lines(compare.not_installed(rows))
     for scen in scenarios:
         lines += [compare.scenario_summary(scen, rows), ""]
     return "\n".join(lines)
