@@ -79,6 +79,18 @@ def _eight() -> dict[str, Any]:
     }
 
 
+def _pulse(wheel: int, slip: float, start: float, end: float) -> dict[str, Any]:
+    """A ``table`` slip profile: wheel ``wheel`` (1-4) at ``slip`` from ``start`` to ``end``
+    s, every wheel at 0 otherwise."""
+    on = [0.0] * 4
+    on[wheel - 1] = slip
+    off = [0.0] * 4
+    return {
+        "kind": "table",
+        "table": [[0.0, *off], [start, *off], [start, *on], [end, *on], [end, *off]],
+    }
+
+
 def _fast_benchmark() -> dict[str, Any]:
     return {
         "kind": "benchmark",
@@ -111,16 +123,7 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
                 "patch",
                 {
                     "trajectory": bench,
-                    "slip": {
-                        "kind": "table",
-                        "table": [
-                            [0.0, 0.0, 0.0, 0.0, 0.0],
-                            [11.0, 0.0, 0.0, 0.0, 0.0],
-                            [11.0, 0.0, 0.3, 0.0, 0.0],
-                            [16.0, 0.0, 0.3, 0.0, 0.0],
-                            [16.0, 0.0, 0.0, 0.0, 0.0],
-                        ],
-                    },
+                    "slip": _pulse(wheel=2, slip=0.3, start=11.0, end=16.0),
                     "vision": IDEAL,
                 },
             )
@@ -145,16 +148,7 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
                 "skid",
                 {
                     "trajectory": bench,
-                    "slip": {
-                        "kind": "table",
-                        "table": [
-                            [0.0, 0.0, 0.0, 0.0, 0.0],
-                            [6.0, 0.0, 0.0, 0.0, 0.0],
-                            [6.0, 0.999, 0.0, 0.0, 0.0],
-                            [8.0, 0.999, 0.0, 0.0, 0.0],
-                            [8.0, 0.0, 0.0, 0.0, 0.0],
-                        ],
-                    },
+                    "slip": _pulse(wheel=1, slip=0.999, start=6.0, end=8.0),
                     "vision": IDEAL,
                 },
             )

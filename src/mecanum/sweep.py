@@ -617,7 +617,8 @@ def run_sweep(
 
     Before anything runs: the axes are checked (:func:`check_axes`: an empty range is
     refused), every row is built and validated (all problems of all rows in one
-    :class:`~mecanum.scenario.ScenarioError`, each line ``<source> {values}: ...``), and an
+    :class:`~mecanum.scenario.ScenarioError`, one line per distinct problem, see
+    :func:`build`), and an
     axis that changes nothing gets a :class:`~mecanum.errors.MecanumWarning`
     (:func:`warn_idle_axes`).
 
