@@ -74,6 +74,7 @@ def test_counters_are_named_and_count_fixes() -> None:
         "refused_updates",
         "kappa_resets",
         "future_fixes",
+        "rollbacks",
         "bad_samples",
         "bad_fixes",
     }

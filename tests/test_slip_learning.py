@@ -20,6 +20,8 @@ from mecanum.estimation.doubt import (
     doubt_step,
     on_reject,
     on_use,
+    remember,
+    undone_pose,
 )
 from mecanum.estimation.rectification import RectifiedOdometry
 from mecanum.kinematics import inverse, jacobian_pinv
@@ -70,14 +72,36 @@ def test_two_rejections_agree_only_when_they_say_the_same() -> None:
     # an outlier the other way: no agreement, and a smaller one in another direction neither
     assert on_reject(d, np.array([-0.6, 0.3, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
     assert on_reject(d, np.array([0.0, 0.3, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
-    # a larger error within 30 degrees of the last one: a growing error, the estimator is lost
+    # a larger error within 10 degrees of the last one: a growing error, the estimator is
+    # lost; 20 degrees off is not (two 1 m outliers point within 30 degrees one time in 12)
     d[Doubt.REJECTED] = 1
-    assert on_reject(d, np.array([0.1, 0.45, 0.0]), r, r, 0.05, 16.27, 3) == AGREED
+    saved = d.copy()
+    assert (
+        on_reject(
+            d, np.array([0.45 * math.sin(0.35), 0.45 * math.cos(0.35), 0.0]), r, r, 0.05, 16.27, 3
+        )
+        == KEEP
+    )
+    d = saved
+    assert on_reject(d, np.array([0.05, 0.45, 0.0]), r, r, 0.05, 16.27, 3) == AGREED
     # after max_rejections in a row, the next one re-anchors by force
     d = np.zeros(DOUBT_WIDTH)
     for k in range(3):
         assert on_reject(d, np.array([(-1) ** k * 1.0, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
     assert on_reject(d, np.array([5.0, 5.0, 0.0]), r, r, 0.05, 16.27, 3) == FORCED
+
+
+def test_undone_pose_by_hand() -> None:
+    """The last used fix moved the estimate from (1, 0, 0) to (1, 1, pi/2); since then the
+    estimate moved 0.5 m along its +x (world +y): (1, 1.5, pi/2). Undone: the same 0.5 m
+    along the old heading, from (1, 0, 0): (1.5, 0, 0)."""
+    d = np.zeros(DOUBT_WIDTH)
+    out = np.full(3, 7.0)
+    assert not undone_pose(d, np.array([1.0, 1.5, math.pi / 2]), out)
+    assert np.all(out == 7.0)  # nothing to undo before the first used fix
+    remember(d, np.array([1.0, 0.0, 0.0]), np.array([1.0, 1.0, math.pi / 2]))
+    assert undone_pose(d, np.array([1.0, 1.5, math.pi / 2]), out)
+    np.testing.assert_allclose(out, [1.5, 0.0, 0.0], atol=1e-12)
 
 
 # ------------------------------------------------------------------ skid detection
@@ -127,6 +151,44 @@ def test_outliers_of_1_m_cost_little(est) -> None:
     assert dirty.counters["fixes_rejected"] >= 2
     ratio = dirty.metrics["tracking_position_rms_m"] / clean.metrics["tracking_position_rms_m"]
     assert ratio <= 2.0
+
+
+@pytest.mark.parametrize("est", [registry.KALMAN, registry.BOTH, registry.PREVENTIVE_PAPER])
+def test_an_outlier_the_gate_let_through_is_undone_by_the_next_fix(est) -> None:
+    """Uneven slip, 20 % outliers of 1 m, seed 11: after a true fix at 6 s, three outliers
+    in a row (9, 12, 15 s); the third arrives 9 s after the last used fix, when the gate's
+    allowance is wide, and is used. The true fix at 18 s fails the gate against that
+    estimate but passes without the outlier: the outlier is undone (a rollback) and the
+    estimate is back on the true pose. Without the roll-back the true fixes were refused
+    until 24 s (kalman 383 mm RMS against 6.8 mm clean)."""
+
+    def run(outliers: float) -> object:
+        vision = {"period": 3.0, "outliers": outliers, "outlier_size": 1.0, "seed": 11}
+        slip = {"kind": "constant", "values": [0.05] * 4}
+        return _run(est, slip=slip, vision=vision, output={"log_period": 0.01})
+
+    r, clean = run(0.2), run(0.0)
+    ft = r.fix_table
+    off = np.hypot(ft["x_fix"] - ft["x_true"], ft["y_fix"] - ft["y_true"])
+    outlier = off > 0.5
+    assert list(np.flatnonzero(outlier)[:4]) == [0, 2, 3, 4]  # the seed's draw
+    assert list(ft["verdict"]).count("rollback") == r.counters["rollbacks"] >= 1
+    assert ft["verdict"][5] == "rollback" and not outlier[5]
+
+    def err(res: object, t: float) -> float:
+        k = int(np.searchsorted(res.column("t"), t))
+        c = res.column
+        return math.hypot(c("x_est")[k] - c("x_true")[k], c("y_est")[k] - c("y_true")[k])
+
+    # 4 s after the roll-back the estimate is as good as the clean run's, give or take 20 mm
+    # (the clean run used the fixes at 9-15 s; this one had only the true fix at 6 s;
+    # preventive-paper's estimate is its odometry, which no fix moves)
+    t = ft["t_arrival"][5] + 4.0
+    if est != registry.PREVENTIVE_PAPER:
+        assert err(r, t) <= err(clean, t) + 0.02
+    # and no true fix after it is refused
+    later = ~outlier & (np.arange(len(ft)) > 5)
+    assert set(ft["verdict"][later]) <= {"accepted"}
 
 
 @pytest.mark.parametrize("est", [registry.KALMAN, registry.SYMPTOMATIC])

@@ -101,6 +101,7 @@ COUNTERS_DTYPE = record_dtype(
         ("refused_updates", np.int64),
         ("kappa_resets", np.int64),
         ("future_fixes", np.int64),
+        ("rollbacks", np.int64),
     ]
 )
 """Decisions of an estimator, the same record for every family: fixes used, fixes rejected
@@ -109,8 +110,9 @@ fixes older than the estimator's history, re-anchors (a rejected fix accepted be
 agreed with the one rejected before it: the estimator, not the fixes, was lost), kappa
 updates refused (the kappa in use fitted the next interval worse than the one before its
 last update), changes detected (the kappa covariance inflated after an inconsistent
-innovation), and fixes stamped after the estimator's newest sample (by more than one sample
-period: a clock error)."""
+innovation), fixes stamped after the estimator's newest sample (by more than one sample
+period: a clock error), and roll-backs (a fix refused by the estimate but consistent with it
+had the previous used fix not been taken: that fix is undone, :mod:`~mecanum.estimation.doubt`)."""
 
 METRICS_DTYPE = record_dtype(
     [

@@ -59,6 +59,9 @@ VERDICTS = {
     "rejected": "failed the estimator's consistency test (doubt gate) and was not used",
     "agreed": "failed the test but agreed with the rejected fix before it: used as a re-anchor",
     "forced": "used as a re-anchor after max_rejections rejections in a row",
+    "rollback": "failed the test against the estimate but passed against the estimate without"
+    " the used fix before it: that fix was undone (a stray one the gate let through) and this"
+    " one used",
     "late": "older than the estimator's history when it arrived: not used",
     "future": "stamped after the estimator's newest sample (a clock error): not used",
     "unused": "the estimator uses no fixes (odometry, oracles)",

@@ -97,7 +97,8 @@ SENSOR_STATE_DTYPE = record_dtype(
 class FixRecord(IntEnum):
     """Columns of ``Sensors.fix_record`` (F, FIX_RECORD_WIDTH), one row per planned fix:
     the true pose at its capture (m, m, rad), then, once it arrived, the estimator's
-    counters after it (fixes_used, fixes_rejected, reanchors, late_fixes, future_fixes)
+    counters after it (fixes_used, fixes_rejected, reanchors, late_fixes, future_fixes,
+    rollbacks)
     and its run of consecutive rejections after it (-1: an estimator without the doubt
     test). A fix's verdict is the difference to the previous arrived fix (:func:`fix_table`):
     counters change only when a fix is handed over."""
@@ -111,6 +112,7 @@ class FixRecord(IntEnum):
     LATE = 6
     FUTURE = 7
     REJECTION_RUN = 8
+    ROLLBACKS = 9
 
 
 FIX_RECORD_WIDTH = len(FixRecord)
@@ -121,6 +123,7 @@ _FIX_COUNTERS = {
     FixRecord.REANCHORS: "reanchors",
     FixRecord.LATE: "late_fixes",
     FixRecord.FUTURE: "future_fixes",
+    FixRecord.ROLLBACKS: "rollbacks",
 }
 """The counters a fix's verdict is read from (:class:`FixRecord` column: counter name)."""
 
@@ -265,6 +268,7 @@ def _record_fix(rec, k, cnt, run):
     rec[k, FixRecord.REANCHORS] = cnt.reanchors
     rec[k, FixRecord.LATE] = cnt.late_fixes
     rec[k, FixRecord.FUTURE] = cnt.future_fixes
+    rec[k, FixRecord.ROLLBACKS] = cnt.rollbacks
     rec[k, FixRecord.REJECTION_RUN] = run
 
 
@@ -498,7 +502,8 @@ def fix_table(sensors: Sensors, servo_period: float, controller: ControllerRecor
     the arrivals in their order (they change only when a fix is handed over): a used fix is
     a re-anchor when ``reanchors`` rose with it, ``forced`` when the estimator's run of
     rejections before it had reached its ``max_rejections`` (the doubt test's own rule,
-    :func:`mecanum.estimation.doubt.on_reject`), else ``agreed``.
+    :func:`mecanum.estimation.doubt.on_reject`), else ``agreed``; ``rollback`` when
+    ``rollbacks`` rose with it (it undid the used fix before it).
     """
     plan, rec = sensors.plan, sensors.fix_record
     n = plan.capture.shape[0]
@@ -525,12 +530,13 @@ def fix_table(sensors: Sensors, servo_period: float, controller: ControllerRecor
         [
             d[:, FixRecord.FUTURE] > 0,
             d[:, FixRecord.LATE] > 0,
+            d[:, FixRecord.ROLLBACKS] > 0,
             forced,
             reanchor,
             d[:, FixRecord.USED] > 0,
             d[:, FixRecord.REJECTED] > 0,
         ],
-        ["future", "late", "forced", "agreed", "accepted", "rejected"],
+        ["future", "late", "rollback", "forced", "agreed", "accepted", "rejected"],
         "unused",
     )
     return out

@@ -29,9 +29,21 @@ growing (a wrong learned factor turns the heading, and the position error grows 
 any allowance) is re-anchored by force after ``max_rejections`` consecutive rejections, and
 then also forgets its learned factors (they are what made it lost).
 
+Undoing a fix the gate should not have let through: an outlier that arrives after a long gap
+(the allowance has grown with the motion since the last used fix) or one that agreed by chance
+with the outlier rejected before it passes, and the estimator is then wrong by the outlier; the
+next true fix fails the gate against it, and would be refused. So each family remembers the
+pose its last used fix moved it from and to (:func:`remember`). A fix that fails the gate
+against the estimate is tested again against the estimate *had that last fix not been used*
+(:func:`undone_pose`: the same motion since, from the pose before it); when it passes there,
+the last fix was the stray one: the estimator goes back (its learned factors too) and uses
+the new fix (counted as ``rollbacks``). Only the last used fix can be undone, and only by a
+fix that the current estimate refuses, so a consistent estimator is never moved by it.
+
 The state of the test is a (:data:`DOUBT_WIDTH`,) array per estimator
 (:class:`Doubt` indices): the running budgets, the budgets at the last used fix, the number of
-consecutive rejections, and the last rejected innovation with its budgets.
+consecutive rejections, the last rejected innovation with its budgets, and the last used
+fix's pose before and after it (with a flag: 1 when it can be undone).
 """
 
 from __future__ import annotations
@@ -54,11 +66,14 @@ class Doubt(IntEnum):
     NU = 5  # the last rejected innovation (3,)
     REJ_BP = 8  # budgets at it
     REJ_BTH = 9
+    UNDO = 10  # 1: the last used fix can be undone
+    BEFORE = 11  # the estimate at that fix's capture, before it was used (3,)
+    AFTER = 14  # and after (3,)
 
 
-DOUBT_WIDTH = 10
+DOUBT_WIDTH = 17
 
-AGREE_FRACTION = 0.5
+AGREE_FRACTION = 0.25
 """The agreement test of two rejected fixes allows half the gate's drift between
 them: a lost estimator whose error has stopped growing fast re-anchors; two independent
 outliers rarely agree that closely (1 m outliers after 1.7 m of budget: only when their
@@ -98,7 +113,7 @@ def mahalanobis_diag(nu, v0, v1, v2):
     )
 
 
-GROWING_COS = math.cos(math.radians(30.0))
+GROWING_COS = math.cos(math.radians(10.0))
 """Two rejected innovations whose positions point within 30 degrees of each other, the second
 no smaller, are an error that grows: the estimator is lost (two independent outliers do that
 with probability 1/12)."""
@@ -167,6 +182,35 @@ def judge(doubt, nu, d2, cfg, cnt):
     else:
         cnt.reanchors += 1
     return verdict
+
+
+@njit
+def remember(doubt, before, after):
+    """A fix was used: the estimate at its capture time was ``before`` (3,) and became
+    ``after`` (3,) (m, m, rad): it can be undone until the next used fix."""
+    doubt[Doubt.UNDO] = 1.0
+    for j in range(3):
+        doubt[Doubt.BEFORE + j] = before[j]
+        doubt[Doubt.AFTER + j] = after[j]
+
+
+@njit
+def undone_pose(doubt, pose, out):
+    """The estimate ``pose`` (3,) had the last used fix not been used, into ``out`` (3,):
+    the motion since that fix (from ``after``) turned by the heading it changed and added to
+    ``before``. Returns False (``out`` untouched) when there is no fix to undo."""
+    if doubt[Doubt.UNDO] < 0.5:
+        return False
+    b, a = Doubt.BEFORE, Doubt.AFTER
+    dth = doubt[b + 2] - doubt[a + 2]
+    c = math.cos(dth)
+    s = math.sin(dth)
+    ex = pose[0] - doubt[a]
+    ey = pose[1] - doubt[a + 1]
+    out[0] = doubt[b] + c * ex - s * ey
+    out[1] = doubt[b + 1] + s * ex + c * ey
+    out[2] = pose[2] + dth
+    return True
 
 
 @njit

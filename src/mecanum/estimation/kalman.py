@@ -58,7 +58,18 @@ from ..geometry import wrap_angle
 from ..kinematics import advance, body_increment
 from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
 from ..params import KalmanParams
-from .doubt import ACCEPTED, DOUBT_WIDTH, FORCED, REJECTED, allowance, doubt_step, judge, on_use
+from .doubt import (
+    ACCEPTED,
+    DOUBT_WIDTH,
+    FORCED,
+    REJECTED,
+    allowance,
+    doubt_step,
+    judge,
+    on_use,
+    remember,
+    undone_pose,
+)
 from .odometry import clip_kappa
 from .ring import (
     Ring,
@@ -137,6 +148,7 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("skid_acc", np.float64, (3,)),  # skid-test block accumulator
         ("doubt", np.float64, (DOUBT_WIDTH,)),  # the fix test's state (doubt.Doubt)
         ("allow", np.float64, (3,)),  # scratch: the model allowance
+        ("undo_factors", np.float64, (NX - 3,)),  # the factors before the last used fix
         # scratch (the compiled loop allocates nothing)
         ("d", np.float64, (4,)),  # the last encoder increment
         ("f", np.float64, (NX, NX)),  # F
@@ -150,6 +162,9 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("ph", np.float64, (NX, 3)),  # P Hᵀ
         ("gain", np.float64, (NX, 3)),
         ("ikh", np.float64, (NX, NX)),
+        ("xb", np.float64, (NX,)),  # the state at the fix's capture before the update
+        ("alt", np.float64, (3,)),  # the pose had the last used fix not been used
+        ("nu_alt", np.float64, (3,)),  # the innovation against it
     ]
 )
 """State of the filter."""
@@ -168,6 +183,9 @@ SCRATCH_FIELDS = (
     "gain",
     "ikh",
     "allow",
+    "xb",
+    "alt",
+    "nu_alt",
 )
 """Fields of :data:`KALMAN_STATE_DTYPE` that are work space, not state."""
 
@@ -349,10 +367,18 @@ def kalman_fix(est, jp_r, rec):
     if inv3(s, sinv) == 0.0:
         cnt.fixes_rejected += 1
         return 1
-    verdict = judge(st.doubt, nu, _mahalanobis(nu, sinv), cfg, cnt)
+    d2 = _mahalanobis(nu, sinv)
+    verdict = ACCEPTED
+    rolled = d2 > cfg.gate_chi2 and _roll_back(st, cfg, rec, nu, sinv)
+    if rolled:
+        cnt.rollbacks += 1
+    else:
+        verdict = judge(st.doubt, nu, d2, cfg, cnt)
     if verdict == REJECTED:
         return 1
-    reanchor = verdict != ACCEPTED
+    # a roll-back is handled as a re-anchor: the covariance the stray fix collapsed says
+    # nothing, so the pose takes this fix and the factors learn nothing from it
+    reanchor = verdict != ACCEPTED or rolled
     if reanchor:
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean
             for r in range(3, NX):
@@ -376,6 +402,7 @@ def kalman_fix(est, jp_r, rec):
         cnt.kappa_resets += 1
     cnt.fixes_used += 1
     cnt.kappa_updates += 1
+    copy_vec(xc, st.xb)
     for r in range(NX):
         for c in range(3):
             ph[r, c] = pc[r, c]  # P Hᵀ with H = [I3 0]
@@ -406,6 +433,9 @@ def kalman_fix(est, jp_r, rec):
     symmetrize(pc)
     if changed or reanchor:
         _reset_factor_variances(cfg, pc)
+    remember(st.doubt, st.xb, xc)
+    for r in range(3, NX):
+        st.undo_factors[r - 3] = st.xb[r]
     _store(ring, k0, xc, pc)
     # replay the stored increments up to now
     for m in range(j + 1, ring.idx[1]):
@@ -419,6 +449,28 @@ def kalman_fix(est, jp_r, rec):
     copy_mat(pc, st.P)
     on_use(st.doubt)
     return 0
+
+
+@njit
+def _roll_back(st, cfg, rec, nu, sinv):
+    """The fix ``rec`` failed the gate against the state xc at its capture (innovation
+    ``nu``): when it passes against the state had the last used fix not been used, go back
+    to that state (pose and factors; the covariance is kept) and make ``nu`` the innovation
+    there. Returns whether it did (:func:`~mecanum.estimation.doubt.undone_pose`)."""
+    xc, alt, nu_alt = st.xc, st.alt, st.nu_alt
+    if not undone_pose(st.doubt, xc, alt):
+        return False
+    nu_alt[0] = rec[Fix.X] - alt[0]
+    nu_alt[1] = rec[Fix.Y] - alt[1]
+    nu_alt[2] = wrap_angle(rec[Fix.THETA] - alt[2])
+    if _mahalanobis(nu_alt, sinv) > cfg.gate_chi2:
+        return False
+    for j in range(3):
+        xc[j] = alt[j]
+        nu[j] = nu_alt[j]
+    for r in range(3, NX):
+        xc[r] = st.undo_factors[r - 3]
+    return True
 
 
 @njit
@@ -438,13 +490,15 @@ def _reset_factor_variances(cfg, pc):
 
 @njit
 def _innovation_cov(cfg, pc, al, s):
-    """S = P_pose + R + diag(al) into s (3, 3)."""
+    """S = P_pose + R + diag(max(al - diag(P_pose), 0)) into s (3, 3): the allowance
+    covers only what the filter's own covariance does not (the two describe the same
+    drift; their sum would widen the gate for the outliers that arrive after a long gap)."""
     for r in range(3):
         for c in range(3):
             s[r, c] = pc[r, c]
-    s[0, 0] += cfg.r_xy + al[0]
-    s[1, 1] += cfg.r_xy + al[1]
-    s[2, 2] += cfg.r_heading + al[2]
+    s[0, 0] += cfg.r_xy + max(al[0] - pc[0, 0], 0.0)
+    s[1, 1] += cfg.r_xy + max(al[1] - pc[1, 1], 0.0)
+    s[2, 2] += cfg.r_heading + max(al[2] - pc[2, 2], 0.0)
 
 
 @njit

@@ -53,7 +53,7 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
-from .._linalg import inv3, matmul, matmul_bt, scale, symmetrize
+from .._linalg import copy_mat, copy_vec, inv3, matmul, matmul_bt, scale, symmetrize
 from ..errors import MecanumError
 from ..geometry import wrap_angle
 from ..kinematics import jacobian_pinv, wheel_step
@@ -77,6 +77,8 @@ from .doubt import (
     judge,
     mahalanobis_diag,
     on_use,
+    remember,
+    undone_pose,
 )
 from .odometry import clip_kappa
 from .ring import Ring, new_ring, ring_capacity, ring_interpolate, ring_is_future, ring_push
@@ -150,6 +152,14 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("sinv", np.float64, (3, 3)),
         ("gain", np.float64, (4, 3)),
         ("kp", np.float64, (4, 4)),
+        ("tgt", np.float64, (3,)),  # the estimate's target at the fix: pose + held
+        ("alt", np.float64, (3,)),  # and had the last used fix not been used
+        # what the last used fix changed, to undo it (:mod:`.doubt`)
+        ("undo_kappa", np.float64, (4,)),
+        ("undo_kappa_prev", np.float64, (4,)),
+        ("undo_P", np.float64, (4, 4)),
+        ("undo_prev_pose", np.float64, (3,)),
+        ("undo_prev_row", np.float64, (ROW_WIDTH,)),
     ]
 )
 """State of the rectifier."""
@@ -384,9 +394,21 @@ def rectifier_fix(est, rec):
     v[2] = nu[2]
     allowance(st.doubt, cfg.gate_drift, al)
     d2 = mahalanobis_diag(v, cfg.r_xy + al[0], cfg.r_xy + al[1], cfg.r_heading + al[2])
-    verdict = judge(st.doubt, v, d2, cfg, cnt)
+    verdict = ACCEPTED
+    if d2 > cfg.gate_chi2 and _roll_back(cfg, st, row, nu, v, al):
+        cnt.rollbacks += 1
+    else:
+        verdict = judge(st.doubt, v, d2, cfg, cnt)
     if verdict == REJECTED:
         return 1
+    tgt = st.tgt
+    for j in range(3):
+        tgt[j] = row[Row.POSE + j] + held[j]
+    copy_vec(st.kappa, st.undo_kappa)
+    copy_vec(st.kappa_prev, st.undo_kappa_prev)
+    copy_mat(st.P, st.undo_P)
+    copy_vec(st.prev_fix_pose, st.undo_prev_pose)
+    copy_vec(st.prev_fix_row, st.undo_prev_row)
     reanchor = verdict != ACCEPTED
     if reanchor:
         # lost: the learned factors are the likely cause (one interval of an undetectable
@@ -396,6 +418,9 @@ def rectifier_fix(est, rec):
             st.kappa_prev[c] = 1.0
     cnt.fixes_used += 1
     on_use(st.doubt)
+    for j in range(3):
+        st.alt[j] = tgt[j] + nu[j]  # the target after this fix: the fix itself
+    remember(st.doubt, tgt, st.alt)
     if reanchor:
         # the odometry itself moves onto the fix (its heading error would otherwise keep
         # turning every later displacement); the held error restarts at 0 and the correction
@@ -458,6 +483,46 @@ def rectifier_fix(est, rec):
         for j in range(3):
             prev_row[Row.POSE + j] += al[j]
     return 0
+
+
+@njit
+def _roll_back(cfg, st, row, nu, v, al):
+    """The fix failed the gate (innovation ``nu``, its heading-adjusted part ``v``, against
+    the target pose + held at its capture, ``row``): when it passes against the target had
+    the last used fix not been used, undo that fix (the held error, the factors, the
+    learner's covariance and the interval's start go back) and shift ``nu`` and ``v`` to
+    the innovation there. Returns whether it did (:func:`~mecanum.estimation.doubt.undone_pose`)."""
+    tgt, alt = st.tgt, st.alt
+    for j in range(3):
+        tgt[j] = row[Row.POSE + j] + st.held[j]
+    if not undone_pose(st.doubt, tgt, alt):
+        return False
+    d0 = alt[0] - tgt[0]
+    d1 = alt[1] - tgt[1]
+    d2h = alt[2] - tgt[2]
+    a = mahalanobis_diag(
+        (v[0] - d0, v[1] - d1, v[2] - d2h),
+        cfg.r_xy + al[0],
+        cfg.r_xy + al[1],
+        cfg.r_heading + al[2],
+    )
+    if a > cfg.gate_chi2:
+        return False
+    st.held[0] += d0
+    st.held[1] += d1
+    st.held[2] += d2h
+    nu[0] -= d0
+    nu[1] -= d1
+    nu[2] -= d2h
+    v[0] -= d0
+    v[1] -= d1
+    v[2] -= d2h
+    copy_vec(st.undo_kappa, st.kappa)
+    copy_vec(st.undo_kappa_prev, st.kappa_prev)
+    copy_mat(st.undo_P, st.P)
+    copy_vec(st.undo_prev_pose, st.prev_fix_pose)
+    copy_vec(st.undo_prev_row, st.prev_fix_row)
+    return True
 
 
 @njit
