@@ -60,35 +60,60 @@ def test_budgets_by_hand() -> None:
     assert np.all(al == 0.0)  # the allowance restarts at every used fix
 
 
+def _reject(d, nu, est=(0.0, 0.0, 0.0)):
+    """on_reject of a fix est + nu (R = (10 mm)², (10 mrad)², drift 0.05, 99.9 % gate, at
+    most 3 rejections in a row)."""
+    est = np.asarray(est, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    return on_reject(d, nu, est, est + nu, 0.01**2, 0.01**2, 0.05, 16.27, 3)
+
+
 def test_two_rejections_agree_only_when_they_say_the_same() -> None:
     d = np.zeros(DOUBT_WIDTH)
-    r = 0.01**2
     # the first rejection is recorded, never accepted
-    assert on_reject(d, np.array([0.5, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
-    # a second innovation 2 cm away (no motion in between): agrees (20 mm < 4σ·sqrt(2)·10 mm)
-    assert on_reject(d, np.array([0.52, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == AGREED
+    assert _reject(d, [0.5, 0.0, 0.0]) == KEEP
+    # a second fix 2 cm from the first (no motion in between): agrees (20 mm < 4σ·sqrt(2)·10 mm)
+    assert _reject(d, [0.52, 0.0, 0.0]) == AGREED
     d = np.zeros(DOUBT_WIDTH)
-    on_reject(d, np.array([0.5, 0.0, 0.0]), r, r, 0.05, 16.27, 3)
+    _reject(d, [0.5, 0.0, 0.0])
     # an outlier the other way: no agreement, and a smaller one in another direction neither
-    assert on_reject(d, np.array([-0.6, 0.3, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
-    assert on_reject(d, np.array([0.0, 0.3, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
+    assert _reject(d, [-0.6, 0.3, 0.0]) == KEEP
+    assert _reject(d, [0.0, 0.3, 0.0]) == KEEP
     # a larger error within 10 degrees of the last one: a growing error, the estimator is
     # lost; 20 degrees off is not (two 1 m outliers point within 30 degrees one time in 12)
     d[Doubt.REJECTED] = 1
     saved = d.copy()
-    assert (
-        on_reject(
-            d, np.array([0.45 * math.sin(0.35), 0.45 * math.cos(0.35), 0.0]), r, r, 0.05, 16.27, 3
-        )
-        == KEEP
-    )
+    assert _reject(d, [0.45 * math.sin(0.35), 0.45 * math.cos(0.35), 0.0]) == KEEP
     d = saved
-    assert on_reject(d, np.array([0.05, 0.45, 0.0]), r, r, 0.05, 16.27, 3) == AGREED
+    assert _reject(d, [0.05, 0.45, 0.0]) == AGREED
     # after max_rejections in a row, the next one re-anchors by force
     d = np.zeros(DOUBT_WIDTH)
     for k in range(3):
-        assert on_reject(d, np.array([(-1) ** k * 1.0, 0.0, 0.0]), r, r, 0.05, 16.27, 3) == KEEP
-    assert on_reject(d, np.array([5.0, 5.0, 0.0]), r, r, 0.05, 16.27, 3) == FORCED
+        assert _reject(d, [(-1) ** k * 1.0, 0.0, 0.0]) == KEEP
+    assert _reject(d, [5.0, 5.0, 0.0]) == FORCED
+
+
+def test_a_heading_error_does_not_stop_two_true_fixes_agreeing() -> None:
+    """The estimator is at (1, 0) heading 0.3 rad, the vehicle at (1.2, 0.1) heading 0; it
+    drives 1 m straight ahead: the fixes move 1 m along world x, the estimator 1 m along its
+    own heading. The world-frame innovations differ by 2·sin(0.15) = 0.30 m (the old test
+    refused), the
+    motion seen from each start pose is the same 1 m ahead: they agree. Two outliers 0.3 m
+    apart after the same motion do not."""
+    d = np.zeros(DOUBT_WIDTH)
+    est1, fix1 = np.array([1.0, 0.0, 0.3]), np.array([1.2, 0.1, 0.0])
+    est2 = est1 + np.array([math.cos(0.3), math.sin(0.3), 0.0])
+    fix2 = fix1 + np.array([1.0, 0.0, 0.0])
+    args = (0.01**2, 0.01**2, 0.05, 16.27, 3)
+    assert on_reject(d, fix1 - est1, est1, fix1, *args) == KEEP
+    d[Doubt.BP] += math.sqrt(2) * 1.0  # the budget of 1 m straight ahead
+    nu1, nu2 = fix1 - est1, fix2 - est2
+    assert math.hypot(*(nu2 - nu1)[:2]) == pytest.approx(2 * math.sin(0.15), abs=1e-9)
+    saved = d.copy()
+    assert on_reject(d, nu2, est2, fix2, *args) == AGREED
+    d = saved
+    stray = fix2 - np.array([0.0, 0.3, 0.0])
+    assert on_reject(d, stray - est2, est2, stray, *args) == KEEP
 
 
 def test_undone_pose_by_hand() -> None:

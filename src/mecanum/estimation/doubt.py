@@ -18,10 +18,12 @@ travel). A fix whose squared Mahalanobis distance νᵀS⁻¹ν exceeds ``gate_c
 and counted.
 
 Never staying lost: when a fix is rejected right after another rejected one and the two
-innovations agree (their difference within the gate of 2R plus half the allowance of the
-motion between them, :data:`AGREE_FRACTION`), the fixes agree with each other and the
-estimator is what is wrong: the fix is accepted as a re-anchor (counted as ``reanchors``).
-The innovations also agree when the second points within 30 degrees of the first and is no
+agree (the motion between the two fixes, seen from the first, is the motion the estimator
+made between their captures, seen from its pose at the first: within the gate of 2R plus a
+quarter of the allowance of that motion, :data:`AGREE_FRACTION`), the fixes agree with each
+other and the estimator is what is wrong: the fix is accepted as a re-anchor (counted as
+``reanchors``).
+The innovations also agree when the second points within 10 degrees of the first and is no
 smaller (:data:`GROWING_COS`): an error that grows in one direction is a wrong factor, not a
 stray fix. Independent outliers rarely agree either way, so they seldom re-anchor the
 estimator; a lost estimator needs two fixes to recover. An estimator whose error keeps
@@ -69,15 +71,18 @@ class Doubt(IntEnum):
     UNDO = 10  # 1: the last used fix can be undone
     BEFORE = 11  # the estimate at that fix's capture, before it was used (3,)
     AFTER = 14  # and after (3,)
+    REJ_FIX = 17  # the last rejected fix's pose (3,)
+    REJ_EST = 20  # the estimator's pose at its capture (3,)
 
 
-DOUBT_WIDTH = 17
+DOUBT_WIDTH = 23
 
 AGREE_FRACTION = 0.25
-"""The agreement test of two rejected fixes allows half the gate's drift between
+"""The agreement test of two rejected fixes allows a quarter of the gate's drift between
 them: a lost estimator whose error has stopped growing fast re-anchors; two independent
 outliers rarely agree that closely (1 m outliers after 1.7 m of budget: only when their
-directions are within about 10 degrees)."""
+directions are within about 5 degrees; at half the drift, 10 degrees, 20 % outliers of 1 m
+re-anchored the estimators onto an outlier in about one run in 15)."""
 
 
 @njit
@@ -114,9 +119,10 @@ def mahalanobis_diag(nu, v0, v1, v2):
 
 
 GROWING_COS = math.cos(math.radians(10.0))
-"""Two rejected innovations whose positions point within 30 degrees of each other, the second
-no smaller, are an error that grows: the estimator is lost (two independent outliers do that
-with probability 1/12)."""
+"""Two rejected innovations whose positions point within 10 degrees of each other, the second
+no smaller, are an error that grows: the estimator is lost (two independent outliers of one
+size do that with probability 1/36; at 30 degrees, 1/12, it was the commonest way 20 %
+outliers of 1 m re-anchored an estimator onto an outlier)."""
 
 KEEP = 0
 """on_reject: the fix stays rejected."""
@@ -127,19 +133,36 @@ FORCED = 2
 
 
 @njit
-def on_reject(doubt, nu, r_xy, r_heading, drift, gate_chi2, max_rejections):
-    """A fix failed the gate with innovation nu (3,): :data:`KEEP` (it is recorded as the
-    last rejected one), :data:`AGREED` or :data:`FORCED` (``max_rejections`` > 0 rejections
-    in a row before it)."""
+def on_reject(doubt, nu, est, fix, r_xy, r_heading, drift, gate_chi2, max_rejections):
+    """A fix ``fix`` (3,) failed the gate with innovation nu (3,) against the estimator's
+    pose ``est`` (3,) at its capture (m, m, rad): :data:`KEEP` (it is recorded as the last
+    rejected one), :data:`AGREED` or :data:`FORCED` (``max_rejections`` > 0 rejections in a
+    row before it).
+
+    Two rejected fixes agree when the motion between them is the motion the estimator made
+    between their captures, each seen from its own start pose (the body frame of the first
+    fix against the estimator's frame at it): a lost estimator is wrong about where it is,
+    not about how it moved since, and a heading error it picked up (a skid while turning)
+    turns its world-frame error with every metre but leaves this relative motion right;
+    two independent outliers differ by their offsets."""
     if max_rejections > 0 and doubt[Doubt.REJECTED] >= max_rejections:
         return FORCED
     agree = False
     if doubt[Doubt.REJECTED] >= 1.0:
         mp = AGREE_FRACTION * drift * (doubt[Doubt.BP] - doubt[Doubt.REJ_BP])
         mth = AGREE_FRACTION * drift * (doubt[Doubt.BTH] - doubt[Doubt.REJ_BTH])
-        d0 = nu[0] - doubt[Doubt.NU]
-        d1 = nu[1] - doubt[Doubt.NU + 1]
-        d2 = wrap_angle(nu[2] - doubt[Doubt.NU + 2])
+        f, e = Doubt.REJ_FIX, Doubt.REJ_EST
+        cf = math.cos(doubt[f + 2])
+        sf = math.sin(doubt[f + 2])
+        ce = math.cos(doubt[e + 2])
+        se = math.sin(doubt[e + 2])
+        fx = fix[0] - doubt[f]
+        fy = fix[1] - doubt[f + 1]
+        ex = est[0] - doubt[e]
+        ey = est[1] - doubt[e + 1]
+        d0 = (cf * fx + sf * fy) - (ce * ex + se * ey)
+        d1 = (-sf * fx + cf * fy) - (-se * ex + ce * ey)
+        d2 = wrap_angle((fix[2] - doubt[f + 2]) - (est[2] - doubt[e + 2]))
         vp = 2.0 * r_xy + mp * mp
         vth = 2.0 * r_heading + mth * mth
         agree = d0 * d0 / vp + d1 * d1 / vp + d2 * d2 / max(vth, 1e-30) <= gate_chi2
@@ -154,6 +177,8 @@ def on_reject(doubt, nu, r_xy, r_heading, drift, gate_chi2, max_rejections):
     doubt[Doubt.REJECTED] += 1.0
     for j in range(3):
         doubt[Doubt.NU + j] = nu[j]
+        doubt[Doubt.REJ_FIX + j] = fix[j]
+        doubt[Doubt.REJ_EST + j] = est[j]
     doubt[Doubt.REJ_BP] = doubt[Doubt.BP]
     doubt[Doubt.REJ_BTH] = doubt[Doubt.BTH]
     return KEEP
@@ -166,16 +191,25 @@ REJECTED = KEEP
 
 
 @njit
-def judge(doubt, nu, d2, cfg, cnt):
-    """The verdict on a fix with innovation nu (3,) and squared Mahalanobis distance d2
-    against the estimator's gate covariance: :data:`ACCEPTED`, :data:`REJECTED` (counted as
+def judge(doubt, nu, d2, est, fix, cfg, cnt):
+    """The verdict on a fix ``fix`` (3,) with innovation nu (3,) against the estimator's
+    pose ``est`` (3,) at its capture and squared Mahalanobis distance d2 against the
+    estimator's gate covariance: :data:`ACCEPTED`, :data:`REJECTED` (counted as
     ``fixes_rejected``), or a re-anchor, :data:`AGREED` or :data:`FORCED` (counted as
     ``reanchors``). ``cfg`` is the estimator's config record (``r_xy``, ``r_heading``,
     ``gate_drift``, ``gate_chi2``, ``max_rejections``), ``cnt`` its counters."""
     if d2 <= cfg.gate_chi2:
         return ACCEPTED
     verdict = on_reject(
-        doubt, nu, cfg.r_xy, cfg.r_heading, cfg.gate_drift, cfg.gate_chi2, cfg.max_rejections
+        doubt,
+        nu,
+        est,
+        fix,
+        cfg.r_xy,
+        cfg.r_heading,
+        cfg.gate_drift,
+        cfg.gate_chi2,
+        cfg.max_rejections,
     )
     if verdict == KEEP:
         cnt.fixes_rejected += 1

@@ -373,7 +373,7 @@ def kalman_fix(est, jp_r, rec):
     if rolled:
         cnt.rollbacks += 1
     else:
-        verdict = judge(st.doubt, nu, d2, cfg, cnt)
+        verdict = judge(st.doubt, nu, d2, xc, rec[Fix.X : Fix.THETA + 1], cfg, cnt)
     if verdict == REJECTED:
         return 1
     # a roll-back is handled as a re-anchor: the covariance the stray fix collapsed says

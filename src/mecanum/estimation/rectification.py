@@ -398,7 +398,11 @@ def rectifier_fix(est, rec):
     if d2 > cfg.gate_chi2 and _roll_back(cfg, st, row, nu, v, al):
         cnt.rollbacks += 1
     else:
-        verdict = judge(st.doubt, v, d2, cfg, cnt)
+        # the odometry's own pose: the motion between two rejected fixes is compared in the
+        # frame it was integrated in (doubt.on_reject)
+        verdict = judge(
+            st.doubt, v, d2, row[Row.POSE : Row.POSE + 3], rec[Fix.X : Fix.THETA + 1], cfg, cnt
+        )
     if verdict == REJECTED:
         return 1
     tgt = st.tgt
