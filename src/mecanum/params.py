@@ -494,10 +494,14 @@ class KalmanParams:
     travel."""
     lateral_initial_std: float = 0.1
     """Prior standard deviation of lambda (prior mean 1)."""
-    fix_sigma_xy: float = 0.005
-    """Standard deviation of a fix's x and y, m."""
-    fix_sigma_heading: float = 0.005
-    """Standard deviation of a fix's heading, rad."""
+    fix_sigma_xy: float | None = None
+    """Standard deviation of a fix's x and y, m. Unset: the scenario's ``vision.noise_xy``,
+    at least :data:`KALMAN_FIX_SIGMA_FLOOR` (the filter's measurement model is the camera's;
+    see :func:`kalman_for_vision`); without a scenario (the deployable Controller)
+    :data:`KALMAN_FIX_SIGMA_FALLBACK`."""
+    fix_sigma_heading: float | None = None
+    """Standard deviation of a fix's heading, rad. Unset: the scenario's
+    ``vision.noise_heading``, at least the floor, as ``fix_sigma_xy``."""
     gate_chi2: float = 16.27
     """Innovation gate on the squared Mahalanobis distance (3 dof; 16.27 = 99.9 %)."""
     gate_drift: float = 0.05
@@ -528,16 +532,45 @@ class KalmanParams:
             "travel_noise",
             "kappa_walk",
             "kappa_initial_std",
-            "fix_sigma_xy",
-            "fix_sigma_heading",
             "gate_chi2",
             "skid_threshold",
         ):
             _checks.positive(f"kalman.{name}", getattr(self, name))
+        for name in ("fix_sigma_xy", "fix_sigma_heading"):
+            if getattr(self, name) is not None:
+                _checks.positive(f"kalman.{name}", getattr(self, name))
         _checks.nonnegative("kalman.output_time_constant", self.output_time_constant)
         _checks.nonnegative("kalman.skid_floor", self.skid_floor)
         _checks.kappa_bounds("kalman", self.kappa_min, self.kappa_max)
         _check_count("kalman.max_rejections", self.max_rejections)
+
+
+KALMAN_FIX_SIGMA_FLOOR = (0.001, 0.001)
+"""The smallest fix standard deviations (m, rad) the Kalman filter assumes when
+``kalman.fix_sigma_*`` are unset: an exact simulated camera is taken as 1 mm and 1 mrad."""
+
+KALMAN_FIX_SIGMA_FALLBACK = (0.005, 0.005)
+"""The fix standard deviations (m, rad) of a Kalman filter built without a scenario (the
+deployable Controller) when ``fix_sigma_*`` are unset: pass them when the camera is known."""
+
+
+def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParams:
+    """``kalman`` with unset fix standard deviations taken from the scenario's camera:
+    ``vision.noise_xy`` and ``vision.noise_heading``, each at least
+    :data:`KALMAN_FIX_SIGMA_FLOOR`. A filter told the fixes are better than they are
+    trusts their noise: with realistic fixes (10 mm, 0.5 degrees) and the former fixed
+    5 mm / 5 mrad the Kalman filter was 5.0x the oracle, with the camera's values 4.2x
+    (``benchmarks/slip_learning.py --cases realistic``)."""
+    from dataclasses import replace
+
+    xy, th = kalman.fix_sigma_xy, kalman.fix_sigma_heading
+    return replace(
+        kalman,
+        fix_sigma_xy=max(vision.noise_xy, KALMAN_FIX_SIGMA_FLOOR[0]) if xy is None else xy,
+        fix_sigma_heading=max(vision.noise_heading, KALMAN_FIX_SIGMA_FLOOR[1])
+        if th is None
+        else th,
+    )
 
 
 @dataclass(frozen=True)

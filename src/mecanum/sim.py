@@ -74,6 +74,7 @@ from .output import (
     metrics_json,
     write_text,
 )
+from .params import kalman_for_vision
 from .plant import PlantRecord, make_plant, mirror_plant, plant_slip, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes
@@ -608,7 +609,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         sc.vehicle,
         timing,
         sc.rectification,
-        sc.kalman,
+        kalman_for_vision(sc.kalman, vis),
         vis.latency + sc.faults.fix_latency_jitter + 0.5,
         encoder_counts=encoder_counts(sc.faults, sc.encoder),
         encoder_noise=sc.encoder.noise_rad,
