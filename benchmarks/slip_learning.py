@@ -12,7 +12,10 @@ Cases (``--cases`` selects; all by default):
   2 % outliers of 0.5 m): kalman / oracle;
 - ``patch``: one wheel at s = 0.3 for 5 s (a wet patch), ideal fixes: kalman vs WPILib and the
   number of exact fixes rejected; ``patch-floor``: the same as a spatial floor patch;
-- ``outliers``: 20 % outliers of 1 m: each fix-using estimator's RMS over its clean RMS;
+- ``outliers``: 20 % outliers of 1 m: each fix-using estimator's RMS over its clean RMS, and
+  over its *perfect-rejector* RMS (the same run with exactly the outlying fixes dropped: what
+  an estimator that recognised every outlier would do; a rejected first fix, or two in a
+  row, cost that one too);
 - ``direction``: lateral loss 0.1 and reverse slip per wheel: kalman / oracle;
 - ``traction``: the traction plant at mu 0.3 with twice the benchmark's speeds: kalman vs
   WPILib and every estimator vs odometry;
@@ -56,6 +59,25 @@ def _run(cases: list[tuple[str, str, dict[str, Any]]]) -> dict[tuple[str, str], 
         scen.append(from_dict(d))
     res = simulate_many(scen)
     return {(c, e): {**r.metrics, **r.counters} for (c, e, _), r in zip(cases, res, strict=True)}
+
+
+def _perfect_rejector(cases: list[tuple[str, str, dict[str, Any]]]) -> dict[tuple[str, str], float]:
+    """Tracking RMS of each run with its outlying fixes (offset > 0.5 m) dropped."""
+    import numpy as np
+
+    from mecanum.sim import prepare, run_prepared
+
+    out = {}
+    for case, est, data in cases:
+        d = copy.deepcopy(data)
+        d["name"] = f"{case}_{est}_rejector"
+        d["estimator"] = {"kind": est}
+        p = prepare(from_dict(d))
+        plan = p.record.sensors.plan
+        plan.ok[np.hypot(plan.offset[:, 0], plan.offset[:, 1]) > 0.5] = False
+        run_prepared(p)
+        out[case, est] = p.result().metrics["tracking_position_rms_m"]
+    return out
 
 
 def _eight() -> dict[str, Any]:
@@ -273,7 +295,12 @@ def report(case: str, labels: list[str], ests: list[str], res: dict) -> None:
                 for lab in labels
                 if "dirty" in lab
             ]
-            print(f"  {e:22s} dirty / clean: worst {max(r):.2f}x")
+            best = res.get(("perfect-rejector", e))
+            tail = ""
+            if best:
+                q = [res[lab, e][key] / best[lab] for lab in labels if "dirty" in lab]
+                tail = f"; dirty / perfect rejector: worst {max(q):.2f}x"
+            print(f"  {e:22s} dirty / clean: worst {max(r):.2f}x{tail}")
     if case in ("traction", "eight"):
         for e in ests:
             r = [res[lab, e][key] / res[lab, registry.ODOMETRY][key] for lab in labels]
@@ -296,6 +323,10 @@ def main(argv: list[str] | None = None) -> int:
         data = case_data(case, seeds)
         runs = [(lab, e, d) for lab, d in data for e in ests]
         res = _run(runs)
+        if case == "outliers":
+            dirty = [(lab, e, d) for lab, e, d in runs if "dirty" in lab and e != registry.ODOMETRY]
+            for (lab, e), v in _perfect_rejector(dirty).items():
+                res.setdefault(("perfect-rejector", e), {})[lab] = v
         report(case, [lab for lab, _ in data], ests, res)
         print(f"  ({time.perf_counter() - t0:.1f} s)")
         sys.stdout.flush()
