@@ -496,12 +496,12 @@ class KalmanParams:
     """Prior standard deviation of lambda (prior mean 1)."""
     fix_sigma_xy: float | None = None
     """Standard deviation of a fix's x and y, m. Unset: the scenario's ``vision.noise_xy``,
-    at least :data:`KALMAN_FIX_SIGMA_FLOOR` (the filter's measurement model is the camera's;
-    see :func:`kalman_for_vision`); without a scenario (the deployable Controller)
-    :data:`KALMAN_FIX_SIGMA_FALLBACK`."""
+    at least :data:`KALMAN_FIX_SIGMA_MIN` (the filter's measurement model is the camera's;
+    see :func:`kalman_for_vision`); without a scenario (the deployable Controller) that
+    minimum."""
     fix_sigma_heading: float | None = None
     """Standard deviation of a fix's heading, rad. Unset: the scenario's
-    ``vision.noise_heading``, at least the floor, as ``fix_sigma_xy``."""
+    ``vision.noise_heading``, at least the minimum, as ``fix_sigma_xy``."""
     gate_chi2: float = 16.27
     """Innovation gate on the squared Mahalanobis distance (3 dof; 16.27 = 99.9 %)."""
     gate_drift: float = 0.05
@@ -545,19 +545,21 @@ class KalmanParams:
         _check_count("kalman.max_rejections", self.max_rejections)
 
 
-KALMAN_FIX_SIGMA_FLOOR = (0.001, 0.001)
+KALMAN_FIX_SIGMA_MIN = (0.005, 0.005)
 """The smallest fix standard deviations (m, rad) the Kalman filter assumes when
-``kalman.fix_sigma_*`` are unset: an exact simulated camera is taken as 1 mm and 1 mrad."""
-
-KALMAN_FIX_SIGMA_FALLBACK = (0.005, 0.005)
-"""The fix standard deviations (m, rad) of a Kalman filter built without a scenario (the
-deployable Controller) when ``fix_sigma_*`` are unset: pass them when the camera is known."""
+``kalman.fix_sigma_*`` are unset, and what it assumes with no scenario (the deployable
+Controller): a fix better than that is still compared with a model that is not exact (the
+per-wheel random-walk slip). Measured with exact fixes: on the physics plants, whose slip is
+no per-wheel factor, 5 mm gave 18.0 mm tracking RMS on MuJoCo and 3.8 mm on the traction
+plant, 1 mm 21.9 and 4.3 mm; on the kinematic plant's direction-dependent slip 1 mm was
+better (1.34x the oracle against 1.68x): the floor is the robust choice, not the best one
+on every floor."""
 
 
 def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParams:
     """``kalman`` with unset fix standard deviations taken from the scenario's camera:
     ``vision.noise_xy`` and ``vision.noise_heading``, each at least
-    :data:`KALMAN_FIX_SIGMA_FLOOR`. A filter told the fixes are better than they are
+    :data:`KALMAN_FIX_SIGMA_MIN`. A filter told the fixes are better than they are
     trusts their noise: with realistic fixes (10 mm, 0.5 degrees) and the former fixed
     5 mm / 5 mrad the Kalman filter was 5.0x the oracle, with the camera's values 4.2x
     (``benchmarks/slip_learning.py --cases realistic``)."""
@@ -566,10 +568,8 @@ def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParam
     xy, th = kalman.fix_sigma_xy, kalman.fix_sigma_heading
     return replace(
         kalman,
-        fix_sigma_xy=max(vision.noise_xy, KALMAN_FIX_SIGMA_FLOOR[0]) if xy is None else xy,
-        fix_sigma_heading=max(vision.noise_heading, KALMAN_FIX_SIGMA_FLOOR[1])
-        if th is None
-        else th,
+        fix_sigma_xy=max(vision.noise_xy, KALMAN_FIX_SIGMA_MIN[0]) if xy is None else xy,
+        fix_sigma_heading=max(vision.noise_heading, KALMAN_FIX_SIGMA_MIN[1]) if th is None else th,
     )
 
 

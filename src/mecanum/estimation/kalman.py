@@ -57,7 +57,7 @@ from .._linalg import copy_mat, copy_vec, inv3, matmul, matmul_bt, symmetrize
 from ..geometry import wrap_angle
 from ..kinematics import advance, body_increment
 from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
-from ..params import KALMAN_FIX_SIGMA_FALLBACK, KalmanParams
+from ..params import KALMAN_FIX_SIGMA_MIN, KalmanParams
 from .doubt import (
     ACCEPTED,
     DOUBT_WIDTH,
@@ -221,8 +221,8 @@ def make_kalman(
     c["q_kappa"] = params.kappa_walk**2
     c["wheel_radius"] = float(wheel_radius)
     sig_xy, sig_th = params.fix_sigma_xy, params.fix_sigma_heading
-    c["r_xy"] = (KALMAN_FIX_SIGMA_FALLBACK[0] if sig_xy is None else sig_xy) ** 2
-    c["r_heading"] = (KALMAN_FIX_SIGMA_FALLBACK[1] if sig_th is None else sig_th) ** 2
+    c["r_xy"] = (KALMAN_FIX_SIGMA_MIN[0] if sig_xy is None else sig_xy) ** 2
+    c["r_heading"] = (KALMAN_FIX_SIGMA_MIN[1] if sig_th is None else sig_th) ** 2
     c["gate_chi2"] = params.gate_chi2
     c["gate_drift"] = params.gate_drift
     c["max_rejections"] = params.max_rejections
