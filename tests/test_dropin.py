@@ -15,6 +15,7 @@ from wpimath.estimator import MecanumDrivePoseEstimator
 from wpimath.geometry import Pose2d, Rotation2d, Translation2d
 from wpimath.kinematics import MecanumDriveKinematics, MecanumDriveWheelPositions
 
+from mecanum.params import KalmanParams
 from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
 
 KIN = MecanumDriveKinematics(
@@ -107,3 +108,41 @@ def test_an_asymmetric_layout_is_refused() -> None:
     )
     with pytest.raises(MecanumError, match="symmetric"):
         SlipAwareMecanumDrivePoseEstimator(kin, Rotation2d(0.0), _wp(0.0), Pose2d())
+
+
+def _drive_slips(est, slips, sigma: float, seed: int = 0) -> list[str]:
+    """Straight ahead at 0.5 m/s through (slip, seconds) pieces, a fix every 1 s with
+    noise ``sigma`` (m); the model handed out after each fix."""
+    rng = np.random.default_rng(seed)
+    x = wheels = 0.0
+    k, models = 0, []
+    for slip, seconds in slips:
+        for _ in range(round(seconds / 0.01)):
+            k += 1
+            wheels += 0.005
+            x += (1.0 - slip) * 0.005
+            est.updateWithTime(k * 0.01, Rotation2d(0.0), _wp(wheels))
+            if k % 100 == 0:
+                z = Pose2d(x + sigma * rng.standard_normal(), sigma * rng.standard_normal(), 0.0)
+                est.addVisionMeasurement(z, k * 0.01)
+                models.append(est.model)
+    return models
+
+
+def test_the_fixes_choose_the_model() -> None:
+    """Constant slip seen through 10 mm fixes: the steady model explains them better (the
+    lively one chases their noise). A wheel that starts slipping by 30 % mid-run, exact
+    fixes: the lively one does, from the first fix after the step on."""
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+    )
+    assert _drive_slips(est, [(0.05, 20.0)], 0.01)[-10:] == ["steady"] * 10
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+    )
+    models = _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
+    assert models[:10] == ["steady"] * 10 and models[10:] == ["lively"] * 10
+    given = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), kalman=KalmanParams()
+    )
+    assert set(_drive_slips(given, [(0.3, 3.0)], 0.0)) == {"given"}

@@ -17,6 +17,19 @@ its own timestamp* and the stored wheel increments are replayed, a fix inconsist
 predicted uncertainty is refused (counted in ``counters``), and the gyro is a heading
 measurement of standard deviation ``gyro_std`` rad (WPILib trusts it completely).
 
+Two models, chosen by the fixes: unless ``kalman`` is given, two filters run side by side, a
+*steady* one (each kappa random-walks 0.005 per sqrt(m), the lateral multiplier's prior 0.02:
+a floor whose slip holds still) and a *lively* one (the project's defaults, 0.04 and 0.1: slip
+that changes as the wheels go), and the estimate is the one whose predictions explain the
+recent fixes better: each fix adds its log-likelihood under each model (the innovation
+against the model's state and covariance at the fix's capture time), older fixes fading by
+:data:`FORGETTING` per fix (multiple-model adaptive estimation). A single setting has to pick:
+fed the same noisy fixes (10 mm, 0.01 rad, 100 ms late) on the benchmark drive, the lively
+filter is 1.8-2.0x better than a best-tuned WPILib, the steady one 2.5-3.2x but only 3.6x
+instead of 6.6x with exact fixes on varying slip (``benchmarks/bench_dropin.py``). Switching
+hands the difference of the two estimates to the output smoothing, so the estimate does not
+jump.
+
 The geometry: the filter uses the kinematics' wheel positions (|x| and |y| of the front-left
 module: the usual symmetric Mecanum layout, as WPILib's default robots; an asymmetric layout
 is refused) and works in wheel-surface metres (so the wheel radius is 1 inside).
@@ -30,16 +43,26 @@ import numpy as np
 
 from .errors import MecanumError
 from .estimation.kalman import (
+    NX,
+    KRow,
     kalman_encoder,
     kalman_estimate,
     kalman_fix,
     kalman_heading,
     make_kalman,
 )
+from .estimation.ring import ring_at_or_before, ring_slot
 from .estimation.wpilib import wpimath_modules
+from .geometry import wrap_angle
 from .kinematics import jacobian_pinv
 from .layout import FIX_SIZE, put_fix, record_dict
 from .params import KalmanParams, VehicleParams
+
+MODELS = {"steady": {"kappa_walk": 0.005, "lateral_initial_std": 0.02}, "lively": {}}
+"""The two filters of the estimator (overrides of :class:`~mecanum.params.KalmanParams`)."""
+
+FORGETTING = 0.8
+"""Weight of a model's past log-likelihood at each new fix (0.8: the last ~5 fixes count)."""
 
 
 class SlipAwareMecanumDrivePoseEstimator:
@@ -49,7 +72,9 @@ class SlipAwareMecanumDrivePoseEstimator:
     x and y averaged); ``stateStdDevs`` is accepted for WPILib compatibility but not used:
     the filter's odometry noise grows with wheel travel and is set by ``kalman``
     (:class:`~mecanum.params.KalmanParams`, ``travel_noise`` in m per sqrt(m) here);
-    ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive.
+    ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive. Without
+    ``kalman`` the two models of :data:`MODELS` run and the more likely one is handed out
+    (:attr:`model`); with it, that one filter.
     """
 
     def __init__(
@@ -77,15 +102,16 @@ class SlipAwareMecanumDrivePoseEstimator:
                 raise MecanumError(f"kinematics: {name}: expected a symmetric layout (±L, ±l)")
         self._vehicle = VehicleParams(half_wheelbase=L, half_track=l, wheel_radius=1.0)
         self._jp = jacobian_pinv(self._vehicle)  # R_w = 1: wheel positions are metres
-        base = kalman or KalmanParams()
         sv = [float(v) for v in visionMeasurementStdDevs]
-        self._params = KalmanParams(
-            **{
-                **{f: getattr(base, f) for f in base.__dataclass_fields__},
-                "fix_sigma_xy": 0.5 * (sv[0] + sv[1]),
-                "fix_sigma_heading": sv[2],
-            }
-        )
+        sigmas = {"fix_sigma_xy": 0.5 * (sv[0] + sv[1]), "fix_sigma_heading": sv[2]}
+        if kalman is not None:
+            bases = {"given": kalman}
+        else:
+            bases = {name: KalmanParams(**o) for name, o in MODELS.items()}
+        self._params = {
+            name: KalmanParams(**{**{f: getattr(b, f) for f in b.__dataclass_fields__}, **sigmas})
+            for name, b in bases.items()
+        }
         if not gyro_std > 0.0:
             raise MecanumError(f"gyro_std: expected > 0 rad, got {gyro_std!r}")
         self._gyro_var = float(gyro_std) ** 2
@@ -100,13 +126,18 @@ class SlipAwareMecanumDrivePoseEstimator:
 
     def resetPosition(self, gyroAngle, wheelPositions, pose) -> None:
         """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept)."""
-        kappa = None if not hasattr(self, "_est") else self._est.state[0]["x"][3:7].copy()
+        old = getattr(self, "_models", None)
         p0 = (pose.X(), pose.Y(), pose.rotation().radians())
-        self._est = make_kalman(
-            self._params, 1.0, 1e-3, self._history, p0, self._positions(wheelPositions)
-        )
-        if kappa is not None:
-            self._est.state[0]["x"][3:7] = kappa
+        self._models = {}
+        for name, params in self._params.items():
+            est = make_kalman(params, 1.0, 1e-3, self._history, p0, self._positions(wheelPositions))
+            if old is not None:  # what each model learned survives the reset
+                est.state[0]["x"][3:7] = old[name].state[0]["x"][3:7]
+            self._models[name] = est
+        if old is None:
+            self._score = dict.fromkeys(self._params, 0.0)
+            self._active = next(iter(self._params))
+        self._est = self._models[self._active]
         self._gyro0 = gyroAngle.radians() - p0[2]
         self._t: float | None = None
 
@@ -118,8 +149,11 @@ class SlipAwareMecanumDrivePoseEstimator:
         if self._t is None:
             self._t0 = t
         self._t = t
-        kalman_encoder(self._est, self._jp, t - self._t0 + 1e-3, self._positions(wheelPositions))
-        kalman_heading(self._est, gyroAngle.radians() - self._gyro0, self._gyro_var)
+        wheels = self._positions(wheelPositions)
+        heading = gyroAngle.radians() - self._gyro0
+        for est in self._models.values():
+            kalman_encoder(est, self._jp, t - self._t0 + 1e-3, wheels)
+            kalman_heading(est, heading, self._gyro_var)
         return self.getEstimatedPosition()
 
     def update(self, gyroAngle, wheelPositions):
@@ -131,15 +165,30 @@ class SlipAwareMecanumDrivePoseEstimator:
         """A fix of the pose taken at ``timestamp`` s (same clock as the updates)."""
         if stdDevs is not None:
             s = [float(v) for v in stdDevs]
-            cfg = self._est.cfg[0]
-            cfg["r_xy"] = (0.5 * (s[0] + s[1])) ** 2
-            cfg["r_heading"] = s[2] ** 2
+            for est in self._models.values():
+                cfg = est.cfg[0]
+                cfg["r_xy"] = (0.5 * (s[0] + s[1])) ** 2
+                cfg["r_heading"] = s[2] ** 2
         if self._t is None:
             return
         p = visionRobotPose
         t = float(timestamp) - self._t0 + 1e-3
-        put_fix(self._fix, t, p.X(), p.Y(), p.rotation().radians())
-        kalman_fix(self._est, self._jp, self._fix)
+        z = np.array([p.X(), p.Y(), p.rotation().radians()])
+        put_fix(self._fix, t, *z)
+        for name, est in self._models.items():
+            ll = _log_likelihood(est, t, z)
+            if ll is not None:
+                self._score[name] = FORGETTING * self._score[name] + ll
+            kalman_fix(est, self._jp, self._fix)
+        best = max(self._score, key=self._score.__getitem__)
+        if best != self._active:  # hand the difference to the new model's output smoothing
+            before = self._pose_of(self._est)
+            self._active, self._est = best, self._models[best]
+            self._est.state[0]["out"] += before - self._pose_of(self._est)
+
+    def _pose_of(self, est) -> np.ndarray:
+        kalman_estimate(est, self._out)
+        return self._out.copy()
 
     def getEstimatedPosition(self):
         """The estimated ``Pose2d`` (metres, heading as a ``Rotation2d``)."""
@@ -154,8 +203,37 @@ class SlipAwareMecanumDrivePoseEstimator:
 
     @property
     def counters(self) -> dict[str, int]:
-        """Fixes used, refused by the gate, too late for the history, ..."""
+        """Fixes used, refused by the gate, too late for the history, ... (of the model
+        handed out)."""
         return record_dict(self._est.counters)
+
+    @property
+    def model(self) -> str:
+        """The model handed out: ``"steady"`` or ``"lively"`` (:data:`MODELS`), or
+        ``"given"`` with ``kalman=``."""
+        return self._active
+
+
+def _log_likelihood(est, t: float, z: np.ndarray) -> float | None:
+    """log N(z; x, P_pose + R) of the fix z (3,) at capture time t under the filter's state
+    at t (up to a constant), or None when t is outside its history."""
+    ring = est.ring
+    j = ring_at_or_before(ring, t)
+    if j < 0:
+        return None
+    row = ring.v[ring_slot(ring, j)]
+    x = row[KRow.X : KRow.X + 3]
+    s = row[KRow.P : KRow.P + NX * NX].reshape(NX, NX)[:3, :3].copy()
+    cfg = est.cfg[0]
+    s[0, 0] += cfg["r_xy"]
+    s[1, 1] += cfg["r_xy"]
+    s[2, 2] += cfg["r_heading"]
+    nu = z - x
+    nu[2] = wrap_angle(float(nu[2]))
+    sign, logdet = np.linalg.slogdet(s)
+    if sign <= 0.0:
+        return None
+    return float(-0.5 * (nu @ np.linalg.solve(s, nu) + logdet))
 
 
 __all__ = ["SlipAwareMecanumDrivePoseEstimator"]
