@@ -12,7 +12,7 @@ Vehicles" gives no numbers).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -563,8 +563,6 @@ def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParam
     trusts their noise: with realistic fixes (10 mm, 0.5 degrees) and the former fixed
     5 mm / 5 mrad the Kalman filter was 5.0x the oracle, with the camera's values 4.2x
     (``benchmarks/slip_learning.py --cases realistic``)."""
-    from dataclasses import replace
-
     xy, th = kalman.fix_sigma_xy, kalman.fix_sigma_heading
     return replace(
         kalman,

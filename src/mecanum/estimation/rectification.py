@@ -394,8 +394,11 @@ def rectifier_fix(est, rec):
     v[2] = nu[2]
     allowance(st.doubt, cfg.gate_drift, al)
     d2 = mahalanobis_diag(v, cfg.r_xy + al[0], cfg.r_xy + al[1], cfg.r_heading + al[2])
+    tgt = st.tgt  # the estimate's target at the capture: odometry + held error
+    for j in range(3):
+        tgt[j] = row[Row.POSE + j] + held[j]
     verdict = ACCEPTED
-    if d2 > cfg.gate_chi2 and _roll_back(cfg, st, row, nu, v, al):
+    if d2 > cfg.gate_chi2 and _roll_back(cfg, st, nu, v, al):
         cnt.rollbacks += 1
     else:
         # the odometry's own pose: the motion between two rejected fixes is compared in the
@@ -405,9 +408,6 @@ def rectifier_fix(est, rec):
         )
     if verdict == REJECTED:
         return 1
-    tgt = st.tgt
-    for j in range(3):
-        tgt[j] = row[Row.POSE + j] + held[j]
     copy_vec(st.kappa, st.undo_kappa)
     copy_vec(st.kappa_prev, st.undo_kappa_prev)
     copy_mat(st.P, st.undo_P)
@@ -490,15 +490,14 @@ def rectifier_fix(est, rec):
 
 
 @njit
-def _roll_back(cfg, st, row, nu, v, al):
+def _roll_back(cfg, st, nu, v, al):
     """The fix failed the gate (innovation ``nu``, its heading-adjusted part ``v``, against
-    the target pose + held at its capture, ``row``): when it passes against the target had
-    the last used fix not been used, undo that fix (the held error, the factors, the
-    learner's covariance and the interval's start go back) and shift ``nu`` and ``v`` to
-    the innovation there. Returns whether it did (:func:`~mecanum.estimation.doubt.undone_pose`)."""
+    the target ``st.tgt`` = pose + held at its capture): when it passes against the target
+    had the last used fix not been used, undo that fix (the held error, the factors, the
+    learner's covariance and the interval's start go back; the target becomes that one) and
+    shift ``nu`` and ``v`` to the innovation there. Returns whether it did
+    (:func:`~mecanum.estimation.doubt.undone_pose`)."""
     tgt, alt = st.tgt, st.alt
-    for j in range(3):
-        tgt[j] = row[Row.POSE + j] + st.held[j]
     if not undone_pose(st.doubt, tgt, alt):
         return False
     d0 = alt[0] - tgt[0]
@@ -526,6 +525,7 @@ def _roll_back(cfg, st, row, nu, v, al):
     copy_mat(st.undo_P, st.P)
     copy_vec(st.undo_prev_pose, st.prev_fix_pose)
     copy_vec(st.undo_prev_row, st.prev_fix_row)
+    copy_vec(alt, tgt)  # = pose + the held error as shifted
     return True
 
 
