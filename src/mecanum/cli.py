@@ -395,14 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
         "range a:b; repeat for a grid",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="run on an existing dask.distributed cluster (tcp://host:8786; needs "
-        "mecanum[sweep]); default: threads on this machine",
-    )
-    p.add_argument("--workers", type=int, default=None, help="local threads (default: all cores)")
+    _engine_args(p)
     p.add_argument(
         "--resume",
         action="store_true",
@@ -459,14 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(oracle; 'none': the raw metric)",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="a dask.distributed scheduler (tcp://host:8786) to run on (default: this "
-        "machine, threads); needs mecanum[sweep]",
-    )
-    p.add_argument("--workers", type=int, default=None, help="local threads (default: all cores)")
+    _engine_args(p)
     p.set_defaults(func=_cmd_tune)
 
     p = sub.add_parser(
@@ -494,6 +480,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _QUIET_HELP = "no progress lines or bars on stderr (errors, warnings and results still shown)"
+
+
+def _engine_args(p: argparse.ArgumentParser) -> None:
+    """--scheduler and --workers: where a sweep's runs go (mecanum.sweep.sweep_engine)."""
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on an existing dask.distributed cluster (tcp://host:8786; needs "
+        "mecanum[sweep]); default: threads on this machine",
+    )
+    p.add_argument("--workers", type=int, default=None, help="local threads (default: all cores)")
 
 
 def _quiet_everywhere(sub: argparse._SubParsersAction) -> None:

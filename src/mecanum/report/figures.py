@@ -151,6 +151,16 @@ def _limits(arrays: Iterable[np.ndarray], pad: float = 0.06, floor: float = 0.0)
 # --------------------------------------------------------------------------- step responses
 
 
+def _pose_panel(ax, result: SimResult, axis: str, fixes: np.ndarray) -> None:
+    """Reference, true and estimated ``axis`` (m) of ``result`` against time, the fixes'
+    capture times dotted (labelled)."""
+    t = result.column("t")
+    ax.plot(t, result.column(f"{axis}_ref"), label=f"reference ${axis}_r$", **_REF)
+    ax.plot(t, result.column(f"{axis}_true"), label=f"true ${axis}$", **_TRUE)
+    ax.plot(t, result.column(f"{axis}_est"), label=f"estimated $\\hat{{{axis}}}$", **_EST)
+    _mark_fixes(ax, fixes, label=True)
+
+
 def step_response(result: SimResult, title: str, *, axis: str = "x", detail: bool = True) -> Figure:
     """One coordinate of a step response against time.
 
@@ -162,10 +172,7 @@ def step_response(result: SimResult, title: str, *, axis: str = "x", detail: boo
     fig, axes = _new(2 if detail else 1, height=5.5 if detail else 3.8, width=8.0)
     ax = axes[0]
     fixes = _fix_times(result)
-    ax.plot(t, result.column(f"{axis}_ref"), label=f"reference ${axis}_r$", **_REF)
-    ax.plot(t, result.column(f"{axis}_true"), label=f"true ${axis}$", **_TRUE)
-    ax.plot(t, result.column(f"{axis}_est"), label=f"estimated $\\hat{{{axis}}}$", **_EST)
-    _mark_fixes(ax, fixes, label=True)
+    _pose_panel(ax, result, axis, fixes)
     ax.set_ylabel(f"{axis} (m)")
     ax.set_title(title)
     _legend_beside(ax)
@@ -205,18 +212,15 @@ def step_rectification(
     4. with ``detail``: the estimation error (estimate - true, mm) of every run.
     """
     t = result.column("t")
-    first_fix = float(_fix_times(result)[0]) if _fix_times(result).size else float(t[-1])
+    fixes = _fix_times(result)
+    first_fix = float(fixes[0]) if fixes.size else float(t[-1])
     fig = _figure(8.5, 10.0 if detail else 8.0)
     ratios = [1.0, 1.0, 0.6, 0.8] if detail else [1.0, 1.0, 0.6]
     axes = list(fig.subplots(len(ratios), 1, sharex=True, height_ratios=ratios))
     for ax in axes:
         ax.grid(True, alpha=0.4)
     ax = axes[0]
-    fixes = _fix_times(result)
-    ax.plot(t, result.column(f"{axis}_ref"), label=f"reference ${axis}_r$", **_REF)
-    ax.plot(t, result.column(f"{axis}_true"), label=f"true ${axis}$", **_TRUE)
-    ax.plot(t, result.column(f"{axis}_est"), label=f"estimated $\\hat{{{axis}}}$", **_EST)
-    _mark_fixes(ax, fixes, label=True)
+    _pose_panel(ax, result, axis, fixes)
     ax.set_ylim(
         *_limits(
             [r.column(f"{axis}_{c}") for _, r in runs for c in ("ref", "true", "est")], pad=0.04
