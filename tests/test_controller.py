@@ -75,6 +75,7 @@ def test_counters_are_named_and_count_fixes() -> None:
         "kappa_resets",
         "future_fixes",
         "rollbacks",
+        "kappa_fallbacks",
         "bad_samples",
         "bad_fixes",
     }

@@ -302,6 +302,46 @@ def test_a_kappa_that_fits_the_next_interval_worse_than_one_is_refused() -> None
     np.testing.assert_allclose(est.kappa, 1.0, atol=1e-6)  # refused, then re-learned: 1
 
 
+def test_a_small_slip_waits_for_out_of_sample_evidence() -> None:
+    """2 % slip on a straight 1.2 m interval: the nominal misfit 0.024² = 5.76e-4 m² is below
+    what the fix noise alone may give it (NOISE_RESIDUAL·2·(2·0.01² + (0.55·0.01)²) =
+    1.7408e-3 m²), so after fix 1 the learned 0.98 is not used (score 1.165e-3). Fix 2:
+    0.98 predicted interval 2 exactly, 1 missed by 5.76e-4: score 0.8·1.165e-3 - 5.76e-4 =
+    3.56e-4 > 0, still 1. Fix 3: 0.8·3.56e-4 - 5.76e-4 < 0: 0.98 from then on."""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta = np.zeros(4)
+    x = 0.0
+    in_use = []
+    for i in range(1, 9001):
+        theta += w
+        x += 0.4e-3 * 0.98
+        est.encoder(i * 1e-3, theta)
+        if i % 3000 == 0:
+            assert est.fix(i * 1e-3, (x, 0.0, 0.0))
+            in_use.append(est.kappa[0])
+    assert in_use == pytest.approx([1.0, 1.0, 0.98], abs=1e-9)
+    assert est.counters["kappa_fallbacks"] == 2
+
+
+@pytest.mark.parametrize("name", [registry.PREVENTIVE_PAPER, registry.PREVENTIVE_PER_WHEEL])
+def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) -> None:
+    """No slip, realistic fixes (10 mm, 0.5 degrees, latency, dropouts, outliers): a kappa
+    learned from the fix noise never predicts the next interval better than 1, so the
+    odometry keeps kappa = 1 and tracks as plain odometry does; without the validation the
+    same learner is tens of times worse (measured 60-150 mm against 2.2 mm)."""
+    from mecanum.compare import REALISTIC_VISION
+
+    vis = {**REALISTIC_VISION, "seed": 2}
+    odo = _run(registry.ODOMETRY, vision=vis).metrics["tracking_position_rms_m"]
+    on = _run(name, vision=vis)
+    off = _run(name, vision=vis, rectification={"validate_kappa": False})
+    assert on.metrics["tracking_position_rms_m"] == pytest.approx(odo, rel=1e-6)
+    assert on.counters["kappa_fallbacks"] == on.counters["fixes_used"]
+    assert off.metrics["tracking_position_rms_m"] > 10.0 * odo
+
+
 # ------------------------------------------------------------------ the oracle that knows the slip
 
 

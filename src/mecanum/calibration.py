@@ -127,8 +127,9 @@ def apply(record, cal: Calibration) -> None:
         st["x"][3:7] = k
     else:
         st["kappa"][:] = k
-        if "kappa_prev" in names:
-            st["kappa_prev"][:] = k
+        for name in ("kappa_prev", "learned", "nominal"):  # the rectifier: the calibration
+            if name in names:  # is the learner's start and the validation's nominal kappa
+                st[name][:] = k
     if cal.kappa_covariance is not None and "P" in names:
         p = st["P"]
         if "x" in names:  # the Kalman filter: kappa are states 3..6

@@ -102,6 +102,7 @@ COUNTERS_DTYPE = record_dtype(
         ("kappa_resets", np.int64),
         ("future_fixes", np.int64),
         ("rollbacks", np.int64),
+        ("kappa_fallbacks", np.int64),
     ]
 )
 """Decisions of an estimator, the same record for every family: fixes used, fixes rejected
@@ -112,7 +113,9 @@ updates refused (the kappa in use fitted the next interval worse than the one be
 last update), changes detected (the kappa covariance inflated after an inconsistent
 innovation), fixes stamped after the estimator's newest sample (by more than one sample
 period: a clock error), and roll-backs (a fix refused by the estimate but consistent with it
-had the previous used fix not been taken: that fix is undone, :mod:`~mecanum.estimation.doubt`)."""
+had the previous used fix not been taken: that fix is undone, :mod:`~mecanum.estimation.doubt`),
+and kappa fall-backs (intervals after which the preventive learner's kappa had predicted the
+fixes worse, out of sample, than the nominal kappa = 1, which is used instead)."""
 
 METRICS_DTYPE = record_dtype(
     [

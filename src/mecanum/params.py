@@ -72,6 +72,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "rectification.gate_drift": (0.0, 10.0, ""),
     "rectification.max_rejections": (0.0, 1e6, "fixes"),
     "rectification.max_kappa_step": (1e-6, 10.0, ""),
+    "rectification.validation_forgetting": (0.0, 1.0, ""),
     "rectification.skid_window": (1e-6, 1e3, "s"),
     "rectification.skid_false_alarm": (1e-12, 0.5, ""),
     "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
@@ -411,7 +412,13 @@ class RectificationParams:
     heading (beyond the paper, which keeps p_odo and adds c; false: the paper's form). A
     learned kappa that makes the next interval's fix residual larger than the kappa before
     it did is refused (reverted) before the next update; one update moves each kappa by at
-    most ``max_kappa_step``.
+    most ``max_kappa_step``. ``validate_kappa``: the learned kappa is used only while it has
+    predicted the fixes, out of sample, better than the nominal kappa (1, or a
+    calibration's): each new interval's residual with the kappa learned before it against
+    that with the nominal one, summed with older intervals fading by
+    ``validation_forgetting`` per interval; otherwise the odometry runs with the nominal
+    kappa and the learner goes on learning (false: the paper's form, the learned kappa
+    always).
     """
 
     symptomatic: bool = False
@@ -437,8 +444,15 @@ class RectificationParams:
     max_rejections: int = 3
     heading_feedback: bool = True
     max_kappa_step: float = 0.1
+    validate_kappa: bool = True
+    validation_forgetting: float = 0.8
 
     def __post_init__(self) -> None:
+        if not isinstance(self.validate_kappa, bool):
+            raise MecanumError(
+                "rectification.validate_kappa: expected true or false, got "
+                f"{_checks.show(self.validate_kappa)}"
+            )
         if not isinstance(self.heading_feedback, bool):
             raise MecanumError(
                 "rectification.heading_feedback: expected true or false, got "

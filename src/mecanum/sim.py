@@ -614,6 +614,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         encoder_counts=encoder_counts(sc.faults, sc.encoder),
         encoder_noise=sc.encoder.noise_rad,
         vision_period=vis.period,
+        fix_noise=(vis.noise_xy, vis.noise_heading),
     )
     if sc.calibration is not None:  # the warm start
         calibration.apply(est, sc.calibration)

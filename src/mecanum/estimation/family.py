@@ -72,6 +72,7 @@ def make_estimator(
     encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
     encoder_noise: float = 0.0,
     vision_period: float | None = None,
+    fix_noise: tuple[float, float] | None = None,
 ) -> EstimatorRecord:
     """The compiled record of ``estimator`` (a registry spec) for a vehicle and timing.
 
@@ -79,7 +80,9 @@ def make_estimator(
     applied here); ``history_s`` s of history are kept for late fixes; ``encoder_counts``
     (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) are the encoders the skid
     test allows for; ``vision_period`` (s) picks the default T_f from the estimator's tuned
-    law when ``rectification.lowpass_time_constant`` is unset.
+    law when ``rectification.lowpass_time_constant`` is unset; ``fix_noise`` (m, rad) is the
+    camera's noise the rectifier's kappa validation allows for
+    (:func:`~mecanum.estimation.rectification.make_rectifier`).
     """
     fam = estimator.family
     if fam in (Family.GIVEN, Family.PYTHON):
@@ -93,6 +96,7 @@ def make_estimator(
             initial_angles,
             encoder_counts,
             encoder_noise,
+            fix_noise,
         )
     if fam is Family.KALMAN:
         return make_kalman(

@@ -33,7 +33,19 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
   forgetting, and a covariance bound that regularises the
   unobservable front/rear split towards the previous estimate;
   an interval that contained a skid teaches nothing; kappa is clipped to
-  [kappa_min, kappa_max].
+  [kappa_min, kappa_max];
+- validation (``validate_kappa``, beyond the paper): the learned kappa drives the odometry
+  only while it has predicted the fixes better than the nominal kappa (1, or a
+  calibration's): each new interval adds |dp - Φ·kappa_learned|² - |dp - Φ·kappa_nom|²
+  (the learned kappa from the intervals before it: out of sample) to a score fading by
+  ``validation_forgetting`` per interval, and the learned kappa is used while the score is
+  below 0. Before any out-of-sample evidence the score is the first interval's own: the
+  nominal misfit against :data:`NOISE_RESIDUAL` times the variance the two fixes' noise
+  gives it. Otherwise the odometry keeps the nominal kappa (``kappa_fallbacks``) and the
+  learner goes on learning. Measured: on a slip-free floor with realistic fixes (10 mm,
+  0.5 degrees) both learners were 27-67x worse than plain odometry (kappa learned from the
+  fix noise); with the validation they are plain odometry; on the traction plant (mu
+  0.2-0.4, 18 runs) 5.0x and 14.6x on average, now 1.0x.
 
 The estimate is p_hat = p_odo + c (heading continuous).
 
@@ -67,7 +79,7 @@ from ..layout import (
     record_dict,
     record_dtype,
 )
-from ..params import RectificationParams, VehicleParams
+from ..params import KALMAN_FIX_SIGMA_MIN, RectificationParams, VehicleParams
 from .doubt import (
     ACCEPTED,
     DOUBT_WIDTH,
@@ -97,6 +109,11 @@ class Row(IntEnum):
 
 ROW_WIDTH = 16
 
+NOISE_RESIDUAL = 11.34 / 3.0
+"""Before any out-of-sample evidence, the learned kappa is used at once when the nominal
+kappa's misfit of the first interval exceeds this many times the variance the two fixes'
+noise alone gives it (11.34: the 99 % point of chi-squared with 3 dof, over its mean)."""
+
 RECTIFIER_CONFIG_DTYPE = record_dtype(
     [
         ("symptomatic", np.bool_),
@@ -120,6 +137,9 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
         ("gate_chi2", np.float64),
         ("gate_drift", np.float64),
         ("max_rejections", np.int64),
+        ("validate", np.bool_),
+        ("validation_forgetting", np.float64),
+        ("noise_residual", np.float64),  # m²: NOISE_RESIDUAL x the fix noise of a residual
     ]
 )
 """Constant numbers of the rectifier (derived from :class:`RectificationParams`)."""
@@ -127,7 +147,10 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
 RECTIFIER_STATE_DTYPE = record_dtype(
     [
         ("pose", np.float64, (3,)),  # odometry pose with kappa, world (m, m, rad)
-        ("kappa", np.float64, (4,)),  # effective-radius factors
+        ("kappa", np.float64, (4,)),  # effective-radius factors in use
+        ("learned", np.float64, (4,)),  # the learner's factors (in use once validated)
+        ("score", np.float64),  # out-of-sample score: learned minus nominal residuals
+        ("nominal", np.float64, (4,)),  # the nominal factors: 1, or the calibration's
         ("corr", np.float64, (3,)),  # symptomatic correction c
         ("held", np.float64, (3,)),  # held error e_k
         ("prev_theta", np.float64, (4,)),  # last encoder reading, rad
@@ -156,6 +179,8 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("alt", np.float64, (3,)),  # and had the last used fix not been used
         # what the last used fix changed, to undo it (:mod:`.doubt`)
         ("undo_kappa", np.float64, (4,)),
+        ("undo_learned", np.float64, (4,)),
+        ("undo_score", np.float64),
         ("undo_kappa_prev", np.float64, (4,)),
         ("undo_P", np.float64, (4, 4)),
         ("undo_prev_pose", np.float64, (3,)),
@@ -184,11 +209,14 @@ def make_rectifier(
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
     encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
     encoder_noise: float = 0.0,
+    fix_noise: tuple[float, float] | None = None,
 ) -> Rectifier:
     """A fresh rectifier for ``rect`` with encoder samples every ``encoder_period_s`` s and
     ``history_s`` s of history: kappa = 1, no correction, the start pose as fix 0.
     ``encoder_counts`` (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the
-    skid test's sensor bound."""
+    skid test's sensor bound; ``fix_noise`` (m, rad) the camera's standard deviations, each
+    at least :data:`~mecanum.params.KALMAN_FIX_SIGMA_MIN`, that the validation's first
+    interval allows for (None: ``rect.fix_sigma_xy`` and ``rect.fix_sigma_heading``)."""
     t_enc = _checks.positive("encoder_period_s", encoder_period_s)
     cfg = new_record(RECTIFIER_CONFIG_DTYPE)
     c = cfg[0]
@@ -216,11 +244,25 @@ def make_rectifier(
     c["gate_chi2"] = rect.gate_chi2
     c["gate_drift"] = rect.gate_drift
     c["max_rejections"] = rect.max_rejections
+    c["validate"] = bool(rect.validate_kappa)
+    c["validation_forgetting"] = rect.validation_forgetting
+    # the variance of one interval's weighted residual from the two fixes' noise alone
+    if fix_noise is None:
+        sig_xy, sig_th = rect.fix_sigma_xy, rect.fix_sigma_heading
+    else:
+        sig_xy = max(float(fix_noise[0]), KALMAN_FIX_SIGMA_MIN[0])
+        sig_th = max(float(fix_noise[1]), KALMAN_FIX_SIGMA_MIN[1])
+    c["noise_residual"] = (
+        NOISE_RESIDUAL * 2.0 * (2.0 * sig_xy**2 + (rect.heading_weight * sig_th) ** 2)
+    )
     st = new_record(RECTIFIER_STATE_DTYPE)
     s = st[0]
     pose = _checks.array("initial_pose", initial_pose, (3,))
     s["pose"] = pose
     s["kappa"] = 1.0
+    s["learned"] = 1.0
+    s["nominal"] = 1.0
+    s["score"] = math.nan
     s["kappa_prev"] = 1.0
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
     s["P"] = np.eye(4) * rect.initial_covariance
@@ -275,7 +317,7 @@ def rectifier_encoder(est, jp_r, t, theta):
 def _rls_update(cfg, st, phi, dp):
     """RLS with forgetting on dp (3,) ≈ phi (3, 4)·kappa, heading row weighted."""
     h, y, ph, s, sinv, gain, kp = st.h, st.y, st.ph, st.s3, st.sinv, st.gain, st.kp
-    P, kappa = st.P, st.kappa
+    P, kappa = st.P, st.learned
     for r in range(3):
         for c in range(4):
             h[r, c] = phi[r, c]
@@ -327,25 +369,53 @@ def _residual(cfg, phi, dp, kappa):
 
 @njit
 def _limit_step(cfg, st):
-    """kappa within ``max_kappa_step`` of its value before this update, and in its bounds:
-    one interval (an outlier the gate let through, an undetectable skid) cannot throw the
-    factors to their bounds; a real change of 0.3 takes three fixes."""
+    """The learned kappa within ``max_kappa_step`` of its value before this update, and in
+    its bounds: one interval (an outlier the gate let through, an undetectable skid) cannot
+    throw the factors to their bounds; a real change of 0.3 takes three fixes."""
     for c in range(4):
         lo = st.kappa_prev[c] - cfg.max_kappa_step
         hi = st.kappa_prev[c] + cfg.max_kappa_step
-        st.kappa[c] = min(max(st.kappa[c], lo), hi)
-    clip_kappa(st.kappa, 0, cfg.kappa_min, cfg.kappa_max)
+        st.learned[c] = min(max(st.learned[c], lo), hi)
+    clip_kappa(st.learned, 0, cfg.kappa_min, cfg.kappa_max)
 
 
 @njit
 def _refuse_if_worse(cfg, st, phi, dp, cnt):
-    """The learner cannot make things worse: if the kappa in use fits this new interval worse
-    than the kappa before the last update did, that update is refused (kappa reverts) before
-    the next one."""
-    if _residual(cfg, phi, dp, st.kappa) > _residual(cfg, phi, dp, st.kappa_prev):
+    """The learner cannot make things worse, step by step: if the learned kappa fits this new
+    interval worse than the kappa before the last update did, that update is refused (the
+    learned kappa reverts) before the next one."""
+    if _residual(cfg, phi, dp, st.learned) > _residual(cfg, phi, dp, st.kappa_prev):
         for c in range(4):
-            st.kappa[c] = st.kappa_prev[c]
+            st.learned[c] = st.kappa_prev[c]
         cnt.refused_updates += 1
+
+
+@njit
+def _validate(cfg, st, phi, dp):
+    """Score the learned kappa out of sample: how much worse it predicted this new interval
+    (learned from the intervals before it) than the nominal kappa (1, or the calibration's)
+    did, added to the faded score of the intervals before. The fix noise is in both residuals
+    alike, so the score's expectation is the difference of the two kappas' own errors."""
+    r1 = _residual(cfg, phi, dp, st.nominal)
+    if math.isnan(st.score):
+        # no learned kappa has predicted an interval yet: the evidence is this interval's
+        # own, the nominal misfit against what the fix noise alone explains
+        st.score = cfg.noise_residual - r1
+    else:
+        d = _residual(cfg, phi, dp, st.learned) - r1
+        st.score = cfg.validation_forgetting * st.score + d
+
+
+@njit
+def _apply_learned(cfg, st, cnt):
+    """The kappa in use: the learned one while its out-of-sample score is below 0 (it
+    predicted the fixes better than the nominal kappa; always without validation), else the
+    nominal one (counted as ``kappa_fallbacks``)."""
+    use = (not cfg.validate) or st.score < 0.0
+    for c in range(4):
+        st.kappa[c] = st.learned[c] if use else st.nominal[c]
+    if not use:
+        cnt.kappa_fallbacks += 1
 
 
 @njit(inline=False)
@@ -409,6 +479,8 @@ def rectifier_fix(est, rec):
     if verdict == REJECTED:
         return 1
     copy_vec(st.kappa, st.undo_kappa)
+    copy_vec(st.learned, st.undo_learned)
+    st.undo_score = st.score
     copy_vec(st.kappa_prev, st.undo_kappa_prev)
     copy_mat(st.P, st.undo_P)
     copy_vec(st.prev_fix_pose, st.undo_prev_pose)
@@ -419,7 +491,9 @@ def rectifier_fix(est, rec):
         # skid teaches the per-wheel learner factors at its bounds); they go back to 1
         for c in range(4):
             st.kappa[c] = 1.0
+            st.learned[c] = 1.0
             st.kappa_prev[c] = 1.0
+        st.score = math.nan
     cnt.fixes_used += 1
     on_use(st.doubt)
     for j in range(3):
@@ -454,6 +528,7 @@ def rectifier_fix(est, rec):
             if not reanchor:
                 cnt.skid_skips += 1
         elif cfg.preventive == Preventive.PAPER:
+            _validate(cfg, st, phi, dp)
             _refuse_if_worse(cfg, st, phi, dp, cnt)
             d1x = phi[0, 0] + phi[0, 1] + phi[0, 2] + phi[0, 3]
             d1y = phi[1, 0] + phi[1, 1] + phi[1, 2] + phi[1, 3]
@@ -463,20 +538,23 @@ def rectifier_fix(est, rec):
             else:
                 k_new = (dp[0] * d1x + dp[1] * d1y) / n2
                 for c in range(4):
-                    st.kappa_prev[c] = st.kappa[c]
-                k_old = st.kappa[0]
+                    st.kappa_prev[c] = st.learned[c]
+                k_old = st.learned[0]
                 k = k_old + cfg.smoothing * (k_new - k_old)
                 for c in range(4):
-                    st.kappa[c] = k
+                    st.learned[c] = k
                 _limit_step(cfg, st)
                 cnt.kappa_updates += 1
+            _apply_learned(cfg, st, cnt)
         else:
+            _validate(cfg, st, phi, dp)
             _refuse_if_worse(cfg, st, phi, dp, cnt)
             for c in range(4):
-                st.kappa_prev[c] = st.kappa[c]
+                st.kappa_prev[c] = st.learned[c]
             _rls_update(cfg, st, phi, dp)
             _limit_step(cfg, st)
             cnt.kappa_updates += 1
+            _apply_learned(cfg, st, cnt)
     prev_pose = st.prev_fix_pose
     prev_pose[0] = fx
     prev_pose[1] = fy
@@ -521,6 +599,8 @@ def _roll_back(cfg, st, nu, v, al):
     v[1] -= d1
     v[2] -= d2h
     copy_vec(st.undo_kappa, st.kappa)
+    copy_vec(st.undo_learned, st.learned)
+    st.score = st.undo_score
     copy_vec(st.undo_kappa_prev, st.kappa_prev)
     copy_mat(st.undo_P, st.P)
     copy_vec(st.undo_prev_pose, st.prev_fix_pose)
