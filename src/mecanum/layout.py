@@ -115,7 +115,8 @@ innovation), fixes stamped after the estimator's newest sample (by more than one
 period: a clock error), and roll-backs (a fix refused by the estimate but consistent with it
 had the previous used fix not been taken: that fix is undone, :mod:`~mecanum.estimation.doubt`),
 and kappa fall-backs (intervals after which the preventive learner's kappa had predicted the
-fixes worse, out of sample, than the nominal kappa = 1, which is used instead)."""
+fixes worse, out of sample, than the nominal kappa, 1 or a calibration's, which is used
+instead)."""
 
 METRICS_DTYPE = record_dtype(
     [
