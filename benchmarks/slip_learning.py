@@ -21,6 +21,11 @@ Cases (``--cases`` selects; all by default):
   WPILib and every estimator vs odometry;
 - ``eight``: a figure-eight at 1 m/s with random slip and a fix every 10 s: every estimator
   vs odometry;
+- ``traction-sweep``: the ``traction`` case with realistic fixes on mu 0.2, 0.3 and 0.4 and
+  camera seeds 1-6 (18 runs): every estimator vs odometry (mean, worst, runs worse);
+- ``slip-free``: the benchmark on the kinematic plant without slip, realistic fixes,
+  ``--seeds`` camera seeds: every estimator vs odometry (a learner reading fix noise as
+  slip shows here);
 - ``skid``: wheel 1 at s = 0.999 for 2 s: exact fixes rejected.
 
 Usage: ``python benchmarks/slip_learning.py [--cases ou,patch] [--seeds 100,101,...]``.
@@ -220,6 +225,25 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
             )
             for v, vis in (("ideal", IDEAL), ("realistic", REALISTIC))
         ]
+    if case == "traction-sweep":
+        return [
+            (
+                f"traction-{mu}-{s}",
+                {
+                    "trajectory": _fast_benchmark(),
+                    "position": {"speed_limit": 1.0},
+                    "plant": {"kind": "traction", "friction": mu},
+                    "vision": {**REALISTIC, "seed": s},
+                },
+            )
+            for mu in (0.2, 0.3, 0.4)
+            for s in range(1, 7)
+        ]
+    if case == "slip-free":
+        return [
+            (f"slip-free-{s}", {"trajectory": bench, "vision": {**REALISTIC, "seed": s}})
+            for s in seeds
+        ]
     if case == "eight":
         return [
             (
@@ -251,6 +275,8 @@ CASES = (
     "outliers",
     "direction",
     "traction",
+    "traction-sweep",
+    "slip-free",
     "eight",
 )
 
@@ -301,10 +327,13 @@ def report(case: str, labels: list[str], ests: list[str], res: dict) -> None:
                 q = [res[lab, e][key] / best[lab] for lab in labels if "dirty" in lab]
                 tail = f"; dirty / perfect rejector: worst {max(q):.2f}x"
             print(f"  {e:22s} dirty / clean: worst {max(r):.2f}x{tail}")
-    if case in ("traction", "eight"):
+    if case in ("traction", "eight", "traction-sweep", "slip-free"):
         for e in ests:
             r = [res[lab, e][key] / res[lab, registry.ODOMETRY][key] for lab in labels]
-            print(f"  {e:22s} / odometry: worst {max(r):.2f}x")
+            print(
+                f"  {e:22s} / odometry: mean {statistics.mean(r):.2f}x worst {max(r):.2f}x, "
+                f"worse in {sum(x > 1.0 for x in r)}/{len(r)}"
+            )
 
 
 def main(argv: list[str] | None = None) -> int:
