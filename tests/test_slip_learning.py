@@ -325,6 +325,28 @@ def test_a_small_slip_waits_for_out_of_sample_evidence() -> None:
     assert est.counters["kappa_fallbacks"] == 2
 
 
+def test_the_regressor_is_turned_into_the_fixes_frame() -> None:
+    """Preventive alone, the odometry's heading 0.3 rad off (the vehicle drives along 0.3
+    rad, the odometry along 0), 5 % slip, 1.2 m per interval. Interval 1 knows no heading
+    error yet: the projection gives 0.95·cos(0.3) = 0.90757. After fix 1 the held heading
+    error (0.3) turns the regressor into the fixes' frame: interval 2 gives 0.95 exactly
+    (in the odometry's frame it would give 0.90757 again)."""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta = np.zeros(4)
+    s = 0.0
+    kappas = []
+    for i in range(1, 6001):
+        theta += w
+        s += 0.4e-3 * 0.95
+        est.encoder(i * 1e-3, theta)
+        if i % 3000 == 0:
+            assert est.fix(i * 1e-3, (s * math.cos(0.3), s * math.sin(0.3), 0.3))
+            kappas.append(est.kappa[0])
+    assert kappas == pytest.approx([0.95 * math.cos(0.3), 0.95], abs=1e-6)
+
+
 @pytest.mark.parametrize("name", [registry.PREVENTIVE_PAPER, registry.PREVENTIVE_PER_WHEEL])
 def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) -> None:
     """No slip, realistic fixes (10 mm, 0.5 degrees, latency, dropouts, outliers): a kappa

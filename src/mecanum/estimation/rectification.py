@@ -13,7 +13,11 @@ Per encoder sample (period T_enc), :func:`rectifier_encoder`:
   paper's form);
 - regressor: Φ += Rot(theta_hat)·J^+·R_w·diag(Δtheta) (position rows rotated to the world
   frame at the midpoint heading estimate, heading row unrotated): the κ = 1 displacement,
-  linear in kappa, that the preventive learner fits to the vision displacement;
+  linear in kappa, that the preventive learner fits to the vision displacement; theta_hat
+  is the corrected heading, and without symptomatic rectification the odometry's plus the
+  heading error the last used fix showed (in the odometry's own frame a heading error turns
+  Φ away from the fixes' displacement, and the fit shrinks kappa to make up: on a
+  figure-eight with fixes every 10 s the paper learner went to 0.8 for a slip of 0.05);
 - skid detector: the redundancy residual over blocks of ``skid_window`` s against the
   allowed slip differences plus the encoders' own noise bound (:mod:`.skid`);
 - symptomatic low-pass: c[j+1] = c[j] + (1 - exp(-T_enc/T_f))·(e_held - c[j]) (exact
@@ -284,6 +288,10 @@ def rectifier_encoder(est, jp_r, t, theta):
         dtheta[c] = theta[c] - prev[c]
         prev[c] = theta[c]
     th0 = pose[2] + corr[2]
+    # the regressor's heading: the corrected one; without symptomatic rectification (no
+    # correction) the odometry's plus the heading error the last used fix showed, so that
+    # Φ is in the fixes' frame (a turned Φ fits best with kappa too small: the figure-eight)
+    threg = th0 if cfg.symptomatic else pose[2] + st.held[2]
     # the increment is turned into the world by the best heading there is, the corrected
     # one: with the odometry's own heading a heading error (30 turns at 5 % slip: radians)
     # would send every displacement, and the position correction with it, the wrong way
@@ -292,7 +300,7 @@ def rectifier_encoder(est, jp_r, t, theta):
     _, _, dth = wheel_step(jp_r, st.kappa, 0, dtheta, pose, 0)
     pose[2] -= fb
     # regressor at the midpoint heading estimate
-    thm = th0 + 0.5 * dth
+    thm = threg + 0.5 * dth
     cm = math.cos(thm)
     sm = math.sin(thm)
     for c in range(4):
