@@ -302,25 +302,33 @@ def test_a_kappa_that_fits_the_next_interval_worse_than_one_is_refused() -> None
     np.testing.assert_allclose(est.kappa, 1.0, atol=1e-6)  # refused, then re-learned: 1
 
 
+def _straight_paper_learner(slip: float, intervals: int, heading: float = 0.0):
+    """The paper learner on a straight drive at 0.4 m/s (body x; the odometry sees heading 0),
+    the vehicle truly along ``heading`` rad losing ``slip``, an exact fix every 3 s (1.2 m):
+    (the learner, the kappa in use after each fix)."""
+    est = RectifiedOdometry(V, RectificationParams(preventive="paper", gate_chi2=1e6), 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta = np.zeros(4)
+    s = 0.0
+    in_use = []
+    for i in range(1, 3000 * intervals + 1):
+        theta += w
+        s += 0.4e-3 * (1.0 - slip)
+        est.encoder(i * 1e-3, theta)
+        if i % 3000 == 0:
+            fix = (s * math.cos(heading), s * math.sin(heading), heading)
+            assert est.fix(i * 1e-3, fix)
+            in_use.append(est.kappa[0])
+    return est, in_use
+
+
 def test_a_small_slip_waits_for_out_of_sample_evidence() -> None:
     """2 % slip on a straight 1.2 m interval: the nominal misfit 0.024² = 5.76e-4 m² is below
     what the fix noise alone may give it (NOISE_RESIDUAL·2·(2·0.01² + (0.55·0.01)²) =
     1.7408e-3 m²), so after fix 1 the learned 0.98 is not used (score 1.165e-3). Fix 2:
     0.98 predicted interval 2 exactly, 1 missed by 5.76e-4: score 0.8·1.165e-3 - 5.76e-4 =
     3.56e-4 > 0, still 1. Fix 3: 0.8·3.56e-4 - 5.76e-4 < 0: 0.98 from then on."""
-    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
-    est = RectifiedOdometry(V, rect, 1e-3)
-    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
-    theta = np.zeros(4)
-    x = 0.0
-    in_use = []
-    for i in range(1, 9001):
-        theta += w
-        x += 0.4e-3 * 0.98
-        est.encoder(i * 1e-3, theta)
-        if i % 3000 == 0:
-            assert est.fix(i * 1e-3, (x, 0.0, 0.0))
-            in_use.append(est.kappa[0])
+    est, in_use = _straight_paper_learner(0.02, 3)
     assert in_use == pytest.approx([1.0, 1.0, 0.98], abs=1e-9)
     assert est.counters["kappa_fallbacks"] == 2
 
@@ -331,19 +339,7 @@ def test_the_regressor_is_turned_into_the_fixes_frame() -> None:
     error yet: the projection gives 0.95·cos(0.3) = 0.90757. After fix 1 the held heading
     error (0.3) turns the regressor into the fixes' frame: interval 2 gives 0.95 exactly
     (in the odometry's frame it would give 0.90757 again)."""
-    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
-    est = RectifiedOdometry(V, rect, 1e-3)
-    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
-    theta = np.zeros(4)
-    s = 0.0
-    kappas = []
-    for i in range(1, 6001):
-        theta += w
-        s += 0.4e-3 * 0.95
-        est.encoder(i * 1e-3, theta)
-        if i % 3000 == 0:
-            assert est.fix(i * 1e-3, (s * math.cos(0.3), s * math.sin(0.3), 0.3))
-            kappas.append(est.kappa[0])
+    _, kappas = _straight_paper_learner(0.05, 2, heading=0.3)
     assert kappas == pytest.approx([0.95 * math.cos(0.3), 0.95], abs=1e-6)
 
 
