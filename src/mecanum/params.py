@@ -578,10 +578,22 @@ def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParam
     5 mm / 5 mrad the Kalman filter was 5.0x the oracle, with the camera's values 4.2x
     (``benchmarks/slip_learning.py --cases realistic``)."""
     xy, th = kalman.fix_sigma_xy, kalman.fix_sigma_heading
+    cam_xy, cam_th = camera_fix_sigmas(vision)
     return replace(
         kalman,
-        fix_sigma_xy=max(vision.noise_xy, KALMAN_FIX_SIGMA_MIN[0]) if xy is None else xy,
-        fix_sigma_heading=max(vision.noise_heading, KALMAN_FIX_SIGMA_MIN[1]) if th is None else th,
+        fix_sigma_xy=cam_xy if xy is None else xy,
+        fix_sigma_heading=cam_th if th is None else th,
+    )
+
+
+def camera_fix_sigmas(vision: VisionParams) -> tuple[float, float]:
+    """The fix standard deviations (m, rad) an estimator assumes from the scenario's camera:
+    ``vision.noise_xy`` and ``vision.noise_heading``, each at least
+    :data:`KALMAN_FIX_SIGMA_MIN` (the Kalman filter's unset ``fix_sigma_*``, the
+    rectifier's kappa validation)."""
+    return (
+        max(vision.noise_xy, KALMAN_FIX_SIGMA_MIN[0]),
+        max(vision.noise_heading, KALMAN_FIX_SIGMA_MIN[1]),
     )
 
 

@@ -38,6 +38,7 @@ is refused) and works in wheel-surface metres (so the wheel radius is 1 inside).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -108,10 +109,7 @@ class SlipAwareMecanumDrivePoseEstimator:
             bases = {"given": kalman}
         else:
             bases = {name: KalmanParams(**o) for name, o in MODELS.items()}
-        self._params = {
-            name: KalmanParams(**{**{f: getattr(b, f) for f in b.__dataclass_fields__}, **sigmas})
-            for name, b in bases.items()
-        }
+        self._params = {name: replace(b, **sigmas) for name, b in bases.items()}
         if not gyro_std > 0.0:
             raise MecanumError(f"gyro_std: expected > 0 rad, got {gyro_std!r}")
         self._gyro_var = float(gyro_std) ** 2

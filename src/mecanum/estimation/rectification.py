@@ -83,7 +83,7 @@ from ..layout import (
     record_dict,
     record_dtype,
 )
-from ..params import KALMAN_FIX_SIGMA_MIN, RectificationParams, VehicleParams
+from ..params import RectificationParams, VehicleParams
 from .doubt import (
     ACCEPTED,
     DOUBT_WIDTH,
@@ -218,9 +218,10 @@ def make_rectifier(
     """A fresh rectifier for ``rect`` with encoder samples every ``encoder_period_s`` s and
     ``history_s`` s of history: kappa = 1, no correction, the start pose as fix 0.
     ``encoder_counts`` (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the
-    skid test's sensor bound; ``fix_noise`` (m, rad) the camera's standard deviations, each
-    at least :data:`~mecanum.params.KALMAN_FIX_SIGMA_MIN`, that the validation's first
-    interval allows for (None: ``rect.fix_sigma_xy`` and ``rect.fix_sigma_heading``)."""
+    skid test's sensor bound; ``fix_noise`` (m, rad) the fixes' standard deviations the
+    validation's first interval allows for (the simulator: the camera's,
+    :func:`~mecanum.params.camera_fix_sigmas`; None: ``rect.fix_sigma_xy`` and
+    ``rect.fix_sigma_heading``)."""
     t_enc = _checks.positive("encoder_period_s", encoder_period_s)
     cfg = new_record(RECTIFIER_CONFIG_DTYPE)
     c = cfg[0]
@@ -254,8 +255,7 @@ def make_rectifier(
     if fix_noise is None:
         sig_xy, sig_th = rect.fix_sigma_xy, rect.fix_sigma_heading
     else:
-        sig_xy = max(float(fix_noise[0]), KALMAN_FIX_SIGMA_MIN[0])
-        sig_th = max(float(fix_noise[1]), KALMAN_FIX_SIGMA_MIN[1])
+        sig_xy, sig_th = float(fix_noise[0]), float(fix_noise[1])
     c["noise_residual"] = (
         NOISE_RESIDUAL * 2.0 * (2.0 * sig_xy**2 + (rect.heading_weight * sig_th) ** 2)
     )
@@ -399,6 +399,27 @@ def _refuse_if_worse(cfg, st, phi, dp, cnt):
 
 
 @njit
+def _paper_update(cfg, st, phi, dp, cnt):
+    """The paper's one factor: the projection of the fixes' displacement on the kappa = 1
+    one, smoothed and step-limited (skipped, ``short_skips``, below ``min_travel``)."""
+    d1x = phi[0, 0] + phi[0, 1] + phi[0, 2] + phi[0, 3]
+    d1y = phi[1, 0] + phi[1, 1] + phi[1, 2] + phi[1, 3]
+    n2 = d1x * d1x + d1y * d1y
+    if n2 < cfg.min_travel * cfg.min_travel:
+        cnt.short_skips += 1
+        return
+    k_new = (dp[0] * d1x + dp[1] * d1y) / n2
+    for c in range(4):
+        st.kappa_prev[c] = st.learned[c]
+    k_old = st.learned[0]
+    k = k_old + cfg.smoothing * (k_new - k_old)
+    for c in range(4):
+        st.learned[c] = k
+    _limit_step(cfg, st)
+    cnt.kappa_updates += 1
+
+
+@njit
 def _validate(cfg, st, phi, dp):
     """Score the learned kappa out of sample: how much worse it predicted this new interval
     (learned from the intervals before it) than the nominal kappa (1, or the calibration's)
@@ -535,33 +556,17 @@ def rectifier_fix(est, rec):
         if skidded or reanchor:  # the interval teaches nothing
             if not reanchor:
                 cnt.skid_skips += 1
-        elif cfg.preventive == Preventive.PAPER:
-            _validate(cfg, st, phi, dp)
-            _refuse_if_worse(cfg, st, phi, dp, cnt)
-            d1x = phi[0, 0] + phi[0, 1] + phi[0, 2] + phi[0, 3]
-            d1y = phi[1, 0] + phi[1, 1] + phi[1, 2] + phi[1, 3]
-            n2 = d1x * d1x + d1y * d1y
-            if n2 < cfg.min_travel * cfg.min_travel:
-                cnt.short_skips += 1
-            else:
-                k_new = (dp[0] * d1x + dp[1] * d1y) / n2
-                for c in range(4):
-                    st.kappa_prev[c] = st.learned[c]
-                k_old = st.learned[0]
-                k = k_old + cfg.smoothing * (k_new - k_old)
-                for c in range(4):
-                    st.learned[c] = k
-                _limit_step(cfg, st)
-                cnt.kappa_updates += 1
-            _apply_learned(cfg, st, cnt)
         else:
             _validate(cfg, st, phi, dp)
             _refuse_if_worse(cfg, st, phi, dp, cnt)
-            for c in range(4):
-                st.kappa_prev[c] = st.learned[c]
-            _rls_update(cfg, st, phi, dp)
-            _limit_step(cfg, st)
-            cnt.kappa_updates += 1
+            if cfg.preventive == Preventive.PAPER:
+                _paper_update(cfg, st, phi, dp, cnt)
+            else:
+                for c in range(4):
+                    st.kappa_prev[c] = st.learned[c]
+                _rls_update(cfg, st, phi, dp)
+                _limit_step(cfg, st)
+                cnt.kappa_updates += 1
             _apply_learned(cfg, st, cnt)
     prev_pose = st.prev_fix_pose
     prev_pose[0] = fx
