@@ -1,14 +1,17 @@
 """The robotpy drop-in against WPILib's own estimator, fed exactly the same data.
 
-    python benchmarks/bench_dropin.py           # table
-    python benchmarks/bench_dropin.py --quick   # one slip scenario, a small WPILib sweep
+    python benchmarks/bench_dropin.py                 # table (camera seeds 5-9)
+    python benchmarks/bench_dropin.py --seeds 0,1,2   # other camera seeds
+    python benchmarks/bench_dropin.py --quick         # one slip scenario, one seed, a small sweep
 
 A recorded drive: the benchmark trajectory driven by the deployable Controller (oracle pose,
 so the path is the same for everyone) on the kinematic-slip plant under the constant,
 uneven and varying slip scenarios. Both estimators get, at every 1 ms sample, the same wheel
 positions (R_w·theta, metres) and the same gyro (the true heading: WPILib's best case), and
-every 3 s the same fix of the true pose (ideal, or 10 mm / 0.01 rad noise, 100 ms late).
-WPILib is best-tuned per scenario: its state and vision standard deviations are swept
+every 3 s the same fix of the true pose (ideal, or 10 mm / 0.01 rad noise, 100 ms late;
+the noisy fixes once per camera seed: one seed's luck moves the figures by 2x, so the noisy
+rows are means over ``--seeds``, with the worst seed's ratio). WPILib is best-tuned per
+scenario and seed: its state and vision standard deviations are swept
 ({0.01, 0.03, 0.1, 0.3} x {0.003, 0.01, 0.03, 0.1, 0.3, 0.9}) and the lowest estimation RMS
 is kept. ``SlipAwareMecanumDrivePoseEstimator`` runs with its defaults and the fixes' true
 standard deviation. Printed: estimation RMS (estimate - true, m) over the whole run and
@@ -100,11 +103,31 @@ def run(estimator_factory, rec, fx) -> tuple[float, float, float]:
     return _score(out, poses, min(fx) if fx else 0)
 
 
+def _best_wpilib(kin, rec, fx, sweep):
+    """(scores, state std, vision std) of the WPILib setting with the lowest whole-run RMS."""
+    from wpimath.estimator import MecanumDrivePoseEstimator
+
+    return min(
+        (
+            run(
+                lambda g, w, p, s=s, v=v: MecanumDrivePoseEstimator(
+                    kin, g, w, p, (s, s, s), (v, v, v)
+                ),
+                rec,
+                fx,
+            ),
+            s,
+            v,
+        )
+        for s, v in sweep
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seeds", default="5,6,7,8,9", help="camera seeds of the noisy fixes")
     args = ap.parse_args()
-    from wpimath.estimator import MecanumDrivePoseEstimator
     from wpimath.geometry import Translation2d
     from wpimath.kinematics import MecanumDriveKinematics
 
@@ -112,6 +135,7 @@ def main() -> int:
 
     slips = ["varying"] if args.quick else ["constant", "uneven", "varying"]
     sweep = SWEEP[::5] if args.quick else SWEEP
+    seeds = [int(x) for x in args.seeds.split(",")][: 1 if args.quick else None]
     rows = []
     for slip_name in slips:
         rec = record(slip_name, 53.9)
@@ -121,42 +145,40 @@ def main() -> int:
             Translation2d(-rec["L"], rec["l"]),
             Translation2d(-rec["L"], -rec["l"]),
         )
-        for label, latency, sigma in (("ideal", 0.0, 0.0), ("noisy", 0.1, 0.01)):
-            fx = fixes(rec, 3.0, latency, sigma)
-            best = min(
-                (  # best-tuned: the lowest whole-run estimation RMS
-                    run(
-                        lambda g, w, p, s=s, v=v, kin=kin: MecanumDrivePoseEstimator(
-                            kin, g, w, p, (s, s, s), (v, v, v)
-                        ),
-                        rec,
-                        fx,
-                    ),
-                    s,
-                    v,
-                )
-                for s, v in sweep
-            )
+        for label, latency, sigma, runs in (("ideal", 0.0, 0.0, [0]), ("noisy", 0.1, 0.01, seeds)):
             vis = max(sigma, 0.005)
-            ours = run(
-                lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
-                    kin, g, w, p, visionMeasurementStdDevs=(vis, vis, vis)
-                ),
-                rec,
-                fx,
-            )
-            rows.append((f"{slip_name}-{label}", best, ours))
+            per_seed = []
+            for seed in runs:
+                fx = fixes(rec, 3.0, latency, sigma, seed)
+                best = _best_wpilib(kin, rec, fx, sweep)
+                ours = run(
+                    lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
+                        kin, g, w, p, visionMeasurementStdDevs=(vis, vis, vis)
+                    ),
+                    rec,
+                    fx,
+                )
+                per_seed.append((best, ours))
+            rows.append((f"{slip_name}-{label}", per_seed))
     print(
-        f"{'scenario':<18} {'WPILib rms':>11} {'jump':>8} {'after fix 1':>11} "
+        f"{'scenario':<16} {'WPILib rms':>11} {'jump':>8} {'after fix 1':>11} "
         f"{'(state, vision)':>16} {'ours rms':>9} {'jump':>8} {'after fix 1':>11} "
-        f"{'ratio':>6} {'after':>6}"
+        f"{'ratio (worst)':>14} {'after (worst)':>14}"
     )
-    for name, ((w_rms, w_jump, w_after), s, v), (o_rms, o_jump, o_after) in rows:
+    for name, per_seed in rows:
+        w = np.mean([b[0] for b, _ in per_seed], axis=0)
+        o = np.mean([ours for _, ours in per_seed], axis=0)
+        whole = [b[0][0] / ours[0] for b, ours in per_seed]
+        after = [b[0][2] / ours[2] for b, ours in per_seed]
+        tuned = {(b[1], b[2]) for b, _ in per_seed}
+        s, v = tuned.pop() if len(tuned) == 1 else ("mixed", "")
         print(
-            f"{name:<18} {1e3 * w_rms:9.2f}mm {1e3 * w_jump:6.2f}mm {1e3 * w_after:9.2f}mm "
-            f"{f'({s:g}, {v:g})':>16} {1e3 * o_rms:7.2f}mm {1e3 * o_jump:6.2f}mm "
-            f"{1e3 * o_after:9.2f}mm {w_rms / o_rms:6.2f} {w_after / o_after:6.2f}"
+            f"{name:<16} {1e3 * w[0]:9.2f}mm {1e3 * w[1]:6.2f}mm {1e3 * w[2]:9.2f}mm "
+            f"{f'({s:g}, {v:g})' if v != '' else s:>16} {1e3 * o[0]:7.2f}mm {1e3 * o[1]:6.2f}mm "
+            f"{1e3 * o[2]:9.2f}mm {np.mean(whole):6.2f} ({min(whole):4.2f}) "
+            f"{np.mean(after):6.2f} ({min(after):4.2f})"
         )
+    print(f"noisy rows: means over camera seeds {','.join(str(x) for x in seeds)}")
     return 0
 
 

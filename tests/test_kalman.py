@@ -7,6 +7,7 @@ sample, ``kalman_fix`` per arriving fix, ``kalman_estimate`` for the smoothed ou
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -332,3 +333,51 @@ def test_unset_fix_sigmas_are_the_cameras() -> None:
     est = make_kalman(KalmanParams(), 0.1, 1e-3, 1.0)
     assert est.cfg[0]["r_xy"] == pytest.approx(0.005**2)
     assert est.cfg[0]["r_heading"] == pytest.approx(0.005**2)
+
+
+# --------------------------------------------------------------------------- common slip
+
+
+def test_a_common_slip_prior_is_c2_ones_plus_s2_identity_and_resets_to_it() -> None:
+    """kappa_common_std c, kappa_initial_std s: the kappas' prior covariance is
+    c²·11ᵀ + s²·I (0.0025 everywhere plus 0.0004 on the diagonal for 0.05 and 0.02); a
+    reset of a collapsed covariance restores exactly that block and leaves P a covariance."""
+    from mecanum.estimation.kalman import _reset_factor_variances
+
+    params = KalmanParams(kappa_common_std=0.05, kappa_initial_std=0.02)
+    est, st = _filter(params)
+    expected = np.full((4, 4), 0.0025) + 0.0004 * np.eye(4)
+    np.testing.assert_allclose(st.P[3:7, 3:7], expected, rtol=1e-12, atol=0)
+    p = 1e-6 * np.eye(8)
+    _reset_factor_variances(est.cfg[0], p)
+    np.testing.assert_allclose(p[3:7, 3:7], expected, rtol=1e-12, atol=0)
+    assert p[7, 7] == pytest.approx(params.lateral_initial_std**2)
+    assert np.all(np.linalg.eigvalsh(p) > 0.0)
+    _reset_factor_variances(est.cfg[0], p)  # nothing left to raise: unchanged
+    np.testing.assert_allclose(p[3:7, 3:7], expected, rtol=1e-12, atol=0)
+
+
+def test_with_a_common_prior_one_sideways_fix_teaches_less_of_a_wheel_pattern() -> None:
+    """2.5 s straight ahead at 0.4 m/s, then a fix 20 mm to the left of the odometry
+    (noise: nothing slipped sideways); factors that barely random-walk (1e-4 per sqrt(m)),
+    so the prior is what speaks. With independent factors (each of variance 0.0029)
+    the filter explains part of it by the sideways pattern -k1 + k2 + k3 - k4; with the same
+    per-wheel variance split into a common 0.05² and a wheel's own 0.02² that pattern's
+    prior variance is 7.25x smaller (4·0.0004/16 against 4·0.0029/16). Over 1 m that
+    variance is the sideways displacement's (mm²: 725 and 100) against the fix's 100, so
+    the pattern learned is 20 mm/m times 725/825 (17.6 mm/m) and times 100/200 (10 mm/m); both
+    still learn the common 5 % shortfall in x."""
+    patterns = {}
+    for name, params in {
+        "independent": KalmanParams(kappa_initial_std=math.sqrt(0.0029)),
+        "common": KalmanParams(kappa_common_std=0.05, kappa_initial_std=0.02),
+    }.items():
+        params = replace(params, kappa_walk=1e-4, fix_sigma_xy=0.01)
+        est, st = _filter(params, history=3.0)
+        t = _drive(est, _Drive(), 2500, twist=(0.4, 0.0, 0.0))
+        assert _fix(est, t, (0.95 * st.x[0], st.x[1] + 0.02, st.x[2])) == 0
+        k = st.x[3:7]
+        patterns[name] = (-k[0] + k[1] + k[2] - k[3]) / 4.0
+        assert np.mean(k) == pytest.approx(0.95, abs=0.01)
+    assert patterns["independent"] == pytest.approx(0.02 * 725 / 825, rel=0.05)
+    assert patterns["common"] == pytest.approx(0.02 * 100 / 200, rel=0.05)

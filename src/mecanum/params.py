@@ -78,6 +78,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
     "kalman.kappa_walk": (1e-9, 10.0, "1/√m"),
     "kalman.kappa_initial_std": (1e-9, 10.0, ""),
+    "kalman.kappa_common_std": (0.0, 10.0, ""),
     "kalman.lateral_walk": (1e-9, 10.0, "1/√m"),
     "kalman.lateral_initial_std": (1e-9, 10.0, ""),
     "kalman.fix_sigma_xy": (1e-9, 1e3, "m"),
@@ -502,7 +503,15 @@ class KalmanParams:
     kappa_walk: float = 0.04
     """Random walk of each kappa, per sqrt(m) of that wheel's surface travel."""
     kappa_initial_std: float = 0.05
-    """Prior standard deviation of each kappa (prior mean 1)."""
+    """Prior standard deviation of each kappa (prior mean 1), wheel by wheel."""
+    kappa_common_std: float = 0.0
+    """Prior standard deviation of a slip common to the four wheels (the floor's), on top of
+    ``kappa_initial_std``: the prior covariance of the kappas is
+    ``kappa_common_std²·11ᵀ + kappa_initial_std²·I``. 0 (the default): the wheels' factors
+    are independent a priori, as on the Ornstein-Uhlenbeck floors of the benchmarks. A
+    positive value says a floor slips alike under every wheel more than the wheels differ,
+    so one noisy fix teaches the common slip and not a wheel-to-wheel pattern (a pattern is
+    what drives the vehicle sideways or turns it)."""
     lateral_walk: float = 0.02
     """Random walk of lambda (the body-frame lateral multiplier), per sqrt(m) of lateral
     travel."""
@@ -554,6 +563,7 @@ class KalmanParams:
             if getattr(self, name) is not None:
                 _checks.positive(f"kalman.{name}", getattr(self, name))
         _checks.nonnegative("kalman.output_time_constant", self.output_time_constant)
+        _checks.nonnegative("kalman.kappa_common_std", self.kappa_common_std)
         _checks.nonnegative("kalman.skid_floor", self.skid_floor)
         _checks.kappa_bounds("kalman", self.kappa_min, self.kappa_max)
         _check_count("kalman.max_rejections", self.max_rejections)

@@ -17,18 +17,21 @@ its own timestamp* and the stored wheel increments are replayed, a fix inconsist
 predicted uncertainty is refused (counted in ``counters``), and the gyro is a heading
 measurement of standard deviation ``gyro_std`` rad (WPILib trusts it completely).
 
-Two models, chosen by the fixes: unless ``kalman`` is given, two filters run side by side, a
-*steady* one (each kappa random-walks 0.005 per sqrt(m), the lateral multiplier's prior 0.02:
-a floor whose slip holds still) and a *lively* one (the project's defaults, 0.04 and 0.1: slip
-that changes as the wheels go), and the estimate is the one whose predictions explain the
-recent fixes better: each fix adds its log-likelihood under each model (the innovation
-against the model's state and covariance at the fix's capture time), older fixes fading by
-:data:`FORGETTING` per fix (multiple-model adaptive estimation). A single setting has to pick:
-fed the same noisy fixes (10 mm, 0.01 rad, 100 ms late) on the benchmark drive, the lively
-filter is 1.8-2.0x better than a best-tuned WPILib, the steady one 2.5-3.2x but only 3.6x
-instead of 6.6x with exact fixes on varying slip (``benchmarks/bench_dropin.py``). Switching
-hands the difference of the two estimates to the output smoothing, so the estimate does not
-jump.
+Three models, chosen by the fixes: unless ``kalman`` is given, three filters run side by
+side, a *still* one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not
+change), a *steady* one (0.005: slip that drifts slowly) and a *lively* one (the project's
+default 0.04: slip that changes as the wheels go), and the estimate is the one whose
+predictions explain the recent fixes better: each fix adds its log-likelihood under each
+model (the innovation against the model's state and covariance at the fix's capture time),
+older fixes fading by :data:`FORGETTING` per fix (multiple-model adaptive estimation). All
+three take the slip as mostly common to the four wheels (``kappa_common_std`` 0.05 on top of
+0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a wheel-to-wheel
+pattern that would steer the estimate sideways. Fed the same noisy fixes (10 mm, 0.01 rad,
+100 ms late) on the benchmark drive, over camera seeds 5-9 (tuned on 0-4), the estimate
+after the first fix is 3.3x (constant slip), 3.6x (uneven) and 2.0x (varying) better than a
+best-tuned WPILib's; the former steady + lively pair gave 2.6x, 2.9x and 2.0x
+(``benchmarks/bench_dropin.py``). Switching hands the difference of the two estimates to the
+output smoothing, so the estimate does not jump.
 
 The geometry: the filter uses the kinematics' wheel positions (|x| and |y| of the front-left
 module: the usual symmetric Mecanum layout, as WPILib's default robots; an asymmetric layout
@@ -59,8 +62,19 @@ from .kinematics import jacobian_pinv
 from .layout import FIX_SIZE, put_fix, record_dict
 from .params import KalmanParams, VehicleParams
 
-MODELS = {"steady": {"kappa_walk": 0.005, "lateral_initial_std": 0.02}, "lively": {}}
-"""The two filters of the estimator (overrides of :class:`~mecanum.params.KalmanParams`)."""
+_COMMON = {"kappa_common_std": 0.05, "kappa_initial_std": 0.02}
+MODELS = {
+    "still": {
+        **_COMMON,
+        "kappa_walk": 0.001,
+        "travel_noise": 0.001,
+        "lateral_walk": 0.001,
+        "lateral_initial_std": 0.02,
+    },
+    "steady": {**_COMMON, "kappa_walk": 0.005, "lateral_initial_std": 0.02},
+    "lively": {**_COMMON},
+}
+"""The three filters of the estimator (overrides of :class:`~mecanum.params.KalmanParams`)."""
 
 FORGETTING = 0.8
 """Weight of a model's past log-likelihood at each new fix (0.8: the last ~5 fixes count)."""
@@ -74,7 +88,7 @@ class SlipAwareMecanumDrivePoseEstimator:
     the filter's odometry noise grows with wheel travel and is set by ``kalman``
     (:class:`~mecanum.params.KalmanParams`, ``travel_noise`` in m per sqrt(m) here);
     ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive. Without
-    ``kalman`` the two models of :data:`MODELS` run and the more likely one is handed out
+    ``kalman`` the three models of :data:`MODELS` run and the more likely one is handed out
     (:attr:`model`); with it, that one filter.
     """
 
@@ -207,7 +221,7 @@ class SlipAwareMecanumDrivePoseEstimator:
 
     @property
     def model(self) -> str:
-        """The model handed out: ``"steady"`` or ``"lively"`` (:data:`MODELS`), or
+        """The model handed out: ``"still"``, ``"steady"`` or ``"lively"`` (:data:`MODELS`), or
         ``"given"`` with ``kalman=``."""
         return self._active
 

@@ -124,7 +124,8 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("gate_drift", np.float64),
         ("max_rejections", np.int64),
         ("change_chi2", np.float64),
-        ("kappa_var0", np.float64),  # prior variance of each kappa
+        ("kappa_var0", np.float64),  # prior variance of each kappa, wheel by wheel
+        ("kappa_common_var0", np.float64),  # prior variance of the common slip
         ("q_lateral", np.float64),  # per m of body lateral travel
         ("lateral_var0", np.float64),  # prior variance of lambda
         ("out_decay", np.float64),  # exp(-T_enc / tau) of the output smoothing
@@ -228,6 +229,7 @@ def make_kalman(
     c["max_rejections"] = params.max_rejections
     c["change_chi2"] = params.change_chi2
     c["kappa_var0"] = params.kappa_initial_std**2
+    c["kappa_common_var0"] = params.kappa_common_std**2
     c["q_lateral"] = params.lateral_walk**2
     c["lateral_var0"] = params.lateral_initial_std**2
     c["out_decay"] = math.exp(-t_enc / tau) if tau > 0.0 else 0.0
@@ -238,8 +240,7 @@ def make_kalman(
     s = st[0]
     s["x"][:3] = _checks.array("initial_pose", initial_pose, (3,))
     s["x"][3:] = 1.0
-    for i in range(3, 7):
-        s["P"][i, i] = params.kappa_initial_std**2
+    s["P"][3:7, 3:7] = c["kappa_common_var0"] + c["kappa_var0"] * np.eye(4)
     s["P"][LAT, LAT] = params.lateral_initial_std**2
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
     est = Kalman(
@@ -483,9 +484,22 @@ def _clip_factors(cfg, x):
 
 @njit
 def _reset_factor_variances(cfg, pc):
-    """The factors' variances back to at least their priors."""
+    """The factors' variances back to at least their priors: each kappa's own, then the
+    common mode's (the variance of the four's mean, raised by adding a multiple of 11ᵀ: a
+    positive semi-definite addition, so P stays a covariance)."""
     for r in range(3, 7):
         pc[r, r] = max(pc[r, r], cfg.kappa_var0)
+    if cfg.kappa_common_var0 > 0.0:
+        mean_var = 0.0
+        for r in range(3, 7):
+            for c in range(3, 7):
+                mean_var += pc[r, c]
+        top = cfg.kappa_common_var0 + 0.25 * cfg.kappa_var0  # the prior's variance of the mean
+        add = top - mean_var / 16.0
+        if add > 0.0:
+            for r in range(3, 7):
+                for c in range(3, 7):
+                    pc[r, c] += add
     pc[LAT, LAT] = max(pc[LAT, LAT], cfg.lateral_var0)
 
 
