@@ -14,6 +14,7 @@ import pytest
 from scipy.stats import chi2
 
 from mecanum.estimation.doubt import Doubt
+from mecanum.estimation.family import estimator_kappa
 from mecanum.estimation.kalman import (
     KALMAN_STATE_DTYPE,
     SCRATCH_FIELDS,
@@ -381,3 +382,88 @@ def test_with_a_common_prior_one_sideways_fix_teaches_less_of_a_wheel_pattern() 
         assert np.mean(k) == pytest.approx(0.95, abs=0.01)
     assert patterns["independent"] == pytest.approx(0.02 * 725 / 825, rel=0.05)
     assert patterns["common"] == pytest.approx(0.02 * 100 / 200, rel=0.05)
+
+
+# --------------------------------------------------------------------------- nominal shadow
+
+
+def test_log_likelihood_is_the_gaussian_of_the_innovation_by_hand() -> None:
+    """Diagonal P_pose (4, 9, 1) mm² / mrad² with R (1, 1, 3): S = diag(5, 10, 4) (1e-6);
+    nu = (1, 2, 2) mm / mrad: -0.5·(1/5 + 4/10 + 4/4 + log(5·10·4·1e-18))."""
+    from mecanum.estimation.kalman import log_likelihood
+
+    est, _ = _filter(KalmanParams(fix_sigma_xy=1e-3, fix_sigma_heading=math.sqrt(3e-6)))
+    p = np.zeros((8, 8))
+    p[0, 0], p[1, 1], p[2, 2] = 4e-6, 9e-6, 1e-6
+    nu = np.array([1e-3, 2e-3, 2e-3])
+    got = log_likelihood(est.cfg[0], p, nu, np.empty((3, 3)), np.empty((3, 3)))
+    assert got == pytest.approx(-0.5 * (0.2 + 0.4 + 1.0 + math.log(200e-18)), rel=1e-12)
+
+
+def _straight_with_fixes(params: KalmanParams, slip: float, sigma: float, n_fixes: int):
+    """Straight ahead at 0.4 m/s with every wheel's contact at (1 - slip); a fix of the true
+    pose (noise ``sigma`` m in x and y, seed 3) every 2 s. Returns the filter, its view and
+    the (shadow handed out, estimate before, estimate after) of each fix."""
+    rng = np.random.default_rng(3)
+    est, st = _filter(params, history=3.0)
+    drive = _Drive()
+    x_true, seen = 0.0, []
+    for _ in range(n_fixes):
+        t = _drive(est, drive, 2000, twist=(0.4, 0.0, 0.0))
+        x_true += (1.0 - slip) * 0.4 * 2.0
+        before = _estimate(est)
+        z = (x_true + sigma * rng.standard_normal(), sigma * rng.standard_normal(), 0.0)
+        assert _fix(est, t, z) == 0
+        seen.append((bool(st.shadow_out), before, _estimate(est)))
+    return est, st, seen
+
+
+def test_on_a_floor_that_does_not_slip_the_nominal_shadow_is_handed_out() -> None:
+    """No slip, 10 mm fixes: the filter reads their noise as slip (its factors move off 1),
+    the shadow's odometry with kappa = 1 explains them better and is handed out: its pose,
+    and kappa = 1 exactly to the controller; the estimate does not jump at the hand-over
+    (the output smoothing takes the difference)."""
+    params = KalmanParams(fix_sigma_xy=0.01)
+    est, st, seen = _straight_with_fixes(params, 0.0, 0.01, 12)
+    assert seen[-1][0] and st.counters["model_switches"] >= 1
+    assert np.any(np.abs(st.x[3:7] - 1.0) > 1e-3)  # the filter learned something from noise
+    kappa, k0 = estimator_kappa(est)
+    np.testing.assert_array_equal(kappa[k0 : k0 + 4], np.ones(4))
+    np.testing.assert_allclose(_estimate(est), st.x0[:3] + st.out, rtol=0, atol=1e-15)
+    for _, before, after in seen:
+        np.testing.assert_allclose(after, before, rtol=0, atol=1e-12)
+
+
+def test_on_a_slipping_floor_the_filter_stays_out_and_without_the_shadow_nothing_changes() -> None:
+    """10 % slip: the shadow's odometry misses every fix by 80 mm, the filter learns kappa
+    0.9 (on average over the wheels: the fixes' noise moves the pattern) and is never
+    replaced; with ``nominal_model = false`` the filter's state is exactly
+    the same (the shadow only watches)."""
+    on, st_on, seen = _straight_with_fixes(KalmanParams(fix_sigma_xy=0.01), 0.1, 0.01, 8)
+    assert not any(s for s, _, _ in seen) and st_on.counters["model_switches"] == 0
+    assert np.mean(st_on.x[3:7]) == pytest.approx(0.9, abs=0.01)
+    kappa, k0 = estimator_kappa(on)
+    np.testing.assert_array_equal(kappa[k0 : k0 + 4], st_on.x[3:7])
+    _, st_off, _ = _straight_with_fixes(
+        KalmanParams(fix_sigma_xy=0.01, nominal_model=False), 0.1, 0.01, 8
+    )
+    np.testing.assert_array_equal(st_off.x, st_on.x)
+    np.testing.assert_array_equal(st_off.P, st_on.P)
+    np.testing.assert_array_equal(st_off.x0[:3], np.zeros(3))  # never predicted
+
+
+def test_a_calibration_is_the_shadows_nominal_factors() -> None:
+    """A warm start (calibration.apply) sets the filter's factors, the shadow's nominal ones
+    and those handed out; the shadow's odometry then runs with them."""
+    from mecanum.calibration import Calibration, apply
+
+    est, st = _filter(KalmanParams())
+    apply(est, Calibration((0.9, 0.92, 0.94, 0.96), None, "kalman"))
+    for got in (st.x[3:7], st.x0[3:7], st.kappa_out):
+        np.testing.assert_array_equal(got, [0.9, 0.92, 0.94, 0.96])
+    _drive(est, _Drive(), 1000, twist=(0.4, 0.0, 0.0))
+    odo = Odometry(V, sample_period_s=T_ENC, kappa=np.array([0.9, 0.92, 0.94, 0.96]))
+    drive = _Drive()
+    for _ in range(1000):
+        odo.update(*drive.step(twist=(0.4, 0.0, 0.0)))
+    np.testing.assert_allclose(st.x0[:3], odo.pose, rtol=0, atol=1e-12)

@@ -111,7 +111,8 @@ def of_record(record, estimator: str) -> Calibration:
     learned: kappa and, where it keeps one, its 4 x 4 covariance."""
     st = record.state[0]
     names = record.state.dtype.names
-    if "x" in names:  # the Kalman filter: kappa are states 3..6
+    if "x" in names:  # the Kalman filter: kappa are states 3..6 (what it learned, even
+        # while its nominal shadow is handed out) with their covariance
         return Calibration(tuple(st["x"][3:7]), st["P"][3:7, 3:7].copy(), estimator)
     cov = st["P"].copy() if "P" in names else None
     return Calibration(tuple(st["kappa"]), cov, estimator)
@@ -123,8 +124,10 @@ def apply(record, cal: Calibration) -> None:
     st = record.state[0]
     names = record.state.dtype.names
     k = np.array(cal.kappa)
-    if "x" in names:
+    if "x" in names:  # the Kalman filter: its factors and its nominal shadow's
         st["x"][3:7] = k
+        st["x0"][3:7] = k
+        st["kappa_out"][:] = k
     else:
         st["kappa"][:] = k
         for name in ("kappa_prev", "learned", "nominal"):  # the rectifier: the calibration

@@ -79,6 +79,8 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "kalman.kappa_walk": (1e-9, 10.0, "1/√m"),
     "kalman.kappa_initial_std": (1e-9, 10.0, ""),
     "kalman.kappa_common_std": (0.0, 10.0, ""),
+    "kalman.model_forgetting": (0.0, 1.0, ""),
+    "kalman.model_margin": (0.0, 1e6, ""),
     "kalman.lateral_walk": (1e-9, 10.0, "1/√m"),
     "kalman.lateral_initial_std": (1e-9, 10.0, ""),
     "kalman.fix_sigma_xy": (1e-9, 1e3, "m"),
@@ -548,9 +550,25 @@ class KalmanParams:
     """Skid test: block length, s."""
     skid_false_alarm: float = 1e-6
     """Skid test: probability that encoder noise alone flags a block."""
+    nominal_model: bool = True
+    """Run a nominal shadow beside the filter (the same odometry with the factors held at
+    their nominal values, 1 or a calibration's, updated by the same fixes) and hand out
+    whichever explains the recent fixes better: on a floor that does not slip as kappa
+    says, factors learned from fix noise or from transient slip are what make the estimate
+    worse than the odometry. ``false``: the slip-learning filter alone."""
+    model_forgetting: float = 0.8
+    """Weight of a model's past log-likelihood at each used fix (0.8: the last ~5 count)."""
+    model_margin: float = 2.0
+    """Log-likelihood lead a model needs over the one handed out to take over (2: the
+    fixes have been e² ≈ 7 times likelier under it), so a tie never switches."""
 
     def __post_init__(self) -> None:
         check_ranges(self, "kalman")
+        if not isinstance(self.nominal_model, bool):
+            raise MecanumError(
+                "kalman.nominal_model: expected true or false, got "
+                f"{_checks.show(self.nominal_model)}"
+            )
         for name in (
             "travel_noise",
             "kappa_walk",

@@ -53,6 +53,7 @@ from .estimation.kalman import (
     kalman_estimate,
     kalman_fix,
     kalman_heading,
+    log_likelihood,
     make_kalman,
 )
 from .estimation.ring import ring_at_or_before, ring_slot
@@ -62,7 +63,7 @@ from .kinematics import jacobian_pinv
 from .layout import FIX_SIZE, put_fix, record_dict
 from .params import KalmanParams, VehicleParams
 
-_COMMON = {"kappa_common_std": 0.05, "kappa_initial_std": 0.02}
+_COMMON = {"kappa_common_std": 0.05, "kappa_initial_std": 0.02, "nominal_model": False}
 MODELS = {
     "still": {
         **_COMMON,
@@ -228,24 +229,18 @@ class SlipAwareMecanumDrivePoseEstimator:
 
 def _log_likelihood(est, t: float, z: np.ndarray) -> float | None:
     """log N(z; x, P_pose + R) of the fix z (3,) at capture time t under the filter's state
-    at t (up to a constant), or None when t is outside its history."""
+    at t (up to a constant: the filter's own, :func:`~mecanum.estimation.kalman.log_likelihood`),
+    or None when t is outside its history."""
     ring = est.ring
     j = ring_at_or_before(ring, t)
     if j < 0:
         return None
     row = ring.v[ring_slot(ring, j)]
-    x = row[KRow.X : KRow.X + 3]
-    s = row[KRow.P : KRow.P + NX * NX].reshape(NX, NX)[:3, :3].copy()
-    cfg = est.cfg[0]
-    s[0, 0] += cfg["r_xy"]
-    s[1, 1] += cfg["r_xy"]
-    s[2, 2] += cfg["r_heading"]
-    nu = z - x
+    p = row[KRow.P : KRow.P + NX * NX].reshape(NX, NX).copy()
+    nu = z - row[KRow.X : KRow.X + 3]
     nu[2] = wrap_angle(float(nu[2]))
-    sign, logdet = np.linalg.slogdet(s)
-    if sign <= 0.0:
-        return None
-    return float(-0.5 * (nu @ np.linalg.solve(s, nu) + logdet))
+    ll = log_likelihood(est.cfg[0], p, nu, np.empty((3, 3)), np.empty((3, 3)))
+    return None if ll <= -1e299 else float(ll)
 
 
 __all__ = ["SlipAwareMecanumDrivePoseEstimator"]

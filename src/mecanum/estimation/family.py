@@ -154,7 +154,7 @@ def _kalman_estimate(est, given, out):
 
 @njit
 def _kalman_kappa(est):
-    return est.state[0].x, 3
+    return est.state[0].kappa_out, 0
 
 
 _KERNELS = {

@@ -38,6 +38,21 @@ next consistent fixes re-learn them quickly (the first fix always teaches: befor
 factors are only their prior); when the floor returns to normal the same test
 fires again and the transient value is forgotten as quickly (counted as ``kappa_resets``).
 
+The nominal shadow (``nominal_model``, on by default): beside the filter runs the same
+odometry with the factors held at their nominal values (1, or a calibration's) and its own
+pose covariance (3 x 3: the travel noise only), updated by every fix the filter uses. Each
+used fix scores both: its log-likelihood under each (the innovation against that model's
+P_pose + R at the fix's capture), past scores fading by ``model_forgetting``; the one handed
+out (pose to the estimate, factors to the controller) changes when the other leads by
+``model_margin`` (counted as ``model_switches``; re-anchors score nothing). A floor that slips
+as per-wheel factors say makes the shadow miss every fix, and the filter stays out; a floor
+that does not (no slip, or slip that comes and goes with the forces, as on the traction
+plant) makes the filter's factors learned from fix noise and transients the worse
+predictor, and the odometry with kappa = 1 is handed out (measured: traction plant, mu 0.3,
+twice the speeds, realistic fixes 28.3 -> 9.8 mm tracking RMS, WPILib 16.8; the kinematic
+plant's slip scenarios unchanged). It is multiple-model adaptive estimation with two models,
+the cheap one a pose-only filter.
+
 Output smoothing: the estimate handed to the controller is x_pose + o, where o absorbs the
 jump of each update and then decays with time constant ``output_time_constant``:
 o[j+1] = exp(-T_enc/τ)·o[j]. The controller sees the correction spread over ~τ, not a step.
@@ -90,6 +105,7 @@ __all__ = [
     "kalman_estimate",
     "kalman_fix",
     "kalman_heading",
+    "log_likelihood",
 ]
 
 
@@ -103,15 +119,18 @@ forward)."""
 
 class KRow(IntEnum):
     """One history row of the filter: state x (NX), covariance P (NX x NX, row-major), the
-    encoder increment that led to it (4, rad) and the running skid count."""
+    encoder increment that led to it (4, rad), the running skid count, and the nominal
+    shadow's pose (3) and covariance (3 x 3, row-major)."""
 
     X = 0
     P = NX
     D = NX + NX * NX
     SKID = NX + NX * NX + 4
+    X0 = NX + NX * NX + 5
+    P0 = NX + NX * NX + 8
 
 
-K_ROW_WIDTH = NX + NX * NX + 5
+K_ROW_WIDTH = NX + NX * NX + 17
 
 KALMAN_CONFIG_DTYPE = record_dtype(
     [
@@ -134,6 +153,9 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("skid_threshold", np.float64),
         ("skid_bound", np.float64),  # rad: the encoders' bound + skid_floor * window
         ("skid_window", np.int64),  # encoder samples per skid-test block
+        ("shadow", np.int64),  # 1: run the nominal shadow (KalmanParams.nominal_model)
+        ("model_forgetting", np.float64),
+        ("model_margin", np.float64),
     ]
 )
 """Constant numbers of the filter (derived from :class:`~mecanum.params.KalmanParams`)."""
@@ -150,6 +172,11 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("doubt", np.float64, (DOUBT_WIDTH,)),  # the fix test's state (doubt.Doubt)
         ("allow", np.float64, (3,)),  # scratch: the model allowance
         ("undo_factors", np.float64, (NX - 3,)),  # the factors before the last used fix
+        ("x0", np.float64, (NX,)),  # the nominal shadow: pose, factors held at nominal
+        ("P0", np.float64, (3, 3)),  # its pose covariance
+        ("score", np.float64, (2,)),  # faded log-likelihoods: [filter, shadow]
+        ("shadow_out", np.bool_),  # the shadow is handed out
+        ("kappa_out", np.float64, (4,)),  # the factors handed out
         # scratch (the compiled loop allocates nothing)
         ("d", np.float64, (4,)),  # the last encoder increment
         ("f", np.float64, (NX, NX)),  # F
@@ -166,6 +193,9 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("xb", np.float64, (NX,)),  # the state at the fix's capture before the update
         ("alt", np.float64, (3,)),  # the pose had the last used fix not been used
         ("nu_alt", np.float64, (3,)),  # the innovation against it
+        ("x0c", np.float64, (NX,)),  # the shadow at the fix's capture
+        ("p0c", np.float64, (3, 3)),
+        ("nu0", np.float64, (3,)),
     ]
 )
 """State of the filter."""
@@ -187,6 +217,9 @@ SCRATCH_FIELDS = (
     "xb",
     "alt",
     "nu_alt",
+    "x0c",
+    "p0c",
+    "nu0",
 )
 """Fields of :data:`KALMAN_STATE_DTYPE` that are work space, not state."""
 
@@ -236,10 +269,15 @@ def make_kalman(
     c["kappa_min"] = params.kappa_min
     c["kappa_max"] = params.kappa_max
     skid_configure(c, params, t_enc, encoder_counts, encoder_noise)
+    c["shadow"] = int(params.nominal_model)
+    c["model_forgetting"] = params.model_forgetting
+    c["model_margin"] = params.model_margin
     st = new_record(KALMAN_STATE_DTYPE)
     s = st[0]
     s["x"][:3] = _checks.array("initial_pose", initial_pose, (3,))
     s["x"][3:] = 1.0
+    s["x0"] = s["x"]
+    s["kappa_out"] = 1.0
     s["P"][3:7, 3:7] = c["kappa_common_var0"] + c["kappa_var0"] * np.eye(4)
     s["P"][LAT, LAT] = params.lateral_initial_std**2
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
@@ -252,9 +290,10 @@ def make_kalman(
 
 @njit
 def _push(ring, st, t, d):
-    """Append (x, P, d, skid count) stamped t to the history."""
+    """Append (x, P, d, skid count, shadow) stamped t to the history."""
     k = ring_advance(ring, t)
     _store(ring, k, st.x, st.P)
+    _store(ring, k, st.x0, st.P0)
     v = ring.v
     for c in range(4):
         v[k, KRow.D + c] = d[c]
@@ -262,28 +301,47 @@ def _push(ring, st, t, d):
 
 
 @njit
+def _columns(p):
+    """(state column, covariance column) of a history row for a covariance p: the filter's
+    (NX x NX) or the shadow's (3 x 3)."""
+    if p.shape[0] == NX:
+        return KRow.X, KRow.P
+    return KRow.X0, KRow.P0
+
+
+@njit
 def _store(ring, k, x, p):
+    """Row k of the history takes x and p (the filter's or the shadow's, by p's size)."""
     v = ring.v
-    for i in range(NX):
-        v[k, KRow.X + i] = x[i]
-        for j in range(NX):
-            v[k, KRow.P + NX * i + j] = p[i, j]
+    n = p.shape[0]
+    cx, cp = _columns(p)
+    for i in range(n):
+        v[k, cx + i] = x[i]
+        for j in range(n):
+            v[k, cp + n * i + j] = p[i, j]
 
 
 @njit
 def _load(ring, k, x, p):
+    """x and p from row k of the history (the filter's or the shadow's, by p's size; the
+    shadow's factors stay 1)."""
     v = ring.v
-    for i in range(NX):
-        x[i] = v[k, KRow.X + i]
-        for j in range(NX):
-            p[i, j] = v[k, KRow.P + NX * i + j]
+    n = p.shape[0]
+    cx, cp = _columns(p)
+    for i in range(n):
+        x[i] = v[k, cx + i]
+        for j in range(n):
+            p[i, j] = v[k, cp + n * i + j]
 
 
 @njit
 def _predict(cfg, jp_r, x, p, d, f, fp, g):
-    """Propagate mean x (NX,) and covariance p (NX, NX) in place by increments d (4,) rad.
-    f, fp (NX, NX) and g (NX, 4) are scratch arrays. The body displacement is
-    R_w·J^+·diag(kappa)·d with its lateral part scaled by lambda."""
+    """Propagate mean x (NX,) and covariance p in place by increments d (4,) rad. p is
+    (NX, NX) for the filter, or (3, 3) for the nominal shadow, whose factors in x stay at 1
+    (the pose block of the same model). f, fp (NX, NX) and g (NX, 4) are scratch arrays. The
+    body displacement is R_w·J^+·diag(kappa)·d with its lateral part scaled by lambda."""
+    n = p.shape[0]
+    full = n == NX
     th0 = x[2]
     lam = x[LAT]
     dx, dy0, dth = body_increment(jp_r, x, 3, d)
@@ -294,32 +352,38 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g):
     sm = math.sin(thm)
     wx = cm * dx - sm * dy
     wy = sm * dx + cm * dy
-    for i in range(NX):
-        for j in range(NX):
-            f[i, j] = 1.0 if i == j else 0.0
-    f[0, 2] = -wy
-    f[1, 2] = wx
-    f[0, LAT] = -sm * dy0
-    f[1, LAT] = cm * dy0
+    fn = f[:n, :n]
+    fpn = fp[:n, :n]
+    for i in range(n):
+        for j in range(n):
+            fn[i, j] = 1.0 if i == j else 0.0
+    fn[0, 2] = -wy
+    fn[1, 2] = wx
+    if full:
+        f[0, LAT] = -sm * dy0
+        f[1, LAT] = cm * dy0
     for c in range(4):
         dc = d[c]
         bx = cm * jp_r[0, c] - sm * lam * jp_r[1, c]
         by = sm * jp_r[0, c] + cm * lam * jp_r[1, c]
-        f[0, 3 + c] = bx * dc
-        f[1, 3 + c] = by * dc
-        f[2, 3 + c] = jp_r[2, c] * dc
+        if full:
+            f[0, 3 + c] = bx * dc
+            f[1, 3 + c] = by * dc
+            f[2, 3 + c] = jp_r[2, c] * dc
         g[0, c] = bx * x[3 + c]
         g[1, c] = by * x[3 + c]
         g[2, c] = jp_r[2, c] * x[3 + c]
-    matmul(f, p, fp)
-    matmul_bt(fp, f, p)  # P <- F P Fᵀ
+    matmul(fn, p, fpn)
+    matmul_bt(fpn, fn, p)  # P <- F P Fᵀ
     for c in range(4):
         a = cfg.q_travel * abs(d[c])
         for r in range(3):
             for s in range(3):
                 p[r, s] += g[r, c] * a * g[s, c]
-        p[3 + c, 3 + c] += cfg.q_kappa * cfg.wheel_radius * abs(d[c])
-    p[LAT, LAT] += cfg.q_lateral * abs(dy0)
+        if full:
+            p[3 + c, 3 + c] += cfg.q_kappa * cfg.wheel_radius * abs(d[c])
+    if full:
+        p[LAT, LAT] += cfg.q_lateral * abs(dy0)
     symmetrize(p)
 
 
@@ -335,6 +399,8 @@ def kalman_encoder(est, jp_r, t, theta):
     if skid_step(st.skid_acc, d, cfg.skid_threshold, cfg.skid_bound, cfg.skid_window):
         st.skid_count += 1.0
     _predict(cfg, jp_r, st.x, st.P, d, st.f, st.fp, st.g)
+    if cfg.shadow:
+        _predict(cfg, jp_r, st.x0, st.P0, d, st.f, st.fp, st.g)
     doubt_step(st.doubt, jp_r, d)
     out = st.out
     for j in range(3):
@@ -381,6 +447,18 @@ def kalman_fix(est, jp_r, rec):
     # a roll-back is handled as a re-anchor: the covariance the stray fix collapsed says
     # nothing, so the pose takes this fix and the factors learn nothing from it
     reanchor = verdict != ACCEPTED or rolled
+    shadow = cfg.shadow != 0
+    was_shadow = st.shadow_out
+    x0c, p0c, nu0 = st.x0c, st.p0c, st.nu0
+    if shadow:
+        for r in range(3, NX):
+            x0c[r] = st.x0[r]  # the nominal factors
+        _load(ring, k0, x0c, p0c)
+        nu0[0] = rec[Fix.X] - x0c[0]
+        nu0[1] = rec[Fix.Y] - x0c[1]
+        nu0[2] = wrap_angle(rec[Fix.THETA] - x0c[2])
+        if not reanchor:  # a re-anchor compares nothing: the filter was lost
+            _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
     if reanchor:
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean
             for r in range(3, NX):
@@ -393,11 +471,13 @@ def kalman_fix(est, jp_r, rec):
         for r in range(3):
             pc[r, r] = 1e4 * (nu[r] * nu[r] + al[r]) + 1.0
         _reset_factor_variances(cfg, pc)
+        for r in range(3):
+            for c in range(3):
+                p0c[r, c] = pc[r, c]
     al[0] = 0.0
     al[1] = 0.0
     al[2] = 0.0
-    _innovation_cov(cfg, pc, al, s)
-    inv3(s, sinv)
+    _gain(cfg, pc, s, sinv, ph, gain)
     # the first fix always teaches: before it the factors are only the prior
     changed = not reanchor and cnt.fixes_used > 0 and _mahalanobis(nu, sinv) > cfg.change_chi2
     if changed:
@@ -405,10 +485,6 @@ def kalman_fix(est, jp_r, rec):
     cnt.fixes_used += 1
     cnt.kappa_updates += 1
     copy_vec(xc, st.xb)
-    for r in range(NX):
-        for c in range(3):
-            ph[r, c] = pc[r, c]  # P Hᵀ with H = [I3 0]
-    matmul(ph, sinv, gain)  # P Hᵀ S⁻¹
     skid_then = ring.v[k0, KRow.SKID]
     skidded = skid_then - st.skid_at_fix > 0.5
     if skidded and not reanchor:
@@ -418,39 +494,112 @@ def kalman_fix(est, jp_r, rec):
             for c in range(3):
                 gain[r, c] = 0.0
     st.skid_at_fix = skid_then
-    for r in range(NX):
-        for c in range(3):
-            xc[r] += gain[r, c] * nu[c]
+    _apply_gain(cfg, xc, pc, nu, gain, ikh, st.fp)
     _clip_factors(cfg, xc)
-    # Joseph form: P = (I - K H) P (I - K H)ᵀ + K R Kᵀ
-    for r in range(NX):
-        for c in range(NX):
-            ikh[r, c] = (1.0 if r == c else 0.0) - (gain[r, c] if c < 3 else 0.0)
-    matmul(ikh, pc, st.fp)
-    matmul_bt(st.fp, ikh, pc)
-    for r in range(NX):
-        for c in range(NX):
-            pc[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
-            pc[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
-    symmetrize(pc)
     if changed or reanchor:
         _reset_factor_variances(cfg, pc)
     remember(st.doubt, st.xb, xc)
     for r in range(3, NX):
         st.undo_factors[r - 3] = st.xb[r]
     _store(ring, k0, xc, pc)
+    if shadow:
+        _gain(cfg, p0c, s, sinv, ph, gain)
+        _apply_gain(cfg, x0c, p0c, nu0, gain, ikh, st.fp)
+        _store(ring, k0, x0c, p0c)
     # replay the stored increments up to now
     for m in range(j + 1, ring.idx[1]):
         k = ring_slot(ring, m)
-        _predict(cfg, jp_r, xc, pc, ring.v[k, KRow.D : KRow.D + 4], st.f, st.fp, st.g)
+        dk = ring.v[k, KRow.D : KRow.D + 4]
+        _predict(cfg, jp_r, xc, pc, dk, st.f, st.fp, st.g)
         _store(ring, k, xc, pc)
-    x = st.x
+        if shadow:
+            _predict(cfg, jp_r, x0c, p0c, dk, st.f, st.fp, st.g)
+            _store(ring, k, x0c, p0c)
+    if shadow and not reanchor:
+        lead = st.score[0] - st.score[1] if was_shadow else st.score[1] - st.score[0]
+        if lead > cfg.model_margin:
+            st.shadow_out = not was_shadow
+            cnt.model_switches += 1
+    # the jump of the estimate handed out (an update, or a switch of model) goes to the
+    # output smoothing
+    before = st.x0 if was_shadow else st.x
+    after = x0c if st.shadow_out else xc
     for i in range(3):
-        st.out[i] += x[i] - xc[i]
-    copy_vec(xc, x)
+        st.out[i] += before[i] - after[i]
+    copy_vec(xc, st.x)
     copy_mat(pc, st.P)
+    if shadow:
+        copy_vec(x0c, st.x0)
+        copy_mat(p0c, st.P0)
+    _hand_out_factors(st)
     on_use(st.doubt)
     return 0
+
+
+@njit
+def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
+    """Fade both models' scores by ``model_forgetting`` and add the fix's log-likelihood
+    under each: the filter's innovation nu against its P + R, the shadow's nu0 against its
+    P0 + R (both at the fix's capture, before this fix)."""
+    lam = cfg.model_forgetting
+    st.score[0] = lam * st.score[0] + log_likelihood(cfg, pc, nu, s, sinv)
+    st.score[1] = lam * st.score[1] + log_likelihood(cfg, p0c, nu0, s, sinv)
+
+
+@njit
+def log_likelihood(cfg, p, nu, s, sinv):
+    """log N(nu; 0, P_pose + R) up to a constant, for the innovation nu (3,) of a fix
+    against a state of pose covariance p[:3, :3] (s, sinv (3, 3) scratch); -1e300 when
+    P_pose + R is not positive definite."""
+    _fix_cov(cfg, p, s)
+    det = inv3(s, sinv)
+    if not det > 0.0:
+        return -1e300
+    return -0.5 * (_mahalanobis(nu, sinv) + math.log(det))
+
+
+@njit
+def _gain(cfg, p, s, sinv, ph, gain):
+    """The Kalman gain P Hᵀ (P_pose + R)⁻¹ (H = [I3 0]) into gain[:n] for a covariance p
+    (n x n: the filter's or the shadow's); s and sinv hold P_pose + R and its inverse."""
+    n = p.shape[0]
+    _fix_cov(cfg, p, s)
+    inv3(s, sinv)
+    for r in range(n):
+        for c in range(3):
+            ph[r, c] = p[r, c]
+    matmul(ph[:n], sinv, gain[:n])
+
+
+@njit
+def _apply_gain(cfg, x, p, nu, gain, ikh, fp):
+    """x += K nu and the Joseph form P = (I - K H) P (I - K H)ᵀ + K R Kᵀ, for p of size n
+    (the filter's or the shadow's); ikh and fp are scratch."""
+    n = p.shape[0]
+    for r in range(n):
+        for c in range(3):
+            x[r] += gain[r, c] * nu[c]
+    ik = ikh[:n, :n]
+    fpn = fp[:n, :n]
+    for r in range(n):
+        for c in range(n):
+            ik[r, c] = (1.0 if r == c else 0.0) - (gain[r, c] if c < 3 else 0.0)
+    matmul(ik, p, fpn)
+    matmul_bt(fpn, ik, p)
+    for r in range(n):
+        for c in range(n):
+            p[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
+            p[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
+    symmetrize(p)
+
+
+@njit
+def _hand_out_factors(st):
+    """The factors the controller gets: the filter's, or the nominal ones while the shadow
+    is handed out."""
+    src = st.x0 if st.shadow_out else st.x
+    for c in range(4):
+        st.kappa_out[c] = src[3 + c]
 
 
 @njit
@@ -504,16 +653,25 @@ def _reset_factor_variances(cfg, pc):
 
 
 @njit
+def _fix_cov(cfg, p, s):
+    """S = P_pose + R into s (3, 3), for the filter's or the shadow's covariance p."""
+    for r in range(3):
+        for c in range(3):
+            s[r, c] = p[r, c]
+    s[0, 0] += cfg.r_xy
+    s[1, 1] += cfg.r_xy
+    s[2, 2] += cfg.r_heading
+
+
+@njit
 def _innovation_cov(cfg, pc, al, s):
     """S = P_pose + R + diag(max(al - diag(P_pose), 0)) into s (3, 3): the allowance
     covers only what the filter's own covariance does not (the two describe the same
     drift; their sum would widen the gate for the outliers that arrive after a long gap)."""
-    for r in range(3):
-        for c in range(3):
-            s[r, c] = pc[r, c]
-    s[0, 0] += cfg.r_xy + max(al[0] - pc[0, 0], 0.0)
-    s[1, 1] += cfg.r_xy + max(al[1] - pc[1, 1], 0.0)
-    s[2, 2] += cfg.r_heading + max(al[2] - pc[2, 2], 0.0)
+    _fix_cov(cfg, pc, s)
+    s[0, 0] += max(al[0] - pc[0, 0], 0.0)
+    s[1, 1] += max(al[1] - pc[1, 1], 0.0)
+    s[2, 2] += max(al[2] - pc[2, 2], 0.0)
 
 
 @njit
@@ -529,33 +687,52 @@ def _mahalanobis(nu, sinv):
 def kalman_heading(est, heading, var):
     """A heading measurement (a gyro) at the current time: heading rad (continuous or not:
     the innovation is wrapped), variance var rad². Updates the state, the covariance and the
-    newest history row (so a late fix replays from the corrected state)."""
+    newest history row (so a late fix replays from the corrected state), the shadow's too."""
     st = est.state[0]
-    x, p, g = st.x, st.P, st.xc
+    _heading_update(est.cfg[0], st.x, st.P, st.xc, st.fp, heading, var)
+    shadow = est.cfg[0].shadow != 0
+    if shadow:
+        _heading_update(est.cfg[0], st.x0, st.P0, st.xc, st.fp, heading, var)
+    _hand_out_factors(st)
+    ring = est.ring
+    if ring.idx[1] > 0:
+        k = ring_slot(ring, ring.idx[1] - 1)
+        _store(ring, k, st.x, st.P)
+        if shadow:
+            _store(ring, k, st.x0, st.P0)
+
+
+@njit
+def _heading_update(cfg, x, p, g, fp, heading, var):
+    """The scalar heading update of x and p (the filter's NX or the shadow's 3 states; g
+    and fp scratch); the factors stay in their bounds."""
+    n = p.shape[0]
     s = p[2, 2] + var
     if not s > 0.0:
         return
     nu = wrap_angle(heading - x[2])
-    for r in range(NX):
+    for r in range(n):
         g[r] = p[r, 2] / s
-    for r in range(NX):
+    for r in range(n):
         x[r] += g[r] * nu
-    fp = st.fp
-    for r in range(NX):
-        for c in range(NX):
-            fp[r, c] = p[r, c] - g[r] * p[2, c]
-    copy_mat(fp, p)
+    fpn = fp[:n, :n]
+    for r in range(n):
+        for c in range(n):
+            fpn[r, c] = p[r, c] - g[r] * p[2, c]
+    for r in range(n):
+        for c in range(n):
+            p[r, c] = fpn[r, c]
     symmetrize(p)
-    _clip_factors(est.cfg[0], x)
-    ring = est.ring
-    if ring.idx[1] > 0:
-        _store(ring, ring_slot(ring, ring.idx[1] - 1), x, p)
+    if n == NX:
+        _clip_factors(cfg, x)
 
 
 @njit
 def kalman_estimate(est, out):
-    """The smoothed pose estimate handed to the controller, into out (3,)."""
+    """The smoothed pose estimate handed to the controller, into out (3,): the filter's
+    pose, or the nominal shadow's while that explains the fixes better."""
     st = est.state[0]
-    x, o = st.x, st.out
+    x = st.x0 if st.shadow_out else st.x
+    o = st.out
     for j in range(3):
         out[j] = x[j] + o[j]
