@@ -360,6 +360,27 @@ def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) 
     assert off.metrics["tracking_position_rms_m"] > 10.0 * odo
 
 
+def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_only_there() -> None:
+    """Slip-free floor, realistic fixes (seed 2): the filter learns kappa from the fix noise
+    and tracks several times worse than odometry; with its nominal shadow (the default) the
+    odometry with kappa = 1 is handed out (measured 8.0 against 23.4 mm, odometry 2.2).
+    Constant 5 % slip, exact fixes: the shadow misses every fix by the slip, is never handed
+    out, and the run is the filter's to the last digit."""
+    from mecanum.compare import REALISTIC_VISION
+
+    vis = {**REALISTIC_VISION, "seed": 2}
+    on = _run(registry.KALMAN, vision=vis)
+    off = _run(registry.KALMAN, vision=vis, kalman={"nominal_model": False})
+    rms = "tracking_position_rms_m"
+    assert on.counters["model_switches"] >= 1
+    assert on.metrics[rms] < 0.5 * off.metrics[rms]
+    slip = {"kind": "constant", "values": [0.05] * 4}
+    on = _run(registry.KALMAN, slip=slip, vision={"period": 3.0})
+    off = _run(registry.KALMAN, slip=slip, vision={"period": 3.0}, kalman={"nominal_model": False})
+    assert on.counters["model_switches"] == 0
+    assert on.metrics == off.metrics
+
+
 # ------------------------------------------------------------------ the oracle that knows the slip
 
 
