@@ -321,16 +321,18 @@ def test_pose_nees_is_consistent_with_the_filters_model() -> None:
 
 def test_unset_fix_sigmas_are_the_cameras() -> None:
     """Unset, the filter's fix standard deviations are the scenario's vision noise, at least
-    5 mm / 5 mrad; set, they are kept; with no scenario (make_kalman from bare params) they
+    2 mm / 2 mrad; set, they are kept; with no scenario (make_kalman from bare params) they
     are 5 mm / 5 mrad."""
     from mecanum.params import VisionParams, kalman_for_vision
 
     k = kalman_for_vision(KalmanParams(), VisionParams(noise_xy=0.01, noise_heading=0.0087))
     assert (k.fix_sigma_xy, k.fix_sigma_heading) == (0.01, 0.0087)
     k = kalman_for_vision(KalmanParams(), VisionParams())
-    assert (k.fix_sigma_xy, k.fix_sigma_heading) == (0.005, 0.005)
+    assert (k.fix_sigma_xy, k.fix_sigma_heading) == (0.002, 0.002)
+    k = kalman_for_vision(KalmanParams(), VisionParams(noise_xy=0.003, noise_heading=0.001))
+    assert (k.fix_sigma_xy, k.fix_sigma_heading) == (0.003, 0.002)
     k = kalman_for_vision(KalmanParams(fix_sigma_xy=0.02), VisionParams(noise_xy=0.01))
-    assert (k.fix_sigma_xy, k.fix_sigma_heading) == (0.02, 0.005)
+    assert (k.fix_sigma_xy, k.fix_sigma_heading) == (0.02, 0.002)
     est = make_kalman(KalmanParams(), 0.1, 1e-3, 1.0)
     assert est.cfg[0]["r_xy"] == pytest.approx(0.005**2)
     assert est.cfg[0]["r_heading"] == pytest.approx(0.005**2)

@@ -521,9 +521,9 @@ class KalmanParams:
     """Prior standard deviation of lambda (prior mean 1)."""
     fix_sigma_xy: float | None = None
     """Standard deviation of a fix's x and y, m. Unset: the scenario's ``vision.noise_xy``,
-    at least :data:`KALMAN_FIX_SIGMA_MIN` (the filter's measurement model is the camera's;
-    see :func:`kalman_for_vision`); without a scenario (the deployable Controller) that
-    minimum."""
+    at least :data:`KALMAN_CAMERA_SIGMA_MIN` (2 mm: the filter's measurement model is the
+    camera's; see :func:`kalman_for_vision`); without a scenario (the deployable
+    Controller) :data:`KALMAN_FIX_SIGMA_MIN` (5 mm)."""
     fix_sigma_heading: float | None = None
     """Standard deviation of a fix's heading, rad. Unset: the scenario's
     ``vision.noise_heading``, at least the minimum, as ``fix_sigma_xy``."""
@@ -588,25 +588,32 @@ class KalmanParams:
 
 
 KALMAN_FIX_SIGMA_MIN = (0.005, 0.005)
-"""The smallest fix standard deviations (m, rad) the Kalman filter assumes when
-``kalman.fix_sigma_*`` are unset, and what it assumes with no scenario (the deployable
-Controller): a fix better than that is still compared with a model that is not exact (the
-per-wheel random-walk slip). Measured with exact fixes: on the physics plants, whose slip is
-no per-wheel factor, 5 mm gave 18.0 mm tracking RMS on MuJoCo and 3.8 mm on the traction
-plant, 1 mm 21.9 and 4.3 mm; on the kinematic plant's direction-dependent slip 1 mm was
-better (1.34x the oracle against 1.68x): the floor is the robust choice, not the best one
-on every floor."""
+"""The fix standard deviations (m, rad) the Kalman filter assumes with no scenario and
+``kalman.fix_sigma_*`` unset (the deployable Controller: a real camera, whose noise it does
+not know), and the smallest the rectifier's kappa validation allows for
+(:func:`camera_fix_sigmas`)."""
+
+KALMAN_CAMERA_SIGMA_MIN = (0.002, 0.002)
+"""The smallest fix standard deviations (m, rad) the Kalman filter takes from a scenario's
+camera (:func:`kalman_for_vision`): an exact fix is still compared with a model that is not
+exact (the per-wheel random-walk slip). Measured with exact fixes: on direction-dependent
+slip (four floors of lateral loss 0.05-0.2 and reverse slip per wheel) 2 mm gave 1.21-1.55x
+the oracle (mean 1.38x), 5 mm 1.48-1.85x (1.68x), 3 mm 1.48x; on the kinematic benchmark
+rows 6.06 / 6.76 / 6.26 mm against 6.10 / 6.77 / 6.43; on the traction plant 3.13 against
+3.16 mm; what it costs: MuJoCo 19.4 against 18.0 mm (its slip is no per-wheel factor), and
+OU slip the same on average (1.72x / 1.70x the oracle on two sets of ten seeds against
+1.75x / 1.71x)."""
 
 
 def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParams:
     """``kalman`` with unset fix standard deviations taken from the scenario's camera:
     ``vision.noise_xy`` and ``vision.noise_heading``, each at least
-    :data:`KALMAN_FIX_SIGMA_MIN`. A filter told the fixes are better than they are
+    :data:`KALMAN_CAMERA_SIGMA_MIN`. A filter told the fixes are better than they are
     trusts their noise: with realistic fixes (10 mm, 0.5 degrees) and the former fixed
     5 mm / 5 mrad the Kalman filter was 5.0x the oracle, with the camera's values 4.2x
     (``benchmarks/slip_learning.py --cases realistic``)."""
     xy, th = kalman.fix_sigma_xy, kalman.fix_sigma_heading
-    cam_xy, cam_th = camera_fix_sigmas(vision)
+    cam_xy, cam_th = camera_fix_sigmas(vision, KALMAN_CAMERA_SIGMA_MIN)
     return replace(
         kalman,
         fix_sigma_xy=cam_xy if xy is None else xy,
@@ -614,15 +621,14 @@ def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParam
     )
 
 
-def camera_fix_sigmas(vision: VisionParams) -> tuple[float, float]:
+def camera_fix_sigmas(
+    vision: VisionParams, floor: tuple[float, float] = KALMAN_FIX_SIGMA_MIN
+) -> tuple[float, float]:
     """The fix standard deviations (m, rad) an estimator assumes from the scenario's camera:
-    ``vision.noise_xy`` and ``vision.noise_heading``, each at least
-    :data:`KALMAN_FIX_SIGMA_MIN` (the Kalman filter's unset ``fix_sigma_*``, the
-    rectifier's kappa validation)."""
-    return (
-        max(vision.noise_xy, KALMAN_FIX_SIGMA_MIN[0]),
-        max(vision.noise_heading, KALMAN_FIX_SIGMA_MIN[1]),
-    )
+    ``vision.noise_xy`` and ``vision.noise_heading``, each at least ``floor``
+    (:data:`KALMAN_FIX_SIGMA_MIN` for the rectifier's kappa validation,
+    :data:`KALMAN_CAMERA_SIGMA_MIN` for the Kalman filter's unset ``fix_sigma_*``)."""
+    return (max(vision.noise_xy, floor[0]), max(vision.noise_heading, floor[1]))
 
 
 @dataclass(frozen=True)
