@@ -324,7 +324,7 @@ def _store(ring, k, x, p):
 @njit
 def _load(ring, k, x, p):
     """x and p from row k of the history (the filter's or the shadow's, by p's size; the
-    shadow's factors stay 1)."""
+    shadow's factors, not in the history, are left as they are)."""
     v = ring.v
     n = p.shape[0]
     cx, cp = _columns(p)
@@ -337,9 +337,10 @@ def _load(ring, k, x, p):
 @njit
 def _predict(cfg, jp_r, x, p, d, f, fp, g):
     """Propagate mean x (NX,) and covariance p in place by increments d (4,) rad. p is
-    (NX, NX) for the filter, or (3, 3) for the nominal shadow, whose factors in x stay at 1
-    (the pose block of the same model). f, fp (NX, NX) and g (NX, 4) are scratch arrays. The
-    body displacement is R_w·J^+·diag(kappa)·d with its lateral part scaled by lambda."""
+    (NX, NX) for the filter, or (3, 3) for the nominal shadow, whose factors in x stay at
+    their nominal values (the pose block of the same model). f, fp (NX, NX) and g (NX, 4)
+    are scratch arrays. The body displacement is R_w·J^+·diag(kappa)·d with its lateral
+    part scaled by lambda."""
     n = p.shape[0]
     full = n == NX
     th0 = x[2]
