@@ -80,6 +80,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "kalman.kappa_initial_std": (1e-9, 10.0, ""),
     "kalman.kappa_common_std": (0.0, 10.0, ""),
     "kalman.model_forgetting": (0.0, 1.0, ""),
+    "kalman.nominal_travel_noise": (1e-9, 10.0, "rad/√rad"),
     "kalman.model_margin": (0.0, 1e6, ""),
     "kalman.lateral_walk": (1e-9, 10.0, "1/√m"),
     "kalman.lateral_initial_std": (1e-9, 10.0, ""),
@@ -556,6 +557,12 @@ class KalmanParams:
     whichever explains the recent fixes better: on a floor that does not slip as kappa
     says, factors learned from fix noise or from transient slip are what make the estimate
     worse than the odometry. ``false``: the slip-learning filter alone."""
+    nominal_travel_noise: float = 0.001
+    """The nominal shadow's wheel-increment noise, rad per sqrt(rad) of travel (as
+    ``travel_noise``): the shadow says the odometry is as exact as its encoders, where
+    ``travel_noise`` is also the slip-learning filter's model slack. Measured with the
+    filter's 0.01 instead: traction plant, realistic fixes, 7.0 mm tracking RMS against
+    3.3 mm (odometry 3.2); slip-free floor 4.0x odometry against 2.7x."""
     model_forgetting: float = 0.8
     """Weight of a model's past log-likelihood at each used fix (0.8: the last ~5 count)."""
     model_margin: float = 2.0

@@ -154,6 +154,7 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("skid_bound", np.float64),  # rad: the encoders' bound + skid_floor * window
         ("skid_window", np.int64),  # encoder samples per skid-test block
         ("shadow", np.int64),  # 1: run the nominal shadow (KalmanParams.nominal_model)
+        ("q_travel0", np.float64),  # the shadow's travel noise, rad² per rad
         ("model_forgetting", np.float64),
         ("model_margin", np.float64),
     ]
@@ -270,6 +271,7 @@ def make_kalman(
     c["kappa_max"] = params.kappa_max
     skid_configure(c, params, t_enc, encoder_counts, encoder_noise)
     c["shadow"] = int(params.nominal_model)
+    c["q_travel0"] = params.nominal_travel_noise**2
     c["model_forgetting"] = params.model_forgetting
     c["model_margin"] = params.model_margin
     st = new_record(KALMAN_STATE_DTYPE)
@@ -376,8 +378,9 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g):
         g[2, c] = jp_r[2, c] * x[3 + c]
     matmul(fn, p, fpn)
     matmul_bt(fpn, fn, p)  # P <- F P Fᵀ
+    q = cfg.q_travel if full else cfg.q_travel0
     for c in range(4):
-        a = cfg.q_travel * abs(d[c])
+        a = q * abs(d[c])
         for r in range(3):
             for s in range(3):
                 p[r, s] += g[r, c] * a * g[s, c]
