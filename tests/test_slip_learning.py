@@ -363,7 +363,7 @@ def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) 
 def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_only_there() -> None:
     """Slip-free floor, realistic fixes (seed 2): the filter learns kappa from the fix noise
     and tracks several times worse than odometry; with its nominal shadow (the default) the
-    odometry with kappa = 1 is handed out (measured 8.0 against 23.4 mm, odometry 2.2).
+    odometry with kappa = 1 is handed out (measured 2.5 against 23.4 mm, odometry 2.2).
     Constant 5 % slip, exact fixes: the shadow misses every fix by the slip, is never handed
     out, and the run is the filter's to the last digit."""
     from mecanum.compare import REALISTIC_VISION

@@ -40,7 +40,8 @@ fires again and the transient value is forgotten as quickly (counted as ``kappa_
 
 The nominal shadow (``nominal_model``, on by default): beside the filter runs the same
 odometry with the factors held at their nominal values (1, or a calibration's) and its own
-pose covariance (3 x 3: the travel noise only), updated by every fix the filter uses. Each
+pose covariance (3 x 3: the travel noise only, ``nominal_travel_noise``, the encoders' own
+rather than the filter's model slack), updated by every fix the filter uses. Each
 used fix scores both: its log-likelihood under each (the innovation against that model's
 P_pose + R at the fix's capture), past scores fading by ``model_forgetting``; the one handed
 out (pose to the estimate, factors to the controller) changes when the other leads by
@@ -49,9 +50,9 @@ as per-wheel factors say makes the shadow miss every fix, and the filter stays o
 that does not (no slip, or slip that comes and goes with the forces, as on the traction
 plant) makes the filter's factors learned from fix noise and transients the worse
 predictor, and the odometry with kappa = 1 is handed out (measured: traction plant, mu 0.3,
-twice the speeds, realistic fixes 28.3 -> 9.8 mm tracking RMS, WPILib 16.8; the kinematic
-plant's slip scenarios unchanged). It is multiple-model adaptive estimation with two models,
-the cheap one a pose-only filter.
+twice the speeds, realistic fixes 28.3 -> 7.2 mm tracking RMS, odometry 7.2, WPILib 16.8;
+the kinematic plant's slip scenarios unchanged). It is multiple-model adaptive estimation
+with two models, the cheap one a pose-only filter.
 
 Output smoothing: the estimate handed to the controller is x_pose + o, where o absorbs the
 jump of each update and then decays with time constant ``output_time_constant``:
