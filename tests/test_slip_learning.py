@@ -381,6 +381,22 @@ def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_onl
     assert on.metrics == off.metrics
 
 
+def test_the_nominal_shadow_gives_way_at_the_first_fix_of_a_patch() -> None:
+    """Slip-free until wheel 1 slips by 0.3 from 20 s to 25 s, exact fixes: the shadow is
+    handed out on the slip-free stretch, and the first fix inside the patch is far beyond
+    its prediction (past the gate's chi-square) and likelier under the filter, which is
+    handed out at that fix, not after the faded scores catch up (that took one more fix
+    period: 29.6 against 25.0 mm); the run is then the filter's alone."""
+    off4, on4 = [0.0] * 4, [0.3, 0.0, 0.0, 0.0]
+    rows = [[0.0, *off4], [20.0, *off4], [20.0, *on4], [25.0, *on4], [25.0, *off4]]
+    pulse = {"kind": "table", "table": rows}
+    on = _run(registry.KALMAN, slip=pulse, vision={"period": 3.0})
+    off = _run(registry.KALMAN, slip=pulse, vision={"period": 3.0}, kalman={"nominal_model": False})
+    assert on.counters["model_switches"] == 2
+    rms = "tracking_position_rms_m"
+    assert on.metrics[rms] == pytest.approx(off.metrics[rms], rel=1e-9)
+
+
 # ------------------------------------------------------------------ the oracle that knows the slip
 
 

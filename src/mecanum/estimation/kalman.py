@@ -45,7 +45,10 @@ rather than the filter's model slack), updated by every fix the filter uses. Eac
 used fix scores both: its log-likelihood under each (the innovation against that model's
 P_pose + R at the fix's capture), past scores fading by ``model_forgetting``; the one handed
 out (pose to the estimate, factors to the controller) changes when the other leads by
-``model_margin`` (counted as ``model_switches``; re-anchors score nothing). A floor that slips
+``model_margin``, or at once when a fix is beyond ``gate_chi2`` of the handed-out model's own
+prediction and likelier by the margin under the other (a floor that starts slipping; the
+faded scores would take another fix period to catch up), counted as ``model_switches``;
+re-anchors score nothing. A floor that slips
 as per-wheel factors say makes the shadow miss every fix, and the filter stays out; a floor
 that does not (no slip, or slip that comes and goes with the forces, as on the traction
 plant) makes the filter's factors learned from fix noise and transients the worse
@@ -454,6 +457,7 @@ def kalman_fix(est, jp_r, rec):
     reanchor = verdict != ACCEPTED or rolled
     shadow = cfg.shadow != 0
     was_shadow = st.shadow_out
+    surprised = False
     x0c, p0c, nu0 = st.x0c, st.p0c, st.nu0
     if shadow:
         for r in range(3, NX):
@@ -463,7 +467,7 @@ def kalman_fix(est, jp_r, rec):
         nu0[1] = rec[Fix.Y] - x0c[1]
         nu0[2] = wrap_angle(rec[Fix.THETA] - x0c[2])
         if not reanchor:  # a re-anchor compares nothing: the filter was lost
-            _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
+            surprised = _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
     if reanchor:
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean
             for r in range(3, NX):
@@ -522,7 +526,7 @@ def kalman_fix(est, jp_r, rec):
             _store(ring, k, x0c, p0c)
     if shadow and not reanchor:
         lead = st.score[0] - st.score[1] if was_shadow else st.score[1] - st.score[0]
-        if lead > cfg.model_margin:
+        if lead > cfg.model_margin or surprised:
             st.shadow_out = not was_shadow
             cnt.model_switches += 1
     # the jump of the estimate handed out (an update, or a switch of model) goes to the
@@ -545,10 +549,25 @@ def kalman_fix(est, jp_r, rec):
 def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
     """Fade both models' scores by ``model_forgetting`` and add the fix's log-likelihood
     under each: the filter's innovation nu against its P + R, the shadow's nu0 against its
-    P0 + R (both at the fix's capture, before this fix)."""
+    P0 + R (both at the fix's capture, before this fix). Returns whether the model handed
+    out is surprised: this fix is beyond ``change_chi2`` of its own prediction and likelier
+    under the other (then the other is handed out at once, and the old one's score is
+    brought down to the new one's, so it has to earn the lead again)."""
     lam = cfg.model_forgetting
-    st.score[0] = lam * st.score[0] + log_likelihood(cfg, pc, nu, s, sinv)
-    st.score[1] = lam * st.score[1] + log_likelihood(cfg, p0c, nu0, s, sinv)
+    ll_f = log_likelihood(cfg, pc, nu, s, sinv)
+    d2_f = _mahalanobis(nu, sinv)
+    ll_s = log_likelihood(cfg, p0c, nu0, s, sinv)
+    d2_s = _mahalanobis(nu0, sinv)
+    st.score[0] = lam * st.score[0] + ll_f
+    st.score[1] = lam * st.score[1] + ll_s
+    if st.shadow_out:
+        surprised = d2_s > cfg.gate_chi2 and ll_f - ll_s > cfg.model_margin
+    else:
+        surprised = d2_f > cfg.gate_chi2 and ll_s - ll_f > cfg.model_margin
+    if surprised:
+        old, new = (1, 0) if st.shadow_out else (0, 1)
+        st.score[old] = min(st.score[old], st.score[new])
+    return surprised
 
 
 @njit
