@@ -77,8 +77,9 @@ MODELS = {
 }
 """The three filters of the estimator (overrides of :class:`~mecanum.params.KalmanParams`)."""
 
-FORGETTING = 0.8
-"""Weight of a model's past log-likelihood at each new fix (0.8: the last ~5 fixes count)."""
+FORGETTING = KalmanParams.model_forgetting
+"""Weight of a model's past log-likelihood at each new fix: the Kalman filter's own
+``model_forgetting`` (0.8: the last ~5 fixes count)."""
 
 
 class SlipAwareMecanumDrivePoseEstimator:

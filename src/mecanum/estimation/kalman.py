@@ -290,16 +290,18 @@ def make_kalman(
     est = Kalman(
         cfg, st, new_record(COUNTERS_DTYPE), new_ring(ring_capacity(history_s, t_enc), K_ROW_WIDTH)
     )
-    _push(est.ring, st[0], 0.0, s["d"])
+    _push(est.ring, st[0], 0.0, s["d"], c["shadow"])
     return est
 
 
 @njit
-def _push(ring, st, t, d):
-    """Append (x, P, d, skid count, shadow) stamped t to the history."""
+def _push(ring, st, t, d, shadow):
+    """Append (x, P, d, skid count and, when ``shadow``, the shadow's pose and covariance)
+    stamped t to the history."""
     k = ring_advance(ring, t)
     _store(ring, k, st.x, st.P)
-    _store(ring, k, st.x0, st.P0)
+    if shadow:
+        _store(ring, k, st.x0, st.P0)
     v = ring.v
     for c in range(4):
         v[k, KRow.D + c] = d[c]
@@ -413,7 +415,7 @@ def kalman_encoder(est, jp_r, t, theta):
     out = st.out
     for j in range(3):
         out[j] *= cfg.out_decay
-    _push(est.ring, st, t, d)
+    _push(est.ring, st, t, d, cfg.shadow)
 
 
 @njit(inline=False)
