@@ -454,6 +454,63 @@ def test_on_a_slipping_floor_the_filter_stays_out_and_without_the_shadow_nothing
     np.testing.assert_array_equal(st_off.x0[:3], np.zeros(3))  # never predicted
 
 
+def test_after_a_patch_the_shadow_restarts_from_the_filter_and_is_handed_out_again() -> None:
+    """Straight ahead at 0.4 m/s, an exact fix every 2 s; every wheel slips by 5 % in the
+    5th and 6th intervals only (40 mm a fix). The shadow, handed out before, gives way at
+    the first fix of the patch; at both fixes inside it the shadow misses beyond its gate
+    and restarts from the filter's pose (without that its pose, whose covariance knows no
+    slip, would stay ~80 mm off). At the first fix after the patch its odometry with
+    kappa = 1 has predicted the truth where the filter (kappa 0.95 learned in the patch)
+    misses by 40 mm: it is handed out again, and 2 s later its estimate is the truth."""
+    est, st = _filter(KalmanParams(fix_sigma_xy=0.002, fix_sigma_heading=0.002), history=3.0)
+    drive = _Drive()
+    x_true, outs = 0.0, []
+    for i in range(10):
+        slip = 0.05 if i in (4, 5) else 0.0
+        t = _drive(est, drive, 2000, twist=(0.4, 0.0, 0.0))
+        x_true += (1.0 - slip) * 0.4 * 2.0
+        before = _estimate(est)
+        assert _fix(est, t, (x_true, 0.0, 0.0)) == 0
+        outs.append(bool(st.shadow_out))
+        if i in (4, 5):
+            np.testing.assert_array_equal(st.x0[:3], st.x[:3])  # restarted from the filter
+        if i == 6:
+            assert before[0] - x_true == pytest.approx(-0.04, abs=2e-3)  # the filter's
+        if i == 7:
+            np.testing.assert_allclose(before, (x_true, 0.0, 0.0), rtol=0, atol=1e-3)
+    assert outs == [True] * 4 + [False] * 2 + [True] * 4
+    kappa, k0 = estimator_kappa(est)
+    np.testing.assert_array_equal(kappa[k0 : k0 + 4], np.ones(4))
+
+
+def test_the_model_in_the_background_trails_by_at_most_model_lead_max() -> None:
+    """Scores by hand: filter handed out with score 10, shadow 0; a fix the filter predicts
+    (nu = 0, P_pose = R = 4 mm² in x and y, 4e-6 in heading) and the shadow misses by 100 mm
+    in x (same covariance): the filter's score 0.8·10 + ll(0), the shadow's 0.8·0 +
+    ll(100 mm) = -625 below, held at the filter's minus model_lead_max (5); with 1e6 it
+    keeps the whole miss."""
+    from mecanum.estimation.kalman import _score_models
+
+    for lead_max in (5.0, 1e6):
+        est, _ = _filter(
+            KalmanParams(fix_sigma_xy=0.002, fix_sigma_heading=0.002, model_lead_max=lead_max)
+        )
+        state = est.state[0]
+        state["score"][:] = (10.0, 0.0)
+        state["shadow_out"] = False
+        p = np.zeros((8, 8))
+        p[0, 0] = p[1, 1] = p[2, 2] = 4e-6
+        p0 = p[:3, :3].copy()
+        nu, nu0 = np.zeros(3), np.array([0.1, 0.0, 0.0])
+        ll0 = -0.5 * math.log((8e-6) ** 3)
+        _score_models(est.cfg[0], state, p, nu, p0, nu0, np.empty((3, 3)), np.empty((3, 3)))
+        assert state["score"][0] == pytest.approx(8.0 + ll0, rel=1e-12)
+        miss = ll0 - 0.5 * 0.1**2 / 8e-6
+        expected = max(miss, 8.0 + ll0 - lead_max)
+        assert state["score"][1] == pytest.approx(expected, rel=1e-12)
+        assert bool(state["shadow_lost"])
+
+
 def test_a_calibration_is_the_shadows_nominal_factors() -> None:
     """A warm start (calibration.apply) sets the filter's factors, the shadow's nominal ones
     and those handed out; the shadow's odometry then runs with them."""

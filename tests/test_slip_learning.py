@@ -386,15 +386,18 @@ def test_the_nominal_shadow_gives_way_at_the_first_fix_of_a_patch() -> None:
     handed out on the slip-free stretch, and the first fix inside the patch is far beyond
     its prediction (past the gate's chi-square) and likelier under the filter, which is
     handed out at that fix, not after the faded scores catch up (that took one more fix
-    period: 29.6 against 25.0 mm); the run is then the filter's alone."""
+    period: 29.6 against 25.0 mm). Once the patch is over the shadow (restarted from the
+    filter's pose, trailing by at most model_lead_max) is handed out again: three
+    switches, kappa = 1 at the end, and a lower RMS than the filter alone (25.0 mm)."""
     off4, on4 = [0.0] * 4, [0.3, 0.0, 0.0, 0.0]
     rows = [[0.0, *off4], [20.0, *off4], [20.0, *on4], [25.0, *on4], [25.0, *off4]]
     pulse = {"kind": "table", "table": rows}
     on = _run(registry.KALMAN, slip=pulse, vision={"period": 3.0})
     off = _run(registry.KALMAN, slip=pulse, vision={"period": 3.0}, kalman={"nominal_model": False})
-    assert on.counters["model_switches"] == 2
+    assert on.counters["model_switches"] == 3
+    np.testing.assert_array_equal(on.kappa, np.ones(4))
     rms = "tracking_position_rms_m"
-    assert on.metrics[rms] == pytest.approx(off.metrics[rms], rel=1e-9)
+    assert on.metrics[rms] < 0.97 * off.metrics[rms]
 
 
 # ------------------------------------------------------------------ the oracle that knows the slip

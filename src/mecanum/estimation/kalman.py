@@ -48,10 +48,14 @@ out (pose to the estimate, factors to the controller) changes when the other lea
 ``model_margin``, or at once when a fix is beyond ``gate_chi2`` of the handed-out model's own
 prediction and likelier by the margin under the other (a floor that starts slipping; the
 faded scores would take another fix period to catch up), counted as ``model_switches``;
-re-anchors score nothing. A floor that slips
-as per-wheel factors say makes the shadow miss every fix, and the filter stays out; a floor
-that does not (no slip, or slip that comes and goes with the forces, as on the traction
-plant) makes the filter's factors learned from fix noise and transients the worse
+re-anchors score nothing. The model in the background trails by at most ``model_lead_max``,
+and the shadow, when a fix lands beyond its gate while the filter is handed out, restarts
+from the filter's pose: its covariance knows no slip, so after a wet patch its own pose
+would never catch up, and a score that kept every miss would keep it out for tens of fixes
+(measured: wet patch on wheel 4 from 14 s, exact fixes, 18.7 -> 12.3 mm, WPILib 12.5).
+A floor that slips as per-wheel factors say makes the shadow miss every fix, and the filter
+stays out; a floor that does not (no slip, or slip that comes and goes with the forces, as
+on the traction plant) makes the filter's factors learned from fix noise and transients the worse
 predictor, and the odometry with kappa = 1 is handed out (measured: traction plant, mu 0.3,
 twice the speeds, realistic fixes 28.3 -> 7.2 mm tracking RMS, odometry 7.2, WPILib 16.8;
 the kinematic plant's slip scenarios unchanged). It is multiple-model adaptive estimation
@@ -161,6 +165,7 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("q_travel0", np.float64),  # the shadow's travel noise, rad² per rad
         ("model_forgetting", np.float64),
         ("model_margin", np.float64),
+        ("model_lead_max", np.float64),
     ]
 )
 """Constant numbers of the filter (derived from :class:`~mecanum.params.KalmanParams`)."""
@@ -181,6 +186,7 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("P0", np.float64, (3, 3)),  # its pose covariance
         ("score", np.float64, (2,)),  # faded log-likelihoods: [filter, shadow]
         ("shadow_out", np.bool_),  # the shadow is handed out
+        ("shadow_lost", np.bool_),  # the last fix was beyond the shadow's gate
         ("kappa_out", np.float64, (4,)),  # the factors handed out
         # scratch (the compiled loop allocates nothing)
         ("d", np.float64, (4,)),  # the last encoder increment
@@ -278,6 +284,7 @@ def make_kalman(
     c["q_travel0"] = params.nominal_travel_noise**2
     c["model_forgetting"] = params.model_forgetting
     c["model_margin"] = params.model_margin
+    c["model_lead_max"] = params.model_lead_max
     st = new_record(KALMAN_STATE_DTYPE)
     s = st[0]
     s["x"][:3] = _checks.array("initial_pose", initial_pose, (3,))
@@ -460,6 +467,7 @@ def kalman_fix(est, jp_r, rec):
     shadow = cfg.shadow != 0
     was_shadow = st.shadow_out
     surprised = False
+    shadow_lost = False
     x0c, p0c, nu0 = st.x0c, st.p0c, st.nu0
     if shadow:
         for r in range(3, NX):
@@ -470,6 +478,7 @@ def kalman_fix(est, jp_r, rec):
         nu0[2] = wrap_angle(rec[Fix.THETA] - x0c[2])
         if not reanchor:  # a re-anchor compares nothing: the filter was lost
             surprised = _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
+            shadow_lost = st.shadow_lost
     if reanchor:
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean
             for r in range(3, NX):
@@ -516,6 +525,20 @@ def kalman_fix(est, jp_r, rec):
     if shadow:
         _gain(cfg, p0c, s, sinv, ph, gain)
         _apply_gain(cfg, x0c, p0c, nu0, gain, ikh, st.fp)
+        if not reanchor:
+            lead = st.score[0] - st.score[1] if was_shadow else st.score[1] - st.score[0]
+            if lead > cfg.model_margin or surprised:
+                st.shadow_out = not was_shadow
+                cnt.model_switches += 1
+        if shadow_lost and not st.shadow_out:
+            # the shadow, in the background, missed this fix beyond its gate: the floor
+            # slipped under it, and its own pose (whose covariance knows no slip) would
+            # never catch up; it restarts from the filter's, so its hypothesis is "no slip
+            # from this fix on", scored by how well it predicts the next fixes
+            for r in range(3):
+                x0c[r] = xc[r]
+                for c in range(3):
+                    p0c[r, c] = pc[r, c]
         _store(ring, k0, x0c, p0c)
     # replay the stored increments up to now
     for m in range(j + 1, ring.idx[1]):
@@ -526,11 +549,6 @@ def kalman_fix(est, jp_r, rec):
         if shadow:
             _predict(cfg, jp_r, x0c, p0c, dk, st.f, st.fp, st.g)
             _store(ring, k, x0c, p0c)
-    if shadow and not reanchor:
-        lead = st.score[0] - st.score[1] if was_shadow else st.score[1] - st.score[0]
-        if lead > cfg.model_margin or surprised:
-            st.shadow_out = not was_shadow
-            cnt.model_switches += 1
     # the jump of the estimate handed out (an update, or a switch of model) goes to the
     # output smoothing
     before = st.x0 if was_shadow else st.x
@@ -562,6 +580,13 @@ def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
     d2_s = _mahalanobis(nu0, sinv)
     st.score[0] = lam * st.score[0] + ll_f
     st.score[1] = lam * st.score[1] + ll_s
+    # the model in the background trails by at most model_lead_max, however badly it
+    # missed: once it predicts better again (the patch is over), a fix or two bring it back
+    if st.shadow_out:
+        st.score[0] = max(st.score[0], st.score[1] - cfg.model_lead_max)
+    else:
+        st.score[1] = max(st.score[1], st.score[0] - cfg.model_lead_max)
+    st.shadow_lost = d2_s > cfg.gate_chi2
     if st.shadow_out:
         surprised = d2_s > cfg.gate_chi2 and ll_f - ll_s > cfg.model_margin
     else:
