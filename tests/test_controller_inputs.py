@@ -170,6 +170,29 @@ def test_covariance_where_the_estimator_has_one() -> None:
     assert Controller(V, estimator="both").covariance is None
 
 
+def test_covariance_is_the_shadows_while_it_is_handed_out() -> None:
+    """Straight ahead at 0.3 m/s on wheels that do not slip, an exact fix every second: the
+    nominal shadow explains them with the smaller covariance and is handed out; the
+    covariance handed out is then its 3 x 3 pose block, the filter's factor block, and no
+    cross terms."""
+    from mecanum.kinematics import inverse
+
+    rates = inverse(V, np.array([0.3, 0.0, 0.0]))
+    k = Controller(V, estimator="kalman")
+    for i in range(6000):
+        t = i * 1e-3
+        pose = np.array([0.3 * t, 0.0, 0.0])
+        fix = (t, pose) if i % 1000 == 999 else None
+        k.tick(rates * t, rates, pose, np.array([0.3, 0.0, 0.0]), fix=fix)
+    s = k.record.estimator.state[0]
+    assert s["shadow_out"]
+    p = k.covariance
+    np.testing.assert_array_equal(p[:3, :3], s["P0"])
+    np.testing.assert_array_equal(p[3:, 3:], s["P"][3:, 3:])
+    np.testing.assert_array_equal(p[:3, 3:], 0.0)
+    assert np.all(np.linalg.eigvalsh(p) >= -1e-15)
+
+
 @pytest.mark.parametrize("estimator", ["kalman", "preventive-per-wheel"])
 def test_calibration_round_trip_warm_starts_kappa(tmp_path, estimator: str) -> None:
     import json

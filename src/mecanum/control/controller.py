@@ -366,11 +366,21 @@ class Controller:
     @property
     def covariance(self) -> np.ndarray | None:
         """The estimator's covariance where it has one (the Kalman filter: 8 x 8 over
-        [x m, y m, theta rad, kappa_1..4, lambda]); None otherwise."""
+        [x m, y m, theta rad, kappa_1..4, lambda]); None otherwise. While the Kalman
+        filter's nominal shadow is handed out (its pose is the estimate), the pose block is
+        the shadow's 3 x 3 pose covariance, the factors' block the filter's (what it has
+        learned of them meanwhile), and the cross terms are 0 (the shadow's factors are
+        held)."""
         st = self.record.estimator.state
-        if "x" in st.dtype.names:
-            return st[0]["P"].copy()
-        return None
+        if "x" not in st.dtype.names:
+            return None
+        s = st[0]
+        p = s["P"].copy()
+        if s["shadow_out"]:
+            p[:3, :] = 0.0
+            p[:, :3] = 0.0
+            p[:3, :3] = s["P0"]
+        return p
 
     def calibration(self) -> Calibration:
         """What the estimator has learned: kappa and, where it keeps one, the 4 x 4
