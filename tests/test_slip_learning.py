@@ -333,6 +333,30 @@ def test_a_small_slip_waits_for_out_of_sample_evidence() -> None:
     assert est.counters["kappa_fallbacks"] == 2
 
 
+def test_the_first_intervals_own_evidence_counts_as_one_noise_unit() -> None:
+    """Interval 1 slips 10 %: the nominal misfit 0.12² = 0.0144 m² is far beyond the fix
+    noise's 1.7408e-3, so 0.9 is used at once, but the score is -1.7408e-3 (one noise unit),
+    not 1.7408e-3 - 0.0144 = -0.012659: the evidence is in-sample. Interval 2 slips 3 %
+    (1.164 m): 0.9 predicted it 0.084 m short, 1 0.036 m long, d = 0.084² - 0.036² =
+    5.76e-3; 0.8·(-1.7408e-3) + 5.76e-3 > 0: back to 1 (with the whole in-sample misfit the
+    score would be -4.37e-3, and the odometry would keep a kappa that had just predicted
+    worse than 1). Interval 3 slips 3 % again: the 0.97 learned from interval 2 predicts it
+    exactly, d = -0.036², 0.8·4.367e-3 - 1.296e-3 > 0: still 1, until the evidence says."""
+    est = RectifiedOdometry(V, RectificationParams(preventive="paper", gate_chi2=1e6), 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta, x, in_use = np.zeros(4), 0.0, []
+    for i in range(1, 9001):
+        theta += w
+        x += 0.4e-3 * (0.9 if i <= 3000 else 0.97)
+        est.encoder(i * 1e-3, theta)
+        if i % 3000 == 0:
+            assert est.fix(i * 1e-3, (x, 0.0, 0.0))
+            in_use.append(est.kappa[0])
+    assert in_use == pytest.approx([0.9, 1.0, 1.0], abs=1e-6)
+    score = est.record.state[0]["score"]
+    assert score == pytest.approx(0.8 * (0.8 * -1.7408e-3 + 5.76e-3) - 0.036**2, rel=1e-4)
+
+
 def test_the_regressor_is_turned_into_the_fixes_frame() -> None:
     """Preventive alone, the odometry's heading 0.3 rad off (the vehicle drives along 0.3
     rad, the odometry along 0), 5 % slip, 1.2 m per interval. Interval 1 knows no heading

@@ -45,11 +45,15 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
   ``validation_forgetting`` per interval, and the learned kappa is used while the score is
   below 0. Before any out-of-sample evidence the score is the first interval's own: the
   nominal misfit against :data:`NOISE_RESIDUAL` times the variance the two fixes' noise
-  gives it. Otherwise the odometry keeps the nominal kappa (``kappa_fallbacks``) and the
-  learner goes on learning. Measured: on a slip-free floor with realistic fixes (10 mm,
-  0.5 degrees) both learners were 27-67x worse than plain odometry (kappa learned from the
-  fix noise); with the validation they are plain odometry; on the traction plant (mu
-  0.2-0.4, 18 runs) 5.0x and 14.6x on average, now 1.0x.
+  gives it, counted as at most that much (it is in-sample: without the bound a large first
+  misfit kept a learned kappa in use through several intervals it predicted worse than
+  kappa = 1; figure-eight at 1 m/s, fixes every 10 s, per-wheel learner on eight seeds it
+  was not tuned on: worse than odometry on 5, now 2). Otherwise the odometry keeps the
+  nominal kappa (``kappa_fallbacks``) and the learner goes on learning. Measured: on a
+  slip-free floor with realistic fixes (10 mm, 0.5 degrees) both learners were 27-67x
+  worse than plain odometry (kappa learned from the fix noise); with the validation they
+  are plain odometry; on the traction plant (mu 0.2-0.4, 18 runs) 5.0x and 14.6x on
+  average, now 1.0x.
 
 The estimate is p_hat = p_odo + c (heading continuous).
 
@@ -428,8 +432,10 @@ def _validate(cfg, st, phi, dp):
     r1 = _residual(cfg, phi, dp, st.nominal)
     if math.isnan(st.score):
         # no learned kappa has predicted an interval yet: the evidence is this interval's
-        # own, the nominal misfit against what the fix noise alone explains
-        st.score = cfg.noise_residual - r1
+        # own, the nominal misfit against what the fix noise alone explains, counted at most
+        # as one such noise unit: it is in-sample, so the first interval the learned kappa
+        # predicts worse than the nominal one out of sample outweighs it
+        st.score = max(cfg.noise_residual - r1, -cfg.noise_residual)
     else:
         d = _residual(cfg, phi, dp, st.learned) - r1
         st.score = cfg.validation_forgetting * st.score + d
