@@ -422,12 +422,12 @@ def _straight_with_fixes(params: KalmanParams, slip: float, sigma: float, n_fixe
 
 def test_on_a_floor_that_does_not_slip_the_nominal_shadow_is_handed_out() -> None:
     """No slip, 10 mm fixes: the filter reads their noise as slip (its factors move off 1),
-    the shadow's odometry with kappa = 1 explains them better and is handed out: its pose,
-    and kappa = 1 exactly to the controller; the estimate does not jump at the hand-over
-    (the output smoothing takes the difference)."""
+    the shadow's odometry with kappa = 1, handed out first, explains them better and is
+    never replaced: its pose, and kappa = 1 exactly to the controller; the estimate does
+    not jump at a fix (the output smoothing takes the update)."""
     params = KalmanParams(fix_sigma_xy=0.01)
     est, st, seen = _straight_with_fixes(params, 0.0, 0.01, 12)
-    assert seen[-1][0] and st.counters["model_switches"] >= 1
+    assert all(s for s, _, _ in seen) and st.counters["model_switches"] == 0
     assert np.any(np.abs(st.x[3:7] - 1.0) > 1e-3)  # the filter learned something from noise
     kappa, k0 = estimator_kappa(est)
     np.testing.assert_array_equal(kappa[k0 : k0 + 4], np.ones(4))
@@ -437,12 +437,13 @@ def test_on_a_floor_that_does_not_slip_the_nominal_shadow_is_handed_out() -> Non
 
 
 def test_on_a_slipping_floor_the_filter_stays_out_and_without_the_shadow_nothing_changes() -> None:
-    """10 % slip: the shadow's odometry misses every fix by 80 mm, the filter learns kappa
-    0.9 (on average over the wheels: the fixes' noise moves the pattern) and is never
-    replaced; with ``nominal_model = false`` the filter's state is exactly
-    the same (the shadow only watches)."""
+    """10 % slip: the shadow's odometry misses every fix by 80 mm; the shadow, handed out
+    first, gives way at the first fix, and the filter, which learns kappa 0.9 (on average
+    over the wheels: the fixes' noise moves the pattern), is never replaced; with
+    ``nominal_model = false`` the filter's state is exactly the same (the shadow only
+    watches)."""
     on, st_on, seen = _straight_with_fixes(KalmanParams(fix_sigma_xy=0.01), 0.1, 0.01, 8)
-    assert not any(s for s, _, _ in seen) and st_on.counters["model_switches"] == 0
+    assert not any(s for s, _, _ in seen) and st_on.counters["model_switches"] == 1
     assert np.mean(st_on.x[3:7]) == pytest.approx(0.9, abs=0.01)
     kappa, k0 = estimator_kappa(on)
     np.testing.assert_array_equal(kappa[k0 : k0 + 4], st_on.x[3:7])

@@ -387,21 +387,22 @@ def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) 
 def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_only_there() -> None:
     """Slip-free floor, realistic fixes (seed 2): the filter learns kappa from the fix noise
     and tracks several times worse than odometry; with its nominal shadow (the default) the
-    odometry with kappa = 1 is handed out (measured 2.5 against 23.4 mm, odometry 2.2).
-    Constant 5 % slip, exact fixes: the shadow misses every fix by the slip, is never handed
-    out, and the run is the filter's to the last digit."""
+    odometry with kappa = 1 is handed out (measured 2.45 against 23.4 mm, odometry 2.2).
+    Constant 5 % slip, exact fixes: the shadow, handed out first, misses the first fix by
+    the slip and gives way (one switch), and the run is the filter's to the last digit
+    (before the first fix both are the same odometry)."""
     from mecanum.compare import REALISTIC_VISION
 
     vis = {**REALISTIC_VISION, "seed": 2}
     on = _run(registry.KALMAN, vision=vis)
     off = _run(registry.KALMAN, vision=vis, kalman={"nominal_model": False})
     rms = "tracking_position_rms_m"
-    assert on.counters["model_switches"] >= 1
+    np.testing.assert_array_equal(on.kappa, np.ones(4))  # the shadow's, handed out
     assert on.metrics[rms] < 0.5 * off.metrics[rms]
     slip = {"kind": "constant", "values": [0.05] * 4}
     on = _run(registry.KALMAN, slip=slip, vision={"period": 3.0})
     off = _run(registry.KALMAN, slip=slip, vision={"period": 3.0}, kalman={"nominal_model": False})
-    assert on.counters["model_switches"] == 0
+    assert on.counters["model_switches"] == 1
     assert on.metrics == off.metrics
 
 
@@ -411,14 +412,15 @@ def test_the_nominal_shadow_gives_way_at_the_first_fix_of_a_patch() -> None:
     its prediction (past the gate's chi-square) and likelier under the filter, which is
     handed out at that fix, not after the faded scores catch up (that took one more fix
     period: 29.6 against 25.0 mm). Once the patch is over the shadow (restarted from the
-    filter's pose, trailing by at most model_lead_max) is handed out again: three
-    switches, kappa = 1 at the end, and a lower RMS than the filter alone (25.0 mm)."""
+    filter's pose, trailing by at most model_lead_max) is handed out again: two switches
+    (the shadow is handed out first), kappa = 1 at the end, and a lower RMS than the filter
+    alone (25.0 mm)."""
     off4, on4 = [0.0] * 4, [0.3, 0.0, 0.0, 0.0]
     rows = [[0.0, *off4], [20.0, *off4], [20.0, *on4], [25.0, *on4], [25.0, *off4]]
     pulse = {"kind": "table", "table": rows}
     on = _run(registry.KALMAN, slip=pulse, vision={"period": 3.0})
     off = _run(registry.KALMAN, slip=pulse, vision={"period": 3.0}, kalman={"nominal_model": False})
-    assert on.counters["model_switches"] == 3
+    assert on.counters["model_switches"] == 2
     np.testing.assert_array_equal(on.kappa, np.ones(4))
     rms = "tracking_position_rms_m"
     assert on.metrics[rms] < 0.97 * off.metrics[rms]

@@ -48,17 +48,23 @@ out (pose to the estimate, factors to the controller) changes when the other lea
 ``model_margin``, or at once when a fix is beyond ``gate_chi2`` of the handed-out model's own
 prediction and likelier by the margin under the other (a floor that starts slipping; the
 faded scores would take another fix period to catch up), counted as ``model_switches``;
-re-anchors score nothing. The model in the background trails by at most ``model_lead_max``,
-and the shadow, when a fix lands beyond its gate while the filter is handed out, restarts
-from the filter's pose: its covariance knows no slip, so after a wet patch its own pose
-would never catch up, and a score that kept every miss would keep it out for tens of fixes
-(measured: wet patch on wheel 4 from 14 s, exact fixes, 18.7 -> 12.3 mm, WPILib 12.5).
-A floor that slips as per-wheel factors say makes the shadow miss every fix, and the filter
-stays out; a floor that does not (no slip, or slip that comes and goes with the forces, as
-on the traction plant) makes the filter's factors learned from fix noise and transients the worse
-predictor, and the odometry with kappa = 1 is handed out (measured: traction plant, mu 0.3,
-twice the speeds, realistic fixes 28.3 -> 7.2 mm tracking RMS, odometry 7.2, WPILib 16.8;
-the kinematic plant's slip scenarios unchanged). It is multiple-model adaptive estimation
+re-anchors score nothing. The shadow is handed out first (before the first fix both are the
+same odometry; at the first fix a slip beyond its gate hands the filter out at once): the
+learned factors earn their use, as the rectifier's validation makes a learned kappa earn
+its own (measured with realistic fixes, seeds 200-209: slip-free floor 2.7x -> 1.03x
+odometry, traction sweep worst 1.48x -> 1.06x, OU slip 4.36x -> 4.52x the oracle: a 5 %
+slip under 10 mm fixes is not always beyond the gate at the first fix). The model in the
+background trails by at most ``model_lead_max``, and the shadow, when a fix lands beyond
+its gate while the filter is handed out, restarts from the filter's pose: its covariance
+knows no slip, so after a wet patch its own pose would never catch up, and a score that
+kept every miss would keep it out for tens of fixes (measured: wet patch on wheel 4 from
+14 s, exact fixes, 18.7 -> 12.3 mm, WPILib 12.5). A floor that slips as per-wheel factors
+say makes the shadow miss every fix, and the filter stays out; a floor that does not (no
+slip, or slip that comes and goes with the forces, as on the traction plant) makes the
+filter's factors learned from fix noise and transients the worse predictor, and the
+odometry with kappa = 1 is handed out (measured: traction plant, mu 0.3, twice the speeds,
+realistic fixes 28.3 -> 7.2 mm tracking RMS, odometry 7.2, WPILib 16.8; the kinematic
+plant's slip scenarios unchanged). It is multiple-model adaptive estimation
 with two models, the cheap one a pose-only filter.
 
 Output smoothing: the estimate handed to the controller is x_pose + o, where o absorbs the
@@ -291,6 +297,9 @@ def make_kalman(
     s["x"][3:] = 1.0
     s["x0"] = s["x"]
     s["kappa_out"] = 1.0
+    # the nominal model is handed out until a fix says otherwise: the learned factors earn
+    # their use (before the first fix both models are the same odometry)
+    s["shadow_out"] = bool(params.nominal_model)
     s["P"][3:7, 3:7] = c["kappa_common_var0"] + c["kappa_var0"] * np.eye(4)
     s["P"][LAT, LAT] = params.lateral_initial_std**2
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
