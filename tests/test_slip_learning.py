@@ -406,6 +406,21 @@ def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_onl
     assert on.metrics == off.metrics
 
 
+def test_at_the_first_fix_the_likelier_model_is_handed_out_without_the_margin() -> None:
+    """Constant 5 % slip, realistic fixes (camera seed 4): the first fix misses the shadow
+    by less than its gate but is likelier under the filter; with no past to weigh, the
+    filter takes over there (one switch) and the run is the filter's alone to the digit
+    (measured with the margin at the first fix too: 26.4 against 19.7 mm)."""
+    from mecanum.compare import REALISTIC_VISION
+
+    slip = {"kind": "constant", "values": [0.05] * 4}
+    vis = {**REALISTIC_VISION, "seed": 4}
+    on = _run(registry.KALMAN, slip=slip, vision=vis)
+    off = _run(registry.KALMAN, slip=slip, vision=vis, kalman={"nominal_model": False})
+    assert on.counters["model_switches"] == 1
+    assert on.metrics == off.metrics
+
+
 def test_the_nominal_shadow_gives_way_at_the_first_fix_of_a_patch() -> None:
     """Slip-free until wheel 1 slips by 0.3 from 20 s to 25 s, exact fixes: the shadow is
     handed out on the slip-free stretch, and the first fix inside the patch is far beyond

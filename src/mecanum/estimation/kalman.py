@@ -49,11 +49,13 @@ out (pose to the estimate, factors to the controller) changes when the other lea
 prediction and likelier by the margin under the other (a floor that starts slipping; the
 faded scores would take another fix period to catch up), counted as ``model_switches``;
 re-anchors score nothing. The shadow is handed out first (before the first fix both are the
-same odometry; at the first fix a slip beyond its gate hands the filter out at once): the
-learned factors earn their use, as the rectifier's validation makes a learned kappa earn
-its own (measured with realistic fixes, seeds 200-209: slip-free floor 2.7x -> 1.03x
-odometry, traction sweep worst 1.48x -> 1.06x, OU slip 4.36x -> 4.52x the oracle: a 5 %
-slip under 10 mm fixes is not always beyond the gate at the first fix). The model in the
+same odometry, and at the first fix, which has no past to weigh, the likelier model takes
+over without the margin): the learned factors earn their use, as the rectifier's
+validation makes a learned kappa earn its own (measured with realistic fixes, seeds
+200-209: slip-free floor 2.70x -> 1.39x odometry, traction sweep 1.02x -> 0.99x on
+average, worst 1.48x -> 1.06x, OU slip 4.36x -> 4.45x the oracle; with the margin at the
+first fix too 1.03x, 0.99x and 4.52x, and an FRC-size robot on 5 % slip 20.1 -> 26.8 mm,
+which the first fix's rule keeps at 20.1). The model in the
 background trails by at most ``model_lead_max``, and the shadow, when a fix lands beyond
 its gate while the filter is handed out, restarts from the filter's pose: its covariance
 knows no slip, so after a wet patch its own pose would never catch up, and a score that
@@ -536,7 +538,9 @@ def kalman_fix(est, jp_r, rec):
         _apply_gain(cfg, x0c, p0c, nu0, gain, ikh, st.fp)
         if not reanchor:
             lead = st.score[0] - st.score[1] if was_shadow else st.score[1] - st.score[0]
-            if lead > cfg.model_margin or surprised:
+            # at the first fix the likelier model is handed out: no past to hold it
+            margin = cfg.model_margin if cnt.fixes_used > 1 else 0.0
+            if lead > margin or surprised:
                 st.shadow_out = not was_shadow
                 cnt.model_switches += 1
         if shadow_lost and not st.shadow_out:
