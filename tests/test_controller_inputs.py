@@ -200,8 +200,10 @@ def test_calibration_round_trip_warm_starts_kappa(tmp_path, estimator: str) -> N
     ctl = Controller(V, estimator=estimator)
     st = ctl.record.estimator.state[0]
     learned = np.array([0.95, 0.97, 0.93, 0.99])
-    if "x" in st.dtype.names:
+    if "x" in st.dtype.names:  # the filter handed out, with what it learned
         st["x"][3:7] = learned
+        st["kappa_out"][:] = learned
+        st["shadow_out"] = False
         st["P"][3:7, 3:7] = np.diag([1e-4, 2e-4, 3e-4, 4e-4])
     else:
         st["kappa"][:] = learned
@@ -215,6 +217,18 @@ def test_calibration_round_trip_warm_starts_kappa(tmp_path, estimator: str) -> N
     fresh.load_calibration(path)
     np.testing.assert_array_equal(fresh.kappa, learned)
     np.testing.assert_allclose(fresh.calibration().kappa_covariance, np.diag([1, 2, 3, 4]) * 1e-4)
+
+
+def test_a_calibration_holds_the_factors_handed_out(tmp_path) -> None:
+    """The Kalman filter learned 0.95 from a slip-free drive's noise but its nominal shadow
+    is handed out (kappa = 1 to the controller): the calibration written is 1, what the
+    estimator trusts, not the noise (the next run's shadow would take it as nominal)."""
+    ctl = Controller(V, estimator="kalman")
+    st = ctl.record.estimator.state[0]
+    st["x"][3:7] = 0.95
+    assert st["shadow_out"]
+    np.testing.assert_array_equal(ctl.kappa, 1.0)
+    np.testing.assert_array_equal(ctl.calibration().kappa, 1.0)
 
 
 @pytest.mark.parametrize(

@@ -111,9 +111,11 @@ def of_record(record, estimator: str) -> Calibration:
     learned: kappa and, where it keeps one, its 4 x 4 covariance."""
     st = record.state[0]
     names = record.state.dtype.names
-    if "x" in names:  # the Kalman filter: kappa are states 3..6 (what it learned, even
-        # while its nominal shadow is handed out) with their covariance
-        return Calibration(tuple(st["x"][3:7]), st["P"][3:7, 3:7].copy(), estimator)
+    if "x" in names:  # the Kalman filter: the factors it hands out (its learned states
+        # 3..6, or the nominal ones while its nominal shadow is handed out: a calibration
+        # holds what the estimator trusts, as the rectifier's holds the kappa in use) and the
+        # filter's covariance of them
+        return Calibration(tuple(st["kappa_out"]), st["P"][3:7, 3:7].copy(), estimator)
     cov = st["P"].copy() if "P" in names else None
     return Calibration(tuple(st["kappa"]), cov, estimator)
 
