@@ -529,3 +529,21 @@ def test_a_calibration_is_the_shadows_nominal_factors() -> None:
     for _ in range(1000):
         odo.update(*drive.step(twist=(0.4, 0.0, 0.0)))
     np.testing.assert_allclose(st.x0[:3], odo.pose, rtol=0, atol=1e-12)
+
+
+def test_a_forced_re_anchor_returns_the_factors_to_the_calibration() -> None:
+    """Warm-started at kappa 0.9..0.96, the filter meets fixes 1 m off on alternating sides
+    (they never agree): after ``max_rejections`` (3) rejections the next one re-anchors by
+    force, and the factors go back to the calibration's, the nominal ones, not to 1."""
+    from mecanum.calibration import Calibration, apply
+
+    cal = (0.9, 0.92, 0.94, 0.96)
+    est, st = _filter(KalmanParams(fix_sigma_xy=0.01), history=3.0)
+    apply(est, Calibration(cal, None, "kalman"))
+    drive = _Drive()
+    codes = []
+    for i in range(4):
+        t = _drive(est, drive, 1000, twist=(0.4, 0.0, 0.0))
+        codes.append(_fix(est, t, (_estimate(est)[0], (-1.0) ** i, 0.0)))
+    assert codes == [1, 1, 1, 0] and st.counters["reanchors"] == 1
+    np.testing.assert_array_equal(st.x[3:7], cal)

@@ -257,3 +257,28 @@ def test_a_skid_teaches_nothing(mode):
     np.testing.assert_array_equal(kappa, 1.0)
     kappa_unguarded, _ = run(1e3)
     assert kappa_unguarded.min() < 0.95  # the spin is read as a radius change
+
+
+def test_a_forced_re_anchor_returns_kappa_to_the_calibration() -> None:
+    """The per-wheel learner warm-started at kappa 0.9..0.96 meets fixes 1 m off on
+    alternating sides (they never agree): after ``max_rejections`` (3) rejections the next
+    one re-anchors by force, and kappa goes back to the calibration's, not to 1."""
+    from mecanum.calibration import Calibration, apply
+    from mecanum.estimation.rectification import RectifiedOdometry
+    from mecanum.kinematics import inverse
+    from mecanum.params import RectificationParams, VehicleParams
+
+    v = VehicleParams()
+    cal = (0.9, 0.92, 0.94, 0.96)
+    est = RectifiedOdometry(v, RectificationParams(preventive="per-wheel"), 1e-3)
+    apply(est.record, Calibration(cal, None, "preventive-per-wheel"))
+    w = inverse(v, (0.4, 0.0, 0.0)) * 1e-3
+    theta = np.zeros(4)
+    used = []
+    for i in range(1, 4001):
+        theta = theta + w
+        est.encoder(i * 1e-3, theta)
+        if i % 1000 == 0:
+            used.append(est.fix(i * 1e-3, (est.estimate[0], (-1.0) ** (i // 1000), 0.0)))
+    assert used == [False, False, False, True] and est.counters["reanchors"] == 1
+    np.testing.assert_array_equal(est.kappa, cal)

@@ -412,7 +412,8 @@ class RectificationParams:
     dof) of the fix's standard deviations ``fix_sigma_xy`` (m) and ``fix_sigma_heading``
     (rad) plus ``gate_drift`` times the motion budget since then; a rejected fix that agrees
     with the one rejected before it re-anchors the estimate, and after ``max_rejections``
-    rejections in a row the next fix re-anchors it by force (kappa back to 1; 0: never).
+    rejections in a row the next fix re-anchors it by force (kappa back to the nominal one,
+    1 or a calibration's; 0: never).
     ``heading_feedback``: the odometry turns each increment into the world at the corrected
     heading (beyond the paper, which keeps p_odo and adds c; false: the paper's form). A
     learned kappa that makes the next interval's fix residual larger than the kappa before
@@ -536,7 +537,7 @@ class KalmanParams:
     a consistent fix may differ by (:mod:`mecanum.estimation.doubt`)."""
     max_rejections: int = 3
     """After this many fixes rejected in a row the next one re-anchors the filter by force
-    and the factors return to 1 (0: never)."""
+    and the factors return to the nominal ones, 1 or a calibration's (0: never)."""
     change_chi2: float = 11.34
     """Change detector: a used fix whose squared Mahalanobis distance (without the allowance)
     exceeds this (3 dof; 11.34 = 99 %) inflates the kappa covariance back to its prior."""

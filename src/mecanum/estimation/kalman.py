@@ -491,9 +491,9 @@ def kalman_fix(est, jp_r, rec):
             surprised = _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
             shadow_lost = st.shadow_lost
     if reanchor:
-        if verdict == FORCED:  # lost: the learned factors go back to the prior mean
-            for r in range(3, NX):
-                xc[r] = 1.0
+        if verdict == FORCED:  # lost: the learned factors go back to the prior mean, the
+            for r in range(3, NX):  # nominal ones (1, or a calibration's: the shadow's)
+                xc[r] = st.x0[r]
         for r in range(NX):
             for c in range(3):
                 if r != c:

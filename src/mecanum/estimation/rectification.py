@@ -523,11 +523,12 @@ def rectifier_fix(est, rec):
     reanchor = verdict != ACCEPTED
     if reanchor:
         # lost: the learned factors are the likely cause (one interval of an undetectable
-        # skid teaches the per-wheel learner factors at its bounds); they go back to 1
+        # skid teaches the per-wheel learner factors at its bounds); they go back to the
+        # nominal ones (1, or a calibration's)
         for c in range(4):
-            st.kappa[c] = 1.0
-            st.learned[c] = 1.0
-            st.kappa_prev[c] = 1.0
+            st.kappa[c] = st.nominal[c]
+            st.learned[c] = st.nominal[c]
+            st.kappa_prev[c] = st.nominal[c]
         st.score = math.nan
     cnt.fixes_used += 1
     on_use(st.doubt)
