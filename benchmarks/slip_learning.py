@@ -155,6 +155,18 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
                 },
             )
         ]
+    if case == "patch-placements":
+        return [
+            (
+                f"patch-w{wheel}-{start:g}s",
+                {
+                    "trajectory": bench,
+                    "slip": _pulse(wheel=wheel, slip=0.3, start=start, end=start + 5.0),
+                    "vision": IDEAL,
+                },
+            )
+            for wheel, start in PATCH_PLACEMENTS
+        ]
     if case == "patch-floor":
         return [
             (
@@ -266,10 +278,15 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
     raise SystemExit(f"slip_learning.py: --cases: unknown case {case!r}")
 
 
+PATCH_PLACEMENTS = ((1, 20.0), (3, 20.0), (4, 30.0), (2, 5.0), (3, 40.0), (4, 14.0))
+"""Other places of the wet patch (wheel 1-4, start s; s = 0.3 for 5 s, exact fixes): the
+issue's target on placements nobody tuned on."""
+
 CASES = (
     "ou",
     "realistic",
     "patch",
+    "patch-placements",
     "patch-floor",
     "skid",
     "outliers",
@@ -312,6 +329,16 @@ def report(case: str, labels: list[str], ests: list[str], res: dict) -> None:
                     f" mm  est {_mm(m['estimation_position_rms_m'])} mm  rejected "
                     f"{m.get('fixes_rejected', 0)} used {m.get('fixes_used', 0)}"
                 )
+    if case == "patch-placements" and registry.WPILIB in ests:
+        for e in ests:
+            if e == registry.WPILIB or not registry.spec(e).uses_fixes:
+                continue
+            r = [res[lab, e][key] / res[lab, registry.WPILIB][key] for lab in labels]
+            rej = sum(res[lab, e].get("fixes_rejected", 0) for lab in labels)
+            print(
+                f"  {e:22s} / wpilib: mean {statistics.mean(r):.2f}x worst {max(r):.2f}x, "
+                f"<= wpilib in {sum(x <= 1.0 for x in r)}/{len(r)}; exact fixes rejected {rej}"
+            )
     if case == "outliers":
         for e in ests:
             if not registry.spec(e).uses_fixes:
