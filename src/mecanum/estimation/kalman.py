@@ -502,9 +502,7 @@ def kalman_fix(est, jp_r, rec):
         for r in range(3):
             pc[r, r] = 1e4 * (nu[r] * nu[r] + al[r]) + 1.0
         _reset_factor_variances(cfg, pc)
-        for r in range(3):
-            for c in range(3):
-                p0c[r, c] = pc[r, c]
+        copy_mat(pc, p0c)  # the shadow takes the pose block
     al[0] = 0.0
     al[1] = 0.0
     al[2] = 0.0
@@ -550,8 +548,7 @@ def kalman_fix(est, jp_r, rec):
             # from this fix on", scored by how well it predicts the next fixes
             for r in range(3):
                 x0c[r] = xc[r]
-                for c in range(3):
-                    p0c[r, c] = pc[r, c]
+            copy_mat(pc, p0c)  # the pose block
         _store(ring, k0, x0c, p0c)
     # replay the stored increments up to now
     for m in range(j + 1, ring.idx[1]):
@@ -583,9 +580,9 @@ def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
     """Fade both models' scores by ``model_forgetting`` and add the fix's log-likelihood
     under each: the filter's innovation nu against its P + R, the shadow's nu0 against its
     P0 + R (both at the fix's capture, before this fix). Returns whether the model handed
-    out is surprised: this fix is beyond ``change_chi2`` of its own prediction and likelier
-    under the other (then the other is handed out at once, and the old one's score is
-    brought down to the new one's, so it has to earn the lead again)."""
+    out is surprised: this fix is beyond ``gate_chi2`` of its own prediction and likelier by
+    ``model_margin`` under the other (then the other is handed out at once, and the old
+    one's score is brought down to the new one's, so it has to earn the lead again)."""
     lam = cfg.model_forgetting
     ll_f = log_likelihood(cfg, pc, nu, s, sinv)
     d2_f = _mahalanobis(nu, sinv)
@@ -783,9 +780,7 @@ def _heading_update(cfg, x, p, g, fp, heading, var):
     for r in range(n):
         for c in range(n):
             fpn[r, c] = p[r, c] - g[r] * p[2, c]
-    for r in range(n):
-        for c in range(n):
-            p[r, c] = fpn[r, c]
+    copy_mat(fpn, p)
     symmetrize(p)
     if n == NX:
         _clip_factors(cfg, x)
