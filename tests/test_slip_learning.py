@@ -5,6 +5,7 @@ learners that cannot make things worse, and the oracle that knows the slip."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -382,6 +383,102 @@ def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) 
     assert on.metrics["tracking_position_rms_m"] == pytest.approx(odo, rel=1e-6)
     assert on.counters["kappa_fallbacks"] == on.counters["fixes_used"]
     assert off.metrics["tracking_position_rms_m"] > 10.0 * odo
+
+
+def _straight_symptomatic(slip: float, offsets, rect: RectificationParams):
+    """Straight at 0.4 m/s, a fix every 3 s of the true pose plus ``offsets[k]`` (x, m);
+    ``rect`` with symptomatic rectification. Returns the rectifier and the true x."""
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta = np.zeros(4)
+    x = 0.0
+    for k, off in enumerate(offsets):
+        for i in range(3000 * k + 1, 3000 * (k + 1) + 1):
+            theta += w
+            x += 0.4e-3 * (1.0 - slip)
+            est.encoder(i * 1e-3, theta)
+        assert est.fix(3000 * (k + 1) * 1e-3, (x + off, 0.0, 0.0))
+    return est, x
+
+
+def _scalar_kalman(offsets, drift: float, budget: float, r: float) -> float:
+    """The held error of one drift model by hand: x errors ``offsets`` measured with
+    variance r, the odometry's error random-walking (drift x budget)² between fixes."""
+    q = (drift * budget) ** 2
+    h = p = 0.0
+    for z in offsets:
+        prior = p + q
+        k = prior / (prior + r)
+        h += k * (z - h)
+        p = (1.0 - k) * prior
+    return h
+
+
+def test_on_a_quiet_floor_the_fixes_noise_is_averaged_away() -> None:
+    """No slip, fixes 10 mm off alternately ahead and behind (the rectifier assumes 10 mm
+    fixes): the paper's held error is the last fix's error (-10 mm); each drift model is the
+    scalar Kalman filter of its drift over the motion budget (sqrt(2) x the 1.2 m driven per
+    interval: the four wheels' travel, each along its roller direction), and the quiet
+    floor's (drift 1e-4: gain below 1e-3) is handed out: its likelihood (S ~ R) beats the
+    slipping floor's (S ~ R + (0.05 x 1.7 m)²)."""
+    offsets = [0.01, -0.01] * 4
+    rect = RectificationParams(symptomatic=True)
+    paper, x = _straight_symptomatic(0.0, offsets, replace(rect, symptomatic_drift=0.0))
+    avg, _ = _straight_symptomatic(0.0, offsets, rect)
+    st = avg.record.state[0]
+    assert paper.record.state[0]["held"][0] == pytest.approx(-0.01, abs=1e-9)
+    budget = math.sqrt(2.0) * 1.2
+    quiet = _scalar_kalman(offsets, 1e-4, budget, 1e-4)
+    slipping = _scalar_kalman(offsets, 0.05, budget, 1e-4)
+    assert abs(quiet) < 2e-5  # 10 mm fixes: 0.02 mm
+    assert st["held_avg"][0, 0] == pytest.approx(quiet, abs=1e-9)
+    assert st["held_avg"][1, 0] == pytest.approx(slipping, abs=1e-9)
+    assert st["avg_best"] == 0
+    assert st["pose"][0] == pytest.approx(x, abs=1e-9)  # the odometry: exact here
+
+
+def test_on_a_slipping_floor_every_fix_is_taken_nearly_whole() -> None:
+    """5 % slip, exact fixes: the quiet floor's model misses the first fix by the slip (60
+    mm, 6 sigma of its 10 mm: beyond the gate, so it restarts on it) and the slipping
+    floor's is handed out; the held error is the paper's within 1 %."""
+    rect = RectificationParams(symptomatic=True)
+    avg, _ = _straight_symptomatic(0.05, [0.0] * 4, rect)
+    paper, _ = _straight_symptomatic(0.05, [0.0] * 4, replace(rect, symptomatic_drift=0.0))
+    st = avg.record.state[0]
+    held = paper.record.state[0]["held"][0]
+    assert held == pytest.approx(-0.05 * 0.4 * 12.0, rel=1e-6)
+    assert st["avg_best"] == 1
+    assert st["held_avg"][1, 0] == pytest.approx(held, rel=0.01)
+
+
+def test_exact_fixes_are_taken_whole_by_both_drift_models() -> None:
+    """The camera says its fixes are exact: each model's gain is 1 at every fix, and the run
+    is the paper's form to the last digit (slip of the benchmark, symptomatic and both)."""
+    for name in (registry.SYMPTOMATIC, registry.BOTH):
+        a = _run(name, slip={"kind": "varying"}, vision={"period": 3.0})
+        b = _run(
+            name,
+            slip={"kind": "varying"},
+            vision={"period": 3.0},
+            rectification={"symptomatic_drift": 0.0},
+        )
+        np.testing.assert_array_equal(a.log, b.log)
+
+
+@pytest.mark.parametrize("name", [registry.SYMPTOMATIC, registry.BOTH])
+def test_a_noisy_camera_on_a_slip_free_floor_costs_symptomatic_rectification_little(name) -> None:
+    """No slip, realistic fixes (seed 2): the paper's form adds every fix's noise to the
+    estimate (measured 15.9 mm against odometry's 2.2); the averaged held error keeps it
+    within 1.3x odometry (measured 2.2 mm)."""
+    from mecanum.compare import REALISTIC_VISION
+
+    vis = {**REALISTIC_VISION, "seed": 2}
+    rms = "tracking_position_rms_m"
+    odo = _run(registry.ODOMETRY, vision=vis).metrics[rms]
+    on = _run(name, vision=vis).metrics[rms]
+    off = _run(name, vision=vis, rectification={"symptomatic_drift": 0.0}).metrics[rms]
+    assert on < 1.3 * odo
+    assert off > 4.0 * odo
 
 
 def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_only_there() -> None:

@@ -73,6 +73,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "rectification.max_rejections": (0.0, 1e6, "fixes"),
     "rectification.max_kappa_step": (1e-6, 10.0, ""),
     "rectification.validation_forgetting": (0.0, 1.0, ""),
+    "rectification.symptomatic_drift": (0.0, 1.0, ""),
     "rectification.skid_window": (1e-6, 1e3, "s"),
     "rectification.skid_false_alarm": (1e-12, 0.5, ""),
     "kalman.travel_noise": (1e-9, 10.0, "rad/√rad"),
@@ -390,7 +391,14 @@ class RectificationParams:
     low-pass filtered with time constant ``lowpass_time_constant`` (T_f, s); the estimate is
     odometry plus the filtered correction. None (the default): the estimator's tuned law at
     the vision period (:func:`mecanum.estimation.registry.default_lowpass`, fitted by
-    ``mecanum tune``).
+    ``mecanum tune``). ``symptomatic_drift`` (beyond the paper; 0: the paper's form, every
+    fix's error held whole): the held error is the average of the fixes' errors that two
+    drift models give (a Kalman filter per axis on the odometry's error, random-walking by
+    ``symptomatic_drift``, a quiet floor, or ``gate_drift``, a slipping one, times the motion
+    budget since the last fix, the fixes' noise the camera's), the likelier on the recent
+    fixes handed out: on a floor where the odometry hardly drifts a noisy camera's noise is
+    averaged away instead of being added to the estimate at every fix; on a slipping one
+    each fix is taken nearly whole (:mod:`mecanum.estimation.rectification`).
 
     Preventive: the effective-radius factors kappa = 1 - beta are learned from the fixes and
     used in the odometry and in the inverse kinematics. ``paper``: one beta for all wheels by
@@ -452,6 +460,7 @@ class RectificationParams:
     max_kappa_step: float = 0.1
     validate_kappa: bool = True
     validation_forgetting: float = 0.8
+    symptomatic_drift: float = 0.0001
 
     def __post_init__(self) -> None:
         if not isinstance(self.validate_kappa, bool):

@@ -74,7 +74,7 @@ from .output import (
     metrics_json,
     write_text,
 )
-from .params import camera_fix_sigmas, kalman_for_vision
+from .params import kalman_for_vision
 from .plant import PlantRecord, make_plant, mirror_plant, plant_slip, plant_step
 from .scenario import Scenario
 from .sensors import plan_fixes
@@ -614,7 +614,7 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
         encoder_counts=encoder_counts(sc.faults, sc.encoder),
         encoder_noise=sc.encoder.noise_rad,
         vision_period=vis.period,
-        fix_noise=camera_fix_sigmas(vis),
+        fix_noise=(vis.noise_xy, vis.noise_heading),
     )
     if sc.calibration is not None:  # the warm start
         calibration.apply(est, sc.calibration)

@@ -27,7 +27,16 @@ Per encoder sample (period T_enc), :func:`rectifier_encoder`:
 Per arriving fix captured at t_k, :func:`rectifier_fix`:
 
 - symptomatic: e_k = p_vis(t_k) - p_odo(t_k) (odometry looked up at the fix's own time:
-  latency compensated; heading part wrapped) becomes the held error;
+  latency compensated; heading part wrapped) becomes the held error (the paper's form,
+  ``symptomatic_drift = 0``); by default (beyond the paper) the low-pass follows instead the
+  average of the e_k that two drift models give, a quiet floor (``symptomatic_drift``, 1e-4
+  of the motion budget) and a slipping one (``gate_drift``): each a Kalman filter per axis on
+  the odometry's error (random walk of that drift between fixes, the camera's noise), the
+  likelier on the recent fixes handed out (:func:`_averaging_update`). Measured, realistic
+  fixes (10 mm, 0.5 degrees): on a slip-free floor symptomatic was 7.1x odometry (every fix's
+  noise became the estimate's), now 1.0x; on the traction plant (mu 0.2-0.4, 18 runs) 1.9x,
+  now 1.0x; on OU slip 7.2x the oracle, now 7.4x (``benchmarks/slip_learning.py``). With
+  exact fixes both models take every fix whole: the paper's form;
 - preventive, over the interval since the previous fix (the start pose counts as fix 0):
   ``paper``: one factor for all wheels, kappa = (Δp_vis·Δp_o1)/|Δp_o1|² with
   Δp_o1 = Φ·1 the κ = 1 odometry displacement (position part), skipped when |Δp_o1| is
@@ -87,7 +96,7 @@ from ..layout import (
     record_dict,
     record_dtype,
 )
-from ..params import RectificationParams, VehicleParams
+from ..params import KALMAN_FIX_SIGMA_MIN, RectificationParams, VehicleParams
 from .doubt import (
     ACCEPTED,
     DOUBT_WIDTH,
@@ -116,6 +125,18 @@ class Row(IntEnum):
 
 
 ROW_WIDTH = 16
+
+N_DRIFTS = 2
+"""The averaged held errors' drift models: a quiet floor (``symptomatic_drift``) and a
+slipping one (``gate_drift``, the drift the fix test allows)."""
+
+DRIFT_MARGIN = 2.0
+"""The averaged held error handed out changes when another's faded log-likelihood leads by
+more than this (the Kalman filter's ``model_margin``)."""
+
+DRIFT_LEAD_MAX = 5.0
+"""The one in the background trails by at most this (the Kalman filter's
+``model_lead_max``)."""
 
 NOISE_RESIDUAL = 11.34 / 3.0
 """Before any out-of-sample evidence, the learned kappa is used at once when the nominal
@@ -148,6 +169,9 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
         ("validate", np.bool_),
         ("validation_forgetting", np.float64),
         ("noise_residual", np.float64),  # m²: NOISE_RESIDUAL x the fix noise of a residual
+        ("avg_drift", np.float64, (N_DRIFTS,)),  # symptomatic_drift, gate_drift (0: off)
+        ("avg_r_xy", np.float64),  # m²: the fixes' variance the averaging assumes
+        ("avg_r_heading", np.float64),  # rad²
     ]
 )
 """Constant numbers of the rectifier (derived from :class:`RectificationParams`)."""
@@ -161,6 +185,13 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("nominal", np.float64, (4,)),  # the nominal factors: 1, or the calibration's
         ("corr", np.float64, (3,)),  # symptomatic correction c
         ("held", np.float64, (3,)),  # held error e_k
+        # the averaged held errors (symptomatic_drift > 0): one per drift model
+        ("held_avg", np.float64, (N_DRIFTS, 3)),
+        ("P_avg", np.float64, (N_DRIFTS, 3)),  # their variances per axis (m², m², rad²)
+        ("avg_score", np.float64, (N_DRIFTS,)),  # their faded log-likelihoods
+        ("avg_best", np.int64),  # the one handed out (-1: the paper's held error)
+        ("budget", np.float64, (3,)),  # scratch: (motion budget)² since the last used fix
+        ("avg_d2", np.float64, (N_DRIFTS,)),  # scratch: each model's d² of the fix
         ("prev_theta", np.float64, (4,)),  # last encoder reading, rad
         ("acc", np.float64, (ROW_WIDTH,)),  # running Row
         ("prev_fix_pose", np.float64, (3,)),  # vision pose at the previous used fix
@@ -193,6 +224,10 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("undo_P", np.float64, (4, 4)),
         ("undo_prev_pose", np.float64, (3,)),
         ("undo_prev_row", np.float64, (ROW_WIDTH,)),
+        ("undo_held_avg", np.float64, (N_DRIFTS, 3)),
+        ("undo_P_avg", np.float64, (N_DRIFTS, 3)),
+        ("undo_avg_score", np.float64, (N_DRIFTS,)),
+        ("undo_avg_best", np.int64),
     ]
 )
 """State of the rectifier."""
@@ -222,10 +257,11 @@ def make_rectifier(
     """A fresh rectifier for ``rect`` with encoder samples every ``encoder_period_s`` s and
     ``history_s`` s of history: kappa = 1, no correction, the start pose as fix 0.
     ``encoder_counts`` (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the
-    skid test's sensor bound; ``fix_noise`` (m, rad) the fixes' standard deviations the
-    validation's first interval allows for (the simulator: the camera's,
-    :func:`~mecanum.params.camera_fix_sigmas`; None: ``rect.fix_sigma_xy`` and
-    ``rect.fix_sigma_heading``)."""
+    skid test's sensor bound; ``fix_noise`` (m, rad) the fixes' standard deviations (the
+    simulator: the camera's; None: ``rect.fix_sigma_xy`` and ``rect.fix_sigma_heading``):
+    the averaged held errors' measurement noise, and, at least
+    :data:`~mecanum.params.KALMAN_FIX_SIGMA_MIN`, what the validation's first interval
+    allows for."""
     t_enc = _checks.positive("encoder_period_s", encoder_period_s)
     cfg = new_record(RECTIFIER_CONFIG_DTYPE)
     c = cfg[0]
@@ -255,11 +291,17 @@ def make_rectifier(
     c["max_rejections"] = rect.max_rejections
     c["validate"] = bool(rect.validate_kappa)
     c["validation_forgetting"] = rect.validation_forgetting
+    c["avg_drift"][0] = rect.symptomatic_drift
+    c["avg_drift"][1] = max(rect.gate_drift, rect.symptomatic_drift)
     # the variance of one interval's weighted residual from the two fixes' noise alone
     if fix_noise is None:
         sig_xy, sig_th = rect.fix_sigma_xy, rect.fix_sigma_heading
     else:
         sig_xy, sig_th = float(fix_noise[0]), float(fix_noise[1])
+    c["avg_r_xy"] = sig_xy**2
+    c["avg_r_heading"] = sig_th**2
+    sig_xy = max(sig_xy, KALMAN_FIX_SIGMA_MIN[0])
+    sig_th = max(sig_th, KALMAN_FIX_SIGMA_MIN[1])
     c["noise_residual"] = (
         NOISE_RESIDUAL * 2.0 * (2.0 * sig_xy**2 + (rect.heading_weight * sig_th) ** 2)
     )
@@ -271,6 +313,7 @@ def make_rectifier(
     s["learned"] = 1.0
     s["nominal"] = 1.0
     s["score"] = math.nan
+    s["avg_best"] = 0 if rect.symptomatic and rect.symptomatic_drift > 0.0 else -1
     s["kappa_prev"] = 1.0
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
     s["P"] = np.eye(4) * rect.initial_covariance
@@ -319,9 +362,10 @@ def rectifier_encoder(est, jp_r, t, theta):
     for j in range(3):
         acc[Row.POSE + j] = pose[j]
     if cfg.symptomatic:
-        held = st.held
+        b = st.avg_best
         for j in range(3):  # held[2] is continuous (see rectifier_fix): no wrap needed
-            corr[j] += cfg.alpha * (held[j] - corr[j])
+            target = st.held_avg[b, j] if b >= 0 else st.held[j]
+            corr[j] += cfg.alpha * (target - corr[j])
     ring_push(est.ring, t, acc)
 
 
@@ -497,6 +541,7 @@ def rectifier_fix(est, rec):
     v[0] = nu[0] - (ce * ox - se * oy)
     v[1] = nu[1] - (se * ox + ce * oy)
     v[2] = nu[2]
+    allowance(st.doubt, 1.0, st.budget)  # before on_use restarts it (squared)
     allowance(st.doubt, cfg.gate_drift, al)
     d2 = mahalanobis_diag(v, cfg.r_xy + al[0], cfg.r_xy + al[1], cfg.r_heading + al[2])
     tgt = st.tgt  # the estimate's target at the capture: odometry + held error
@@ -520,6 +565,10 @@ def rectifier_fix(est, rec):
     copy_mat(st.P, st.undo_P)
     copy_vec(st.prev_fix_pose, st.undo_prev_pose)
     copy_vec(st.prev_fix_row, st.undo_prev_row)
+    copy_mat(st.held_avg, st.undo_held_avg)
+    copy_mat(st.P_avg, st.undo_P_avg)
+    copy_vec(st.avg_score, st.undo_avg_score)
+    st.undo_avg_best = st.avg_best
     reanchor = verdict != ACCEPTED
     if reanchor:
         # lost: the learned factors are the likely cause (one interval of an undetectable
@@ -545,9 +594,17 @@ def rectifier_fix(est, rec):
             al[j] = e  # the shift, kept for the interval's start row below
             st.pose[j] += e
             held[j] = 0.0
+            for m in range(N_DRIFTS):
+                st.held_avg[m, j] = 0.0
             if cfg.symptomatic:
                 st.corr[j] -= e
+        for m in range(N_DRIFTS):  # the fix's noise is in the shifted odometry now
+            st.P_avg[m, 0] = cfg.avg_r_xy
+            st.P_avg[m, 1] = cfg.avg_r_xy
+            st.P_avg[m, 2] = cfg.avg_r_heading
     else:
+        if st.avg_best >= 0:
+            _averaging_update(cfg, st, row, fx, fy, fth)
         # the held error, its heading continuous: the low-pass then turns the short way round
         for j in range(3):
             held[j] += nu[j]
@@ -588,6 +645,65 @@ def rectifier_fix(est, rec):
 
 
 @njit
+def _averaging_update(cfg, st, row, fx, fy, fth):
+    """The averaged held errors (``symptomatic_drift`` > 0; beyond the paper, which takes
+    every fix whole): per drift model d (``avg_drift``: a quiet floor and a slipping one), a
+    Kalman filter per axis on the odometry's error, which random-walks by (d x the motion
+    budget since the last used fix)² between fixes (``st.budget``), measured with the fixes'
+    noise (``avg_r_*``). Each adds the fix's log-likelihood under it to a score fading by
+    ``validation_forgetting`` per fix; the one handed out changes when another leads by
+    :data:`DRIFT_MARGIN` (multiple-model adaptive estimation: a quiet floor averages the
+    fixes' noise away, a slipping one follows its drift), and the other trails by at most
+    :data:`DRIFT_LEAD_MAX`. A fix beyond ``gate_chi2`` of the one in the background restarts
+    it from the posterior of the one handed out (a quiet floor that slipped for a while: the
+    quiet model takes over again from where the slipping one is); the one handed out is not
+    restarted (one fix of 4 sigma, which a camera gives now and then, would otherwise be
+    taken whole and then averaged out slowly)."""
+    nu = st.y  # scratch
+    r0 = cfg.avg_r_xy
+    r2 = cfg.avg_r_heading
+    bp = st.budget[0]  # (motion budget)², m²
+    bth = st.budget[2]  # rad²
+    for m in range(N_DRIFTS):
+        ha, pa = st.held_avg[m], st.P_avg[m]
+        d = cfg.avg_drift[m]
+        q0 = d * d * bp
+        q2 = d * d * bth
+        nu[0] = fx - row[Row.POSE] - ha[0]
+        nu[1] = fy - row[Row.POSE + 1] - ha[1]
+        nu[2] = wrap_angle(fth - row[Row.POSE + 2] - ha[2])
+        s0 = max(pa[0] + q0 + r0, 1e-30)
+        s1 = max(pa[1] + q0 + r0, 1e-30)
+        s2 = max(pa[2] + q2 + r2, 1e-30)
+        d2 = mahalanobis_diag(nu, s0, s1, s2)
+        ll = -0.5 * (d2 + math.log(s0) + math.log(s1) + math.log(s2))
+        st.avg_score[m] = cfg.validation_forgetting * st.avg_score[m] + ll
+        st.avg_d2[m] = d2
+        for j in range(3):
+            prior = pa[j] + (q2 if j == 2 else q0)
+            sj = prior + (r2 if j == 2 else r0)
+            k = prior / sj if sj > 0.0 else 1.0
+            ha[j] += k * nu[j]
+            pa[j] = (1.0 - k) * prior
+    b = st.avg_best
+    for m in range(N_DRIFTS):
+        if m != b and st.avg_d2[m] > cfg.gate_chi2:
+            # it missed beyond its gate while the other is handed out: it restarts from
+            # the other's posterior (its hypothesis: "my drift from this fix on")
+            for j in range(3):
+                st.held_avg[m, j] = st.held_avg[b, j]
+                st.P_avg[m, j] = st.P_avg[b, j]
+        # the model in the background trails by at most DRIFT_LEAD_MAX (one huge miss is
+        # forgiven after a fix or two it predicts better)
+        if m != b:
+            st.avg_score[m] = max(st.avg_score[m], st.avg_score[b] - DRIFT_LEAD_MAX)
+    for m in range(N_DRIFTS):
+        if st.avg_score[m] > st.avg_score[b] + DRIFT_MARGIN:
+            b = m
+    st.avg_best = b
+
+
+@njit
 def _roll_back(cfg, st, nu, v, al):
     """The fix failed the gate (innovation ``nu``, its heading-adjusted part ``v``, against
     the target ``st.tgt`` = pose + held at its capture): when it passes against the target
@@ -625,6 +741,10 @@ def _roll_back(cfg, st, nu, v, al):
     copy_mat(st.undo_P, st.P)
     copy_vec(st.undo_prev_pose, st.prev_fix_pose)
     copy_vec(st.undo_prev_row, st.prev_fix_row)
+    copy_mat(st.undo_held_avg, st.held_avg)
+    copy_mat(st.undo_P_avg, st.P_avg)
+    copy_vec(st.undo_avg_score, st.avg_score)
+    st.avg_best = st.undo_avg_best
     copy_vec(alt, tgt)  # = pose + the held error as shifted
     return True
 
