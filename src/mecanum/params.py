@@ -617,7 +617,7 @@ KALMAN_FIX_SIGMA_MIN = (0.005, 0.005)
 """The fix standard deviations (m, rad) the Kalman filter assumes with no scenario and
 ``kalman.fix_sigma_*`` unset (the deployable Controller: a real camera, whose noise it does
 not know), and the smallest the rectifier's kappa validation allows for
-(:func:`camera_fix_sigmas`)."""
+(:func:`~mecanum.estimation.rectification.make_rectifier`)."""
 
 KALMAN_CAMERA_SIGMA_MIN = (0.002, 0.002)
 """The smallest fix standard deviations (m, rad) the Kalman filter takes from a scenario's
@@ -652,8 +652,8 @@ def camera_fix_sigmas(
 ) -> tuple[float, float]:
     """The fix standard deviations (m, rad) an estimator assumes from the scenario's camera:
     ``vision.noise_xy`` and ``vision.noise_heading``, each at least ``floor``
-    (:data:`KALMAN_FIX_SIGMA_MIN` for the rectifier's kappa validation,
-    :data:`KALMAN_CAMERA_SIGMA_MIN` for the Kalman filter's unset ``fix_sigma_*``)."""
+    (:data:`KALMAN_CAMERA_SIGMA_MIN` for the Kalman filter's unset ``fix_sigma_*``; the
+    rectifier takes the camera's own, flooring them itself where it must)."""
     return (max(vision.noise_xy, floor[0]), max(vision.noise_heading, floor[1]))
 
 
