@@ -33,9 +33,10 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
   of the motion budget) and a slipping one (``gate_drift``): each a Kalman filter per axis on
   the odometry's error (random walk of that drift between fixes, the camera's noise), the
   likelier on the recent fixes handed out (:func:`_averaging_update`). Measured, realistic
-  fixes (10 mm, 0.5 degrees): on a slip-free floor symptomatic was 7.1x odometry (every fix's
-  noise became the estimate's), now 1.0x; on the traction plant (mu 0.2-0.4, 18 runs) 1.9x,
-  now 1.0x; on OU slip 7.2x the oracle, now 7.4x (``benchmarks/slip_learning.py``). With
+  fixes (10 mm, 0.5 degrees; ``benchmarks/slip_learning.py``, seeds 200-209): on a slip-free
+  floor symptomatic was 6.7x odometry (every fix's noise became the estimate's), now 1.0x;
+  on the traction plant (mu 0.2-0.4, 18 runs) 1.9x, now 1.0x; on OU slip 6.9x the oracle,
+  now 7.1x; on MuJoCo ``both`` 27.7 -> 33.3 mm (``mecanum compare --plant mujoco``). With
   exact fixes both models take every fix whole: the paper's form;
 - preventive, over the interval since the previous fix (the start pose counts as fix 0):
   ``paper``: one factor for all wheels, kappa = (Δp_vis·Δp_o1)/|Δp_o1|² with
