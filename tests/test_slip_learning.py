@@ -303,24 +303,35 @@ def test_a_kappa_that_fits_the_next_interval_worse_than_one_is_refused() -> None
     np.testing.assert_allclose(est.kappa, 1.0, atol=1e-6)  # refused, then re-learned: 1
 
 
-def _straight_paper_learner(slip: float, intervals: int, heading: float = 0.0):
-    """The paper learner on a straight drive at 0.4 m/s (body x; the odometry sees heading 0),
-    the vehicle truly along ``heading`` rad losing ``slip``, an exact fix every 3 s (1.2 m):
-    (the learner, the kappa in use after each fix)."""
-    est = RectifiedOdometry(V, RectificationParams(preventive="paper", gate_chi2=1e6), 1e-3)
+def _straight_drive(rect: RectificationParams, slip: float, fixes):
+    """A rectifier for ``rect`` on a straight drive at 0.4 m/s (body x; the odometry sees
+    heading 0), the vehicle losing ``slip`` of it; a fix every 3 s (1.2 m), the k-th at
+    ``fixes[k](s)`` (s: the distance truly travelled, m). Returns the rectifier and the
+    kappa in use after each fix."""
+    est = RectifiedOdometry(V, rect, 1e-3)
     w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
     theta = np.zeros(4)
     s = 0.0
     in_use = []
-    for i in range(1, 3000 * intervals + 1):
-        theta += w
-        s += 0.4e-3 * (1.0 - slip)
-        est.encoder(i * 1e-3, theta)
-        if i % 3000 == 0:
-            fix = (s * math.cos(heading), s * math.sin(heading), heading)
-            assert est.fix(i * 1e-3, fix)
-            in_use.append(est.kappa[0])
+    for k, fix_at in enumerate(fixes):
+        for i in range(3000 * k + 1, 3000 * (k + 1) + 1):
+            theta += w
+            s += 0.4e-3 * (1.0 - slip)
+            est.encoder(i * 1e-3, theta)
+        assert est.fix(3000 * (k + 1) * 1e-3, fix_at(s))
+        in_use.append(est.kappa[0])
     return est, in_use
+
+
+def _straight_paper_learner(slip: float, intervals: int, heading: float = 0.0):
+    """The paper learner on :func:`_straight_drive`, the vehicle truly along ``heading``
+    rad, exact fixes: (the learner, the kappa in use after each fix)."""
+
+    def fix(s):
+        return (s * math.cos(heading), s * math.sin(heading), heading)
+
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    return _straight_drive(rect, slip, [fix] * intervals)
 
 
 def test_a_small_slip_waits_for_out_of_sample_evidence() -> None:
@@ -386,19 +397,11 @@ def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) 
 
 
 def _straight_symptomatic(slip: float, offsets, rect: RectificationParams):
-    """Straight at 0.4 m/s, a fix every 3 s of the true pose plus ``offsets[k]`` (x, m);
-    ``rect`` with symptomatic rectification. Returns the rectifier and the true x."""
-    est = RectifiedOdometry(V, rect, 1e-3)
-    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
-    theta = np.zeros(4)
-    x = 0.0
-    for k, off in enumerate(offsets):
-        for i in range(3000 * k + 1, 3000 * (k + 1) + 1):
-            theta += w
-            x += 0.4e-3 * (1.0 - slip)
-            est.encoder(i * 1e-3, theta)
-        assert est.fix(3000 * (k + 1) * 1e-3, (x + off, 0.0, 0.0))
-    return est, x
+    """Symptomatic ``rect`` on :func:`_straight_drive`, the k-th fix the true pose plus
+    ``offsets[k]`` in x (m). Returns the rectifier and the true x."""
+    fixes = [lambda s, off=off: (s + off, 0.0, 0.0) for off in offsets]
+    est, _ = _straight_drive(rect, slip, fixes)
+    return est, 0.4 * 3.0 * len(offsets) * (1.0 - slip)
 
 
 def _scalar_kalman(offsets, drift: float, budget: float, r: float) -> float:

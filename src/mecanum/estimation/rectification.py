@@ -688,7 +688,9 @@ def _averaging_update(cfg, st, row, fx, fy, fth):
             pa[j] = (1.0 - k) * prior
     b = st.avg_best
     for m in range(N_DRIFTS):
-        if m != b and st.avg_d2[m] > cfg.gate_chi2:
+        if m == b:
+            continue
+        if st.avg_d2[m] > cfg.gate_chi2:
             # it missed beyond its gate while the other is handed out: it restarts from
             # the other's posterior (its hypothesis: "my drift from this fix on")
             for j in range(3):
@@ -696,8 +698,7 @@ def _averaging_update(cfg, st, row, fx, fy, fth):
                 st.P_avg[m, j] = st.P_avg[b, j]
         # the model in the background trails by at most DRIFT_LEAD_MAX (one huge miss is
         # forgiven after a fix or two it predicts better)
-        if m != b:
-            st.avg_score[m] = max(st.avg_score[m], st.avg_score[b] - DRIFT_LEAD_MAX)
+        st.avg_score[m] = max(st.avg_score[m], st.avg_score[b] - DRIFT_LEAD_MAX)
     for m in range(N_DRIFTS):
         if st.avg_score[m] > st.avg_score[b] + DRIFT_MARGIN:
             b = m
