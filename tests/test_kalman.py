@@ -291,9 +291,10 @@ def test_pose_nees_is_consistent_with_the_filters_model() -> None:
     runs; 3.07 with the same runs and the bounds widened to [0.01, 5]). Runs of 10 s
     (4 m) keep the truth inside the model; many seeds give the statistics. Over 12
     independent sets of 48 such seeds the mean NEES measured 3.03 +- 0.12; seeds 0-63
-    below give 2.86 (band 2.76-3.26).
+    below give 2.86 (band 2.76-3.26). The truth's factors random-walk, so the filter's do
+    too (``kappa_correlation_length = 0``).
     """
-    params = KalmanParams(fix_sigma_xy=0.005, fix_sigma_heading=0.005)
+    params = KalmanParams(fix_sigma_xy=0.005, fix_sigma_heading=0.005, kappa_correlation_length=0)
     dt = 0.01  # the model is per unit travel: 10 ms samples keep the test fast
     fix_every = 100  # samples: a fix every 1 s
     n = 1000  # 10 s
@@ -386,6 +387,60 @@ def test_with_a_common_prior_one_sideways_fix_teaches_less_of_a_wheel_pattern() 
     assert patterns["common"] == pytest.approx(0.02 * 100 / 200, rel=0.05)
 
 
+# ------------------------------------------------------------- factors' correlation length
+
+
+def test_a_factor_reverts_to_its_long_run_mean_over_its_correlation_length() -> None:
+    """2.5 s straight ahead at 0.4 m/s: each wheel's surface travels 1 m. Factor 1 starts
+    at 0.9 with variance 0.003 (its long-run mean 1). Ornstein-Uhlenbeck in distance with
+    l = 6 m and kappa_walk 0.04: A = exp(-1/6), kappa_1 = 1 - 0.1·A, its variance
+    0.003·A² + (0.04²·6/2)·(1 - A²); the other factors' variances relax from the prior
+    0.0025 the same way. The random walk (l = 0): kappa_1 stays 0.9 and its variance is
+    0.003 + 0.04²·1 m."""
+    a = math.exp(-1.0 / 6.0)
+    stat = 0.04**2 * 6.0 / 2.0
+
+    def relax(v0: float) -> float:
+        return v0 * a * a + stat * (1 - a * a)
+
+    for ell, k_expect, v_expect, v_other in (
+        (6.0, 1.0 - 0.1 * a, relax(0.003), relax(0.0025)),
+        (0.0, 0.9, 0.003 + 0.04**2, 0.0025 + 0.04**2),
+    ):
+        est, st = _filter(KalmanParams(kappa_correlation_length=ell))
+        st.x[3] = 0.9
+        st.P[3, 3] = 0.003
+        _drive(est, _Drive(), 2500, twist=(0.4, 0.0, 0.0))
+        assert st.x[3] == pytest.approx(k_expect, rel=1e-9)
+        assert st.P[3, 3] == pytest.approx(v_expect, rel=1e-6)
+        for c in (4, 5, 6):
+            assert st.x[c] == pytest.approx(1.0, abs=1e-12)
+            assert st.P[c, c] == pytest.approx(v_other, rel=1e-6)
+
+
+def test_a_fix_that_teaches_moves_the_long_run_mean_by_its_gain() -> None:
+    """After a fix that teaches the factors, their long-run mean steps by kappa_mean_gain
+    toward them: kbar = 1 + 0.2·(kappa - 1); a forced re-anchor puts it back at nominal."""
+    est, st = _filter(KalmanParams(fix_sigma_xy=0.01))
+    t = _drive(est, _Drive(), 2500, twist=(0.4, 0.0, 0.0))
+    assert _fix(est, t, (0.95 * st.x[0], st.x[1], st.x[2])) == 0
+    assert np.mean(st.x[3:7]) < 0.97
+    np.testing.assert_allclose(st.kappa_mean, 1.0 + 0.2 * (st.x[3:7] - 1.0), rtol=0, atol=1e-12)
+
+
+def test_the_correlation_length_is_never_below_what_keeps_the_prior_spread() -> None:
+    """l_used = max(l, 2·(kappa_initial_std² + kappa_common_std²)/kappa_walk²): the
+    defaults (0.05, 0, 0.04) give max(6, 3.125) = 6; a walk of 0.001 gives 5000 m (a random
+    walk in all but name); 0 stays 0."""
+    from mecanum.estimation.kalman import kappa_length
+
+    assert kappa_length(KalmanParams()) == 6.0
+    assert kappa_length(KalmanParams(kappa_walk=0.001)) == pytest.approx(5000.0)
+    assert kappa_length(KalmanParams(kappa_correlation_length=0.0)) == 0.0
+    common = KalmanParams(kappa_common_std=0.05, kappa_initial_std=0.02, kappa_walk=0.02)
+    assert kappa_length(common) == pytest.approx(2 * (0.05**2 + 0.02**2) / 0.02**2)
+
+
 # --------------------------------------------------------------------------- nominal shadow
 
 
@@ -464,8 +519,10 @@ def test_after_a_patch_the_shadow_restarts_from_the_filter_and_is_handed_out_aga
     and restarts from the filter's pose (without that its pose, whose covariance knows no
     slip, would stay ~80 mm off). At the first fix after the patch its odometry with
     kappa = 1 has predicted the truth where the filter (kappa 0.95 learned in the patch)
-    misses by 40 mm: it is handed out again, and 2 s later its estimate is the truth."""
-    est, st = _filter(KalmanParams(fix_sigma_xy=0.002, fix_sigma_heading=0.002), history=3.0)
+    misses by 40 mm (random-walk factors, ``kappa_correlation_length = 0``: they carry the
+    0.95 whole): it is handed out again, and 2 s later its estimate is the truth."""
+    params = KalmanParams(fix_sigma_xy=0.002, fix_sigma_heading=0.002, kappa_correlation_length=0)
+    est, st = _filter(params, history=3.0)
     drive = _Drive()
     x_true, outs = 0.0, []
     for i in range(10):

@@ -129,6 +129,7 @@ def apply(record, cal: Calibration) -> None:
     if "x" in names:  # the Kalman filter: its factors and its nominal shadow's
         st["x"][3:7] = k
         st["x0"][3:7] = k
+        st["kappa_mean"][:] = k
         st["kappa_out"][:] = k
     else:
         st["kappa"][:] = k

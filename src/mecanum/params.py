@@ -84,6 +84,8 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "kalman.nominal_travel_noise": (1e-9, 10.0, "rad/√rad"),
     "kalman.model_margin": (0.0, 1e6, ""),
     "kalman.model_lead_max": (0.0, 1e6, ""),
+    "kalman.kappa_correlation_length": (0.0, 1e9, "m"),
+    "kalman.kappa_mean_gain": (0.0, 1.0, ""),
     "kalman.lateral_walk": (1e-9, 10.0, "1/√m"),
     "kalman.lateral_initial_std": (1e-9, 10.0, ""),
     "kalman.fix_sigma_xy": (1e-9, 1e3, "m"),
@@ -515,7 +517,26 @@ class KalmanParams:
     travel_noise: float = 0.01
     """Wheel-increment noise, rad per sqrt(rad) of that wheel's travel."""
     kappa_walk: float = 0.04
-    """Random walk of each kappa, per sqrt(m) of that wheel's surface travel."""
+    """Random walk of each kappa, per sqrt(m) of that wheel's surface travel (over a short
+    travel; see ``kappa_correlation_length``)."""
+    kappa_correlation_length: float = 6.0
+    """Wheel-surface travel, m, over which a factor's departure from its long-run mean decays
+    by e: each kappa is an Ornstein-Uhlenbeck process in distance around that mean
+    (stationary standard deviation ``kappa_walk``·sqrt(l/2), 0.069 here), so a factor
+    learned from one interval's slip is trusted over the next few metres and then fades to
+    the floor's mean, instead of being carried for ever. 0: the random walk of
+    ``kappa_walk`` alone. Measured (``benchmarks/slip_learning.py``, seeds 200-209, against
+    the random walk): a figure-eight at 1 m/s with a fix every 10 s 0.54x -> 0.42x odometry
+    on seeds 205-209 (worse than odometry on one seed -> none; 0.37x -> 0.34x on 200-204,
+    0.39x -> 0.36x on 210-214); OU slip, realistic fixes
+    4.45x -> 4.23x the oracle; ideal fixes 1.70x -> 1.69x; a wet patch 28.3 -> 29.2 mm
+    (WPILib 34.3); 3 m and 10 m give about the same. The filter uses at least
+    2·(``kappa_initial_std``² + ``kappa_common_std``²)/``kappa_walk``² (3.1 m here), so its
+    factors never relax to a spread below their prior's: a slow walk is a random walk."""
+    kappa_mean_gain: float = 0.2
+    """Step of the factors' long-run mean toward the factors after each fix that teaches
+    them (0.2: about the last five fixes; 0.1 and 0.4 measured worse on Ornstein-Uhlenbeck
+    slip, 1.81x and 1.72x the oracle at a 3 m length, against 1.76x)."""
     kappa_initial_std: float = 0.05
     """Prior standard deviation of each kappa (prior mean 1), wheel by wheel."""
     kappa_common_std: float = 0.0

@@ -63,7 +63,15 @@ from .kinematics import jacobian_pinv
 from .layout import FIX_SIZE, put_fix, record_dict
 from .params import KalmanParams, VehicleParams
 
-_COMMON = {"kappa_common_std": 0.05, "kappa_initial_std": 0.02, "nominal_model": False}
+_COMMON = {
+    "kappa_common_std": 0.05,
+    "kappa_initial_std": 0.02,
+    "nominal_model": False,
+    # random-walk factors: the three walks are the models' hypotheses (with the simulator's
+    # 6 m correlation length the lively one did slightly worse: after the first fix 3.29x /
+    # 3.51x / 1.98x WPILib against 3.30x / 3.55x / 2.04x, benchmarks/bench_dropin.py)
+    "kappa_correlation_length": 0.0,
+}
 MODELS = {
     "still": {
         **_COMMON,

@@ -18,7 +18,17 @@ J^+·R_w·diag(kappa)·Δtheta:
 
 so the odometry noise grows with each wheel's travel (``travel_noise``² rad per rad), each
 factor random-walks with its wheel's travel (``kappa_walk``² per metre) and lambda with the
-lateral travel (``lateral_walk``² per metre).
+lateral travel (``lateral_walk``² per metre). Over longer travels a factor is an
+Ornstein-Uhlenbeck process in distance around its long-run mean kbar (``kappa_mean``,
+which steps by ``kappa_mean_gain`` toward the factors at each fix that teaches them):
+kappa_i <- kbar_i + a_i·(kappa_i - kbar_i), a_i = exp(-R_w·|Δtheta_i| / l), its row and
+column of P times a_i and its variance plus ``kappa_walk``²·l/2·(1 - a_i²)
+(``kappa_correlation_length`` l, 6 m; 0: the random walk). A factor learned from one
+interval's slip is trusted over the next few metres and then fades to the floor's mean:
+where the slip changes faster than the fixes come (a figure-eight at 1 m/s with a fix every
+10 s) the random walk carried each interval's slip, mostly noise by the next, into the
+next 10 m and turned the heading (seed 206: 0.67 rad off at the fourth fix, 1.16x
+odometry; now 0.71x).
 
 Update, when a fix of the pose captured at t_k arrives (possibly later, with latency): the
 filter looks up its own state and covariance at t_k in a short history, doubts the fix
@@ -174,6 +184,8 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("model_forgetting", np.float64),
         ("model_margin", np.float64),
         ("model_lead_max", np.float64),
+        ("kappa_length", np.float64),  # m: the factors' correlation length (0: random walk)
+        ("kappa_mean_gain", np.float64),  # the long-run mean's step at a fix that teaches
     ]
 )
 """Constant numbers of the filter (derived from :class:`~mecanum.params.KalmanParams`)."""
@@ -196,6 +208,7 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("shadow_out", np.bool_),  # the shadow is handed out
         ("shadow_lost", np.bool_),  # the last fix was beyond the shadow's gate
         ("kappa_out", np.float64, (4,)),  # the factors handed out
+        ("kappa_mean", np.float64, (4,)),  # the factors' long-run mean (their reversion target)
         # scratch (the compiled loop allocates nothing)
         ("d", np.float64, (4,)),  # the last encoder increment
         ("f", np.float64, (NX, NX)),  # F
@@ -254,6 +267,18 @@ class Kalman(NamedTuple):
     ring: Ring
 
 
+def kappa_length(params: KalmanParams) -> float:
+    """The factors' correlation length the filter uses, m: ``kappa_correlation_length``, but
+    at least 2·(prior variance)/``kappa_walk``², so the stationary variance it relaxes to is
+    never below the prior's (driving alone must not make the filter surer of kappa than it
+    was at the start); 0 stays 0 (the random walk)."""
+    ell = params.kappa_correlation_length
+    if ell <= 0.0:
+        return 0.0
+    var0 = params.kappa_initial_std**2 + params.kappa_common_std**2
+    return max(ell, 2.0 * var0 / params.kappa_walk**2)
+
+
 def make_kalman(
     params: KalmanParams,
     wheel_radius: float,
@@ -293,12 +318,15 @@ def make_kalman(
     c["model_forgetting"] = params.model_forgetting
     c["model_margin"] = params.model_margin
     c["model_lead_max"] = params.model_lead_max
+    c["kappa_length"] = kappa_length(params)
+    c["kappa_mean_gain"] = params.kappa_mean_gain
     st = new_record(KALMAN_STATE_DTYPE)
     s = st[0]
     s["x"][:3] = _checks.array("initial_pose", initial_pose, (3,))
     s["x"][3:] = 1.0
     s["x0"] = s["x"]
     s["kappa_out"] = 1.0
+    s["kappa_mean"] = 1.0
     # the nominal model is handed out until a fix says otherwise: the learned factors earn
     # their use (before the first fix both models are the same odometry)
     s["shadow_out"] = bool(params.nominal_model)
@@ -361,12 +389,13 @@ def _load(ring, k, x, p):
 
 
 @njit
-def _predict(cfg, jp_r, x, p, d, f, fp, g):
+def _predict(cfg, jp_r, x, p, d, f, fp, g, kbar):
     """Propagate mean x (NX,) and covariance p in place by increments d (4,) rad. p is
     (NX, NX) for the filter, or (3, 3) for the nominal shadow, whose factors in x stay at
     their nominal values (the pose block of the same model). f, fp (NX, NX) and g (NX, 4)
     are scratch arrays. The body displacement is R_w·J^+·diag(kappa)·d with its lateral
-    part scaled by lambda."""
+    part scaled by lambda; then each factor reverts toward its long-run mean kbar (4,) over
+    ``kappa_correlation_length`` of its wheel's travel (or random-walks, length 0)."""
     n = p.shape[0]
     full = n == NX
     th0 = x[2]
@@ -409,10 +438,30 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g):
             for s in range(3):
                 p[r, s] += g[r, c] * a * g[s, c]
         if full:
-            p[3 + c, 3 + c] += cfg.q_kappa * cfg.wheel_radius * abs(d[c])
+            _kappa_step(cfg, x, p, c, cfg.wheel_radius * abs(d[c]), kbar[c])
     if full:
         p[LAT, LAT] += cfg.q_lateral * abs(dy0)
     symmetrize(p)
+
+
+@njit
+def _kappa_step(cfg, x, p, c, travel, kbar):
+    """Factor c over ``travel`` m of its wheel's surface: with a correlation length l > 0 an
+    Ornstein-Uhlenbeck step in distance (a = exp(-travel / l): kappa <- kbar + a·(kappa -
+    kbar), its row and column of P times a, its variance plus q_k·l/2·(1 - a²), the
+    stationary variance q_k·l/2 approached), else the random walk (variance plus
+    q_k·travel). Both add q_k·travel for a short step."""
+    i = 3 + c
+    ell = cfg.kappa_length
+    if ell > 0.0:
+        a = math.exp(-travel / ell)
+        for r in range(p.shape[0]):
+            p[i, r] *= a
+            p[r, i] *= a
+        x[i] = kbar + a * (x[i] - kbar)
+        p[i, i] += 0.5 * cfg.q_kappa * ell * (1.0 - a * a)
+    else:
+        p[i, i] += cfg.q_kappa * travel
 
 
 @njit
@@ -426,9 +475,9 @@ def kalman_encoder(est, jp_r, t, theta):
         prev[c] = theta[c]
     if skid_step(st.skid_acc, d, cfg.skid_threshold, cfg.skid_bound, cfg.skid_window):
         st.skid_count += 1.0
-    _predict(cfg, jp_r, st.x, st.P, d, st.f, st.fp, st.g)
+    _predict(cfg, jp_r, st.x, st.P, d, st.f, st.fp, st.g, st.kappa_mean)
     if cfg.shadow:
-        _predict(cfg, jp_r, st.x0, st.P0, d, st.f, st.fp, st.g)
+        _predict(cfg, jp_r, st.x0, st.P0, d, st.f, st.fp, st.g, st.kappa_mean)
     doubt_step(st.doubt, jp_r, d)
     out = st.out
     for j in range(3):
@@ -494,6 +543,8 @@ def kalman_fix(est, jp_r, rec):
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean, the
             for r in range(3, NX):  # nominal ones (1, or a calibration's: the shadow's)
                 xc[r] = st.x0[r]
+            for c in range(4):  # and so does their long-run mean
+                st.kappa_mean[c] = st.x0[3 + c]
         for r in range(NX):
             for c in range(3):
                 if r != c:
@@ -525,6 +576,9 @@ def kalman_fix(est, jp_r, rec):
     st.skid_at_fix = skid_then
     _apply_gain(cfg, xc, pc, nu, gain, ikh, st.fp)
     _clip_factors(cfg, xc)
+    if not (skidded or reanchor or changed):  # what the factors learned moves their mean
+        for c in range(4):
+            st.kappa_mean[c] += cfg.kappa_mean_gain * (xc[3 + c] - st.kappa_mean[c])
     if changed or reanchor:
         _reset_factor_variances(cfg, pc)
     remember(st.doubt, st.xb, xc)
@@ -554,10 +608,10 @@ def kalman_fix(est, jp_r, rec):
     for m in range(j + 1, ring.idx[1]):
         k = ring_slot(ring, m)
         dk = ring.v[k, KRow.D : KRow.D + 4]
-        _predict(cfg, jp_r, xc, pc, dk, st.f, st.fp, st.g)
+        _predict(cfg, jp_r, xc, pc, dk, st.f, st.fp, st.g, st.kappa_mean)
         _store(ring, k, xc, pc)
         if shadow:
-            _predict(cfg, jp_r, x0c, p0c, dk, st.f, st.fp, st.g)
+            _predict(cfg, jp_r, x0c, p0c, dk, st.f, st.fp, st.g, st.kappa_mean)
             _store(ring, k, x0c, p0c)
     # the jump of the estimate handed out (an update, or a switch of model) goes to the
     # output smoothing
