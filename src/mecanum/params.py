@@ -668,9 +668,7 @@ def kalman_for_vision(kalman: KalmanParams, vision: VisionParams) -> KalmanParam
     )
 
 
-def camera_fix_sigmas(
-    vision: VisionParams, floor: tuple[float, float] = KALMAN_FIX_SIGMA_MIN
-) -> tuple[float, float]:
+def camera_fix_sigmas(vision: VisionParams, floor: tuple[float, float]) -> tuple[float, float]:
     """The fix standard deviations (m, rad) an estimator assumes from the scenario's camera:
     ``vision.noise_xy`` and ``vision.noise_heading``, each at least ``floor``
     (:data:`KALMAN_CAMERA_SIGMA_MIN` for the Kalman filter's unset ``fix_sigma_*``; the
