@@ -76,6 +76,7 @@ def test_counters_are_named_and_count_fixes() -> None:
         "future_fixes",
         "rollbacks",
         "kappa_fallbacks",
+        "kappa_mean_uses",
         "model_switches",
         "bad_samples",
         "bad_fixes",

@@ -143,13 +143,15 @@ def test_kappa_is_logged_and_used():
     assert abs(k2[-1] - (1 - 0.08)) < 0.02  # the slippiest wheel is learned
 
 
-def test_best_lowpass_time_constant_moves_with_the_vision_period():
-    """The paper's closing remark: good T_f depend heavily on the vision period.
-
-    Both rectifications in the paper's form (p_odo + c, no heading feedback), varying slip,
-    ideal fixes; the T_f with the lowest tracking RMS. (With heading feedback, the default,
-    the correction no longer fights a turned odometry and 0.25 s is best at both periods.)
-    """
+def test_the_shortest_lowpass_time_constant_tracks_best_at_every_vision_period():
+    """The paper's closing remark: good T_f depend heavily on the vision period. For the
+    tracking error they no longer do here: ``both``, varying slip, ideal fixes, the shortest
+    T_f of the grid tracks best at a 1 s and a 6 s period, in the paper's form (p_odo + c, no
+    heading feedback) and with feedback. (In the paper's form the best T_f at 6 s was 2 s
+    while the per-wheel learner's regressor left out the heading a factor turns: a
+    correction fighting a wrongly learned kappa wanted smoothing. With it, 0.25 s: 34.7 mm
+    against 38.8 before.) What grows with the period is the T_f the smoothness of the
+    estimate needs (the next test)."""
     grid = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
     def best(period, feedback=False):
@@ -159,7 +161,7 @@ def test_best_lowpass_time_constant_moves_with_the_vision_period():
         ]
         return grid[int(np.argmin(rms))]
 
-    assert best(6.0) > best(1.0)  # measured: 2 s against 0.25 s
+    assert best(6.0) == best(1.0) == 0.25
     assert best(6.0, True) == best(1.0, True) == 0.25
 
 

@@ -285,8 +285,9 @@ def test_symptomatic_heading_correction_turns_the_short_way() -> None:
 def test_a_kappa_that_fits_the_next_interval_worse_than_one_is_refused() -> None:
     """Interval 1 slips 10 % (kappa learns ~0.9); interval 2 does not slip at all: kappa =
     0.9 explains it worse than the kappa before that update (1) did, so it is refused (back
-    to 1) before the next update."""
-    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    to 1) before the next update. (Without the long-run mean, which, one fifth of the way to
+    0.9, would be the kappa in use: tested below.)"""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6, mean_gain=0.0)
     est = RectifiedOdometry(V, rect, 1e-3)
     w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
     theta = np.zeros(4)
@@ -325,24 +326,27 @@ def _straight_drive(rect: RectificationParams, slip: float, fixes):
 
 def _straight_paper_learner(slip: float, intervals: int, heading: float = 0.0):
     """The paper learner on :func:`_straight_drive`, the vehicle truly along ``heading``
-    rad, exact fixes: (the learner, the kappa in use after each fix)."""
+    rad, exact fixes, without the long-run mean (its own test is below): (the learner, the
+    kappa in use after each fix)."""
 
     def fix(s):
         return (s * math.cos(heading), s * math.sin(heading), heading)
 
-    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6, mean_gain=0.0)
     return _straight_drive(rect, slip, [fix] * intervals)
 
 
 def test_a_small_slip_waits_for_out_of_sample_evidence() -> None:
     """2 % slip on a straight 1.2 m interval: the nominal misfit 0.024² = 5.76e-4 m² is below
-    what the fix noise alone may give it (NOISE_RESIDUAL·2·(2·0.01² + (0.55·0.01)²) =
-    1.7408e-3 m²), so after fix 1 the learned 0.98 is not used (score 1.165e-3). Fix 2:
-    0.98 predicted interval 2 exactly, 1 missed by 5.76e-4: score 0.8·1.165e-3 - 5.76e-4 =
-    3.56e-4 > 0, still 1. Fix 3: 0.8·3.56e-4 - 5.76e-4 < 0: 0.98 from then on."""
-    est, in_use = _straight_paper_learner(0.02, 3)
-    assert in_use == pytest.approx([1.0, 1.0, 0.98], abs=1e-9)
-    assert est.counters["kappa_fallbacks"] == 2
+    what the fix noise alone may give it (one noise unit, NOISE_RESIDUAL·2·(2·0.01² +
+    (0.55·0.01)²) = 1.7408e-3 m²), so after fix 1 the learned 0.98 is not used (score
+    1.165e-3). Fix 2: 0.98 predicted interval 2 exactly, 1 missed by 5.76e-4: score
+    0.8·1.165e-3 - 5.76e-4 = 3.56e-4, still 1. Fix 3: 0.8·3.56e-4 - 5.76e-4 = -2.91e-4,
+    not yet a quarter of a noise unit (LEARNED_MARGIN: -4.35e-4) below 0: still 1. Fix 4:
+    0.8·-2.91e-4 - 5.76e-4 = -8.09e-4: 0.98 from then on."""
+    est, in_use = _straight_paper_learner(0.02, 4)
+    assert in_use == pytest.approx([1.0, 1.0, 1.0, 0.98], abs=1e-9)
+    assert est.counters["kappa_fallbacks"] == 3
 
 
 def test_the_first_intervals_own_evidence_counts_as_one_noise_unit() -> None:
@@ -353,8 +357,10 @@ def test_the_first_intervals_own_evidence_counts_as_one_noise_unit() -> None:
     5.76e-3; 0.8·(-1.7408e-3) + 5.76e-3 > 0: back to 1 (with the whole in-sample misfit the
     score would be -4.37e-3, and the odometry would keep a kappa that had just predicted
     worse than 1). Interval 3 slips 3 % again: the 0.97 learned from interval 2 predicts it
-    exactly, d = -0.036², 0.8·4.367e-3 - 1.296e-3 > 0: still 1, until the evidence says."""
-    est = RectifiedOdometry(V, RectificationParams(preventive="paper", gate_chi2=1e6), 1e-3)
+    exactly, d = -0.036², 0.8·4.367e-3 - 1.296e-3 > 0: still 1, until the evidence says.
+    (Without the long-run mean: tested below.)"""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6, mean_gain=0.0)
+    est = RectifiedOdometry(V, rect, 1e-3)
     w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
     theta, x, in_use = np.zeros(4), 0.0, []
     for i in range(1, 9001):
@@ -377,6 +383,110 @@ def test_the_regressor_is_turned_into_the_fixes_frame() -> None:
     (in the odometry's frame it would give 0.90757 again)."""
     _, kappas = _straight_paper_learner(0.05, 2, heading=0.3)
     assert kappas == pytest.approx([0.95 * math.cos(0.3), 0.95], abs=1e-6)
+
+
+def _alternating_paper_learner(mean_gain: float, intervals: int = 12):
+    """The paper learner on a straight 0.4 m/s drive, exact fixes every 3 s, the odometry
+    intervals slipping 10 % and 0 % in turn: the kappa in use after each fix, and the
+    learner."""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6, mean_gain=mean_gain)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.4, 0.0, 0.0)) * 1e-3
+    theta, x, in_use = np.zeros(4), 0.0, []
+    for k in range(intervals):
+        for i in range(3000 * k + 1, 3000 * (k + 1) + 1):
+            theta += w
+            x += 0.4e-3 * (0.9 if k % 2 == 0 else 1.0)
+            est.encoder(i * 1e-3, theta)
+        assert est.fix(3000 * (k + 1) * 1e-3, (x, 0.0, 0.0))
+        in_use.append(float(est.kappa[0]))
+    return in_use, est
+
+
+def test_the_long_run_mean_is_used_once_it_predicts_best() -> None:
+    """Slip of 10 % and 0 % in turn, interval by interval: the learner's kappa, the last
+    interval's, always predicts the next one 0.12 m wrong (0.0144 m²), kappa = 1 alternately
+    0.12 m and 0 (0.0072 m² on average), and the long-run mean, stepping a fifth of the way
+    toward each learned kappa, settles between 0.9 and 1 (0.944 / 0.956: at most 0.067 m
+    wrong, 0.0036 m² on average). Once its faded score leads, the mean is the kappa in use
+    (counted); without it the odometry only ever runs with 0.9 or 1."""
+    in_use, est = _alternating_paper_learner(0.2)
+    assert all(0.93 < k < 0.97 for k in in_use[6:])
+    assert est.counters["kappa_mean_uses"] >= 6
+    plain, est0 = _alternating_paper_learner(0.0)
+    assert all(min(abs(k - 0.9), abs(k - 1.0)) < 1e-6 for k in plain)
+    assert est0.counters["kappa_mean_uses"] == 0
+
+
+def _integrate(jp_r: np.ndarray, kappa: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    """The odometry by hand: per sample the body twist J^+·R_w·diag(kappa)·Δtheta, turned
+    into the world at the midpoint heading; the world displacement (x, y, theta) from 0."""
+    pose = np.zeros(3)
+    for d in dtheta:
+        b = jp_r @ (kappa * d)
+        th = pose[2] + 0.5 * b[2]
+        pose += (
+            b[0] * math.cos(th) - b[1] * math.sin(th),
+            b[0] * math.sin(th) + b[1] * math.cos(th),
+            b[2],
+        )
+    return pose
+
+
+def test_the_learners_regression_includes_the_heading_a_factor_turns() -> None:
+    """On a curve a factor changes the heading, and the heading every later increment's
+    direction: the per-wheel learner's regressor (the fitted displacement's derivative with
+    respect to kappa) is that whole derivative, checked against central differences of the
+    odometry integrated by hand (2 m/s... an arc of 0.5 m/s and 0.8 rad/s for 5 s, the wheels
+    jittering). Without the heading part (Φ alone) the position rows miss by metres per unit
+    kappa."""
+    rng = np.random.default_rng(3)
+    n = 5000
+    base = inverse(V, (0.5, 0.1, 0.8)) * 1e-3
+    dtheta = base * (1.0 + 0.2 * rng.standard_normal((n, 4)))
+    rect = RectificationParams(preventive="per-wheel", gate_chi2=1e6, validate_kappa=False)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    theta = np.zeros(4)
+    for i in range(n):
+        theta = theta + dtheta[i]
+        est.encoder((i + 1) * 1e-3, theta)
+    jp_r = jacobian_pinv(V) * V.wheel_radius
+    ones = np.ones(4)
+    truth = _integrate(jp_r, ones, dtheta)
+    assert est.fix(n * 1e-3, tuple(truth))
+    sens = est.record.state[0]["sens"]
+    fd = np.empty((3, 4))
+    for c in range(4):
+        e = np.zeros(4)
+        e[c] = 1e-5
+        fd[:, c] = (_integrate(jp_r, ones + e, dtheta) - _integrate(jp_r, ones - e, dtheta)) / 2e-5
+    np.testing.assert_allclose(sens, fd, atol=2e-4 * np.abs(fd).max())
+    phi = est.record.state[0]["phi"]
+    assert np.abs(phi[:2] - fd[:2]).max() > 0.5
+
+
+def test_a_turn_of_more_than_pi_between_fixes_teaches_the_true_factors() -> None:
+    """Every wheel 5 % short on a circle at 0.5 m/s and 1 rad/s, an exact fix every 10 s,
+    heading wrapped: between two fixes the vehicle turns 9.5 rad. The fixes' heading change
+    is taken nearest the odometry's (a wrapped one left a 2 pi misfit the learner fitted
+    with a front/rear split at its step limit): the per-wheel learner's factors give the
+    true twist (with one wheel-rate pattern all the way, the factors along the Jacobian's
+    null direction stay unobservable; the twist they give is what the fixes teach)."""
+    rect = RectificationParams(preventive="per-wheel", gate_chi2=1e6)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.5, 0.0, 1.0)) * 1e-3
+    theta = np.zeros(4)
+    v, om = 0.95 * 0.5, 0.95 * 1.0  # the true twist: every wheel's effect 5 % short
+    for k in range(1, 7):
+        for i in range(10000 * (k - 1) + 1, 10000 * k + 1):
+            theta = theta + w
+            est.encoder(i * 1e-3, theta)
+        t = 10.0 * k
+        th = om * t
+        wrapped = math.remainder(th, 2 * math.pi)
+        assert est.fix(t, (v / om * math.sin(th), v / om * (1.0 - math.cos(th)), wrapped))
+    jp_r = jacobian_pinv(V) * V.wheel_radius
+    np.testing.assert_allclose(jp_r @ (est.kappa * w), 0.95 * (jp_r @ w), atol=2e-3 * 1e-3)
 
 
 @pytest.mark.parametrize("name", [registry.PREVENTIVE_PAPER, registry.PREVENTIVE_PER_WHEEL])

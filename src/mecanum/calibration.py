@@ -133,8 +133,8 @@ def apply(record, cal: Calibration) -> None:
         st["kappa_out"][:] = k
     else:
         st["kappa"][:] = k
-        for name in ("kappa_prev", "learned", "nominal"):  # the rectifier: the calibration
-            if name in names:  # is the learner's start and the validation's nominal kappa
+        for name in ("kappa_prev", "learned", "kappa_mean", "nominal"):  # the rectifier: the
+            if name in names:  # calibration is the learner's start and the nominal kappa
                 st[name][:] = k
     if cal.kappa_covariance is not None and "P" in names:
         p = st["P"]

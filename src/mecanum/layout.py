@@ -103,6 +103,7 @@ COUNTERS_DTYPE = record_dtype(
         ("future_fixes", np.int64),
         ("rollbacks", np.int64),
         ("kappa_fallbacks", np.int64),
+        ("kappa_mean_uses", np.int64),
         ("model_switches", np.int64),
     ]
 )
@@ -117,8 +118,10 @@ period: a clock error), and roll-backs (a fix refused by the estimate but consis
 had the previous used fix not been taken: that fix is undone, :mod:`~mecanum.estimation.doubt`),
 and kappa fall-backs (intervals after which the preventive learner's kappa had predicted the
 fixes worse, out of sample, than the nominal kappa, 1 or a calibration's, which is used
-instead), and model switches (the Kalman filter handing out its nominal shadow instead of
-its slip-learning state, or back: :mod:`~mecanum.estimation.kalman`)."""
+instead), kappa mean uses (intervals after which the learned factors' long-run mean had
+predicted them best and is used instead), and model switches (the Kalman filter handing
+out its nominal shadow instead of its slip-learning state, or back:
+:mod:`~mecanum.estimation.kalman`)."""
 
 METRICS_DTYPE = record_dtype(
     [

@@ -73,6 +73,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "rectification.max_rejections": (0.0, 1e6, "fixes"),
     "rectification.max_kappa_step": (1e-6, 10.0, ""),
     "rectification.validation_forgetting": (0.0, 1.0, ""),
+    "rectification.mean_gain": (0.0, 1.0, ""),
     "rectification.symptomatic_drift": (0.0, 1.0, ""),
     "rectification.skid_window": (1e-6, 1e3, "s"),
     "rectification.skid_false_alarm": (1e-12, 0.5, ""),
@@ -405,10 +406,13 @@ class RectificationParams:
     Preventive: the effective-radius factors kappa = 1 - beta are learned from the fixes and
     used in the odometry and in the inverse kinematics. ``paper``: one beta for all wheels by
     least squares over the interval between fixes (skipped when the odometry travelled less
-    than ``min_travel`` m); ``per-wheel``: recursive least squares with forgetting factor
-    ``forgetting`` and a covariance bound ``covariance_limit`` (regularises towards the
-    previous estimate); ``initial_covariance`` is the prior variance of each factor,
+    than ``min_travel`` m; in both modes such an interval does not enter the validation);
+    ``per-wheel``: recursive least squares with forgetting factor ``forgetting`` and a
+    covariance bound ``covariance_limit`` (regularises towards the previous estimate) on the
+    interval's displacement linearised at the kappa in use, the heading a factor turns
+    included; ``initial_covariance`` is the prior variance of each factor,
     ``measurement_sigma`` (m) the standard deviation of one displacement component of a fix
+    (or the camera's own, when larger)
     (the heading row is scaled by ``heading_weight`` m/rad). kappa stays in
     [``kappa_min``, ``kappa_max``]; ``smoothing`` in (0, 1]
     is the fraction of each paper-mode update applied. An interval whose redundancy residual
@@ -434,7 +438,9 @@ class RectificationParams:
     that with the nominal one, summed with older intervals fading by
     ``validation_forgetting`` per interval; otherwise the odometry runs with the nominal
     kappa and the learner goes on learning (false: the paper's form, the learned kappa
-    always).
+    always). ``mean_gain``: the learned factors' long-run mean steps this fraction of the way
+    toward them after each update and is scored likewise; the odometry runs with it while
+    its score is the lower (0: off).
     """
 
     symptomatic: bool = False
@@ -462,6 +468,7 @@ class RectificationParams:
     max_kappa_step: float = 0.1
     validate_kappa: bool = True
     validation_forgetting: float = 0.8
+    mean_gain: float = 0.2
     symptomatic_drift: float = 0.0001
 
     def __post_init__(self) -> None:

@@ -42,28 +42,40 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
   ``paper``: one factor for all wheels, kappa = (Δp_vis·Δp_o1)/|Δp_o1|² with
   Δp_o1 = Φ·1 the κ = 1 odometry displacement (position part), skipped when |Δp_o1| is
   below ``min_travel``; beta = 1 - kappa is the paper's slip rate. ``per-wheel``: recursive
-  least squares on Δp_vis ≈ Φ·kappa (3 equations, the heading row weighted by
+  least squares on Δp_vis ≈ S·kappa (3 equations, the heading row weighted by
   ``heading_weight`` m/rad, each of standard deviation ``measurement_sigma`` m) with
   forgetting, and a covariance bound that regularises the
-  unobservable front/rear split towards the previous estimate;
+  unobservable front/rear split towards the previous estimate. S = Φ + C is the interval's
+  displacement linearised at the kappa in use: C, the heading coupling, is how a factor's
+  turn of the heading turns every later increment of the interval (accumulated per sample
+  as Σ perp(w)·Φ_theta; without it a heading error grown over a figure-eight's 10 m
+  interval left a misfit that linear kappa fitted with a split at its step limit). The
+  fixes' heading change is taken modulo 2 pi nearest the odometry's;
   an interval that contained a skid teaches nothing; kappa is clipped to
   [kappa_min, kappa_max];
 - validation (``validate_kappa``, beyond the paper): the learned kappa drives the odometry
   only while it has predicted the fixes better than the nominal kappa (1, or a
-  calibration's): each new interval adds |dp - Φ·kappa_learned|² - |dp - Φ·kappa_nom|²
+  calibration's): each new interval adds |dp - S·kappa_learned|² - |dp - S·kappa_nom|²
   (the learned kappa from the intervals before it: out of sample) to a score fading by
   ``validation_forgetting`` per interval, and the learned kappa is used while the score is
-  below 0. Before any out-of-sample evidence the score is the first interval's own: the
-  nominal misfit against :data:`NOISE_RESIDUAL` times the variance the two fixes' noise
-  gives it, counted as at most that much (it is in-sample: without the bound a large first
-  misfit kept a learned kappa in use through several intervals it predicted worse than
-  kappa = 1; figure-eight at 1 m/s, fixes every 10 s, per-wheel learner on eight seeds it
-  was not tuned on: worse than odometry on 5, now 2). Otherwise the odometry keeps the
-  nominal kappa (``kappa_fallbacks``) and the learner goes on learning. Measured: on a
-  slip-free floor with realistic fixes (10 mm, 0.5 degrees) both learners were 27-67x
-  worse than plain odometry (kappa learned from the fix noise); with the validation they
-  are plain odometry; on the traction plant (mu 0.2-0.4, 18 runs) 5.0x and 14.6x on
-  average, now 1.0x.
+  :data:`LEARNED_MARGIN` noise units below 0 (the paper learner is scored with Φ, its own
+  model; the per-wheel one with S, whose fit also takes the camera's noise when it is
+  larger than ``measurement_sigma``). Before any out-of-sample evidence the score is the
+  first interval's own: the nominal misfit against :data:`NOISE_RESIDUAL` times the
+  variance the two fixes' noise gives it, counted as at most that much (it is in-sample:
+  without the bound a large first misfit kept a learned kappa in use through several
+  intervals it predicted worse than kappa = 1; figure-eight at 1 m/s, fixes every 10 s,
+  per-wheel learner on eight seeds it was not tuned on: worse than odometry on 5, now 2).
+  Otherwise the odometry keeps the nominal kappa (``kappa_fallbacks``) and the learner
+  goes on learning. Measured: on a slip-free floor with realistic fixes (10 mm, 0.5
+  degrees) both learners were 27-67x worse than plain odometry (kappa learned from the fix
+  noise); with the validation they are plain odometry; on the traction plant (mu 0.2-0.4,
+  18 runs) 5.0x and 14.6x on average, now 1.0x. The learned factors' long-run mean
+  (``mean_gain``: it steps that fraction of the way toward them after each update) is
+  scored the same way, and the odometry runs with it when its score is the lower and
+  :data:`MEAN_MARGIN` noise units below 0 (``kappa_mean_uses``): where the slip changes
+  faster than the fixes come, each interval teaches a kappa the next one no longer has,
+  and the mean predicts it better.
 
 The estimate is p_hat = p_odo + c (heading continuous).
 
@@ -118,14 +130,17 @@ from .skid import skid_step
 
 class Row(IntEnum):
     """One history row (and the running accumulator): odometry pose, the kappa = 1
-    displacement regressor Φ (3 x 4, row-major) and the running skid count."""
+    displacement regressor Φ (3 x 4, row-major), the running skid count and the heading
+    coupling's running sum A (2 x 4, row-major: Σ perp(w)·Φ_theta, w the world increment
+    with the kappa in use, perp(x, y) = (-y, x))."""
 
     POSE = 0
     PHI = 3
     SKID = 15
+    COUPLING = 16
 
 
-ROW_WIDTH = 16
+ROW_WIDTH = 24
 
 N_DRIFTS = 2
 """The averaged held errors' drift models: a quiet floor (``symptomatic_drift``) and a
@@ -143,6 +158,21 @@ NOISE_RESIDUAL = 11.34 / 3.0
 """Before any out-of-sample evidence, the learned kappa is used at once when the nominal
 kappa's misfit of the first interval exceeds this many times the variance the two fixes'
 noise alone gives it (11.34: the 99 % point of chi-squared with 3 dof, over its mean)."""
+
+LEARNED_MARGIN = 0.25
+"""The learned kappa is used once its out-of-sample score is this many noise units (the fix
+noise's share of one interval's residual, ``noise_residual``) below the nominal kappa's,
+not merely below: with realistic fixes a noise-learned kappa's score wanders around 0, and
+every interval it is used leaves the preventive-only odometry an error it never loses
+(traction plant, mu 0.2-0.4, realistic fixes, 18 runs: the per-wheel learner worse than
+odometry on 3, up to 6.3x, at 0; on 2, up to 1.9x, at 0.25 with the camera's noise in
+the fit)."""
+
+MEAN_MARGIN = 0.5
+"""The long-run mean is used once its score is this many noise units below the nominal
+kappa's (and below the learned one's): it sits close to the nominal kappa, so its score
+is small either way and, on a slip-free floor with realistic fixes, crossed 0 by chance
+(per-wheel learner 1.22x odometry on average at 0, 1.00x at 0.5)."""
 
 RECTIFIER_CONFIG_DTYPE = record_dtype(
     [
@@ -169,6 +199,7 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
         ("max_rejections", np.int64),
         ("validate", np.bool_),
         ("validation_forgetting", np.float64),
+        ("mean_gain", np.float64),  # the long-run mean's step toward the learned factors
         ("noise_residual", np.float64),  # m²: NOISE_RESIDUAL x the fix noise of a residual
         ("avg_drift", np.float64, (N_DRIFTS,)),  # symptomatic_drift, gate_drift (0: off)
         ("avg_r_xy", np.float64),  # m²: the fixes' variance the averaging assumes
@@ -183,6 +214,8 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("kappa", np.float64, (4,)),  # effective-radius factors in use
         ("learned", np.float64, (4,)),  # the learner's factors (in use once validated)
         ("score", np.float64),  # out-of-sample score: learned minus nominal residuals
+        ("kappa_mean", np.float64, (4,)),  # the learned factors' long-run mean (mean_gain > 0)
+        ("score_mean", np.float64),  # its out-of-sample score against the nominal factors
         ("nominal", np.float64, (4,)),  # the nominal factors: 1, or the calibration's
         ("corr", np.float64, (3,)),  # symptomatic correction c
         ("held", np.float64, (3,)),  # held error e_k
@@ -207,6 +240,8 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         # scratch of the fix update (the compiled loop allocates nothing)
         ("row", np.float64, (ROW_WIDTH,)),
         ("phi", np.float64, (3, 4)),
+        ("sens", np.float64, (3, 4)),  # the interval's sensitivity of the displacement
+        ("dpl", np.float64, (3,)),  # and the fixes' displacement it is fitted to
         ("h", np.float64, (3, 4)),
         ("dp", np.float64, (3,)),
         ("y", np.float64, (3,)),
@@ -221,6 +256,8 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("undo_kappa", np.float64, (4,)),
         ("undo_learned", np.float64, (4,)),
         ("undo_score", np.float64),
+        ("undo_kappa_mean", np.float64, (4,)),
+        ("undo_score_mean", np.float64),
         ("undo_kappa_prev", np.float64, (4,)),
         ("undo_P", np.float64, (4, 4)),
         ("undo_prev_pose", np.float64, (3,)),
@@ -292,6 +329,7 @@ def make_rectifier(
     c["max_rejections"] = rect.max_rejections
     c["validate"] = bool(rect.validate_kappa)
     c["validation_forgetting"] = rect.validation_forgetting
+    c["mean_gain"] = rect.mean_gain
     c["avg_drift"][0] = rect.symptomatic_drift
     c["avg_drift"][1] = max(rect.gate_drift, rect.symptomatic_drift)
     # the variance of one interval's weighted residual from the two fixes' noise alone
@@ -314,6 +352,8 @@ def make_rectifier(
     s["learned"] = 1.0
     s["nominal"] = 1.0
     s["score"] = math.nan
+    s["kappa_mean"] = 1.0
+    s["score_mean"] = math.nan
     s["avg_best"] = 0 if rect.symptomatic and rect.symptomatic_drift > 0.0 else -1
     s["kappa_prev"] = 1.0
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
@@ -351,12 +391,25 @@ def rectifier_encoder(est, jp_r, t, theta):
     thm = threg + 0.5 * dth
     cm = math.cos(thm)
     sm = math.sin(thm)
+    wx = 0.0
+    wy = 0.0
     for c in range(4):
         px = jp_r[0, c] * dtheta[c]
         py = jp_r[1, c] * dtheta[c]
-        acc[Row.PHI + c] += cm * px - sm * py
-        acc[Row.PHI + 4 + c] += sm * px + cm * py
-        acc[Row.PHI + 8 + c] += jp_r[2, c] * dtheta[c]
+        ux = cm * px - sm * py
+        uy = sm * px + cm * py
+        acc[Row.PHI + c] += ux
+        acc[Row.PHI + 4 + c] += uy
+        wx += ux * st.kappa[c]
+        wy += uy * st.kappa[c]
+    # the heading coupling: this increment turns with the heading every earlier increment's
+    # kappa set (Φ_theta at the midpoint)
+    for c in range(4):
+        dth_c = jp_r[2, c] * dtheta[c]
+        mid = acc[Row.PHI + 8 + c] + 0.5 * dth_c
+        acc[Row.COUPLING + c] -= wy * mid
+        acc[Row.COUPLING + 4 + c] += wx * mid
+        acc[Row.PHI + 8 + c] += dth_c
     if skid_step(st.skid_acc, dtheta, cfg.skid_threshold, cfg.skid_bound, cfg.skid_window):
         acc[Row.SKID] += 1.0
     doubt_step(st.doubt, jp_r, dtheta)
@@ -385,7 +438,8 @@ def _rls_update(cfg, st, phi, dp):
     matmul_bt(P, h, ph)  # P·Hᵀ
     matmul(h, ph, s)  # H·P·Hᵀ
     for j in range(3):
-        s[j, j] += cfg.forgetting * cfg.measurement_var
+        # the fixes' noise: measurement_sigma, or the camera's own when that is larger
+        s[j, j] += cfg.forgetting * max(cfg.measurement_var, 2.0 * cfg.avg_r_xy)
     if inv3(s, sinv) == 0.0:
         return
     matmul(ph, sinv, gain)
@@ -407,6 +461,36 @@ def _rls_update(cfg, st, phi, dp):
         tr += P[r, r]
     if tr > 4.0 * cfg.covariance_limit:
         scale(P, 4.0 * cfg.covariance_limit / tr)
+
+
+@njit
+def _sensitivity(st, row, prev_row):
+    """The interval's displacement as a linear function of kappa, linearised at the kappa in
+    use, st.kappa (constant over the interval): the fixes' displacement dp ≈ Φ·kappa +
+    C·(kappa - kappa_in_use), C the heading coupling (a change of kappa_c turns the heading,
+    and so every later increment of the interval: ∂p/∂kappa_c = Σ perp(w)·(Φ_theta,c since
+    the interval began)), so S = Φ + C and dpl = dp + C·kappa_in_use fit dpl ≈ S·kappa.
+    Without C a heading error that grew over the interval (0.2 rad over 10 m of a
+    figure-eight) left a position misfit linear kappa could only fit by a split at its step
+    limit."""
+    phi, dp, sens, dpl, ku = st.phi, st.dp, st.sens, st.dpl, st.kappa
+    wx = 0.0
+    wy = 0.0
+    for c in range(4):
+        wx += phi[0, c] * ku[c]
+        wy += phi[1, c] * ku[c]
+    dpl[0] = dp[0]
+    dpl[1] = dp[1]
+    dpl[2] = dp[2]
+    for c in range(4):
+        th0 = prev_row[Row.PHI + 8 + c]
+        cx = row[Row.COUPLING + c] - prev_row[Row.COUPLING + c] + wy * th0
+        cy = row[Row.COUPLING + 4 + c] - prev_row[Row.COUPLING + 4 + c] - wx * th0
+        sens[0, c] = phi[0, c] + cx
+        sens[1, c] = phi[1, c] + cy
+        sens[2, c] = phi[2, c]
+        dpl[0] += cx * ku[c]
+        dpl[1] += cy * ku[c]
 
 
 @njit
@@ -469,11 +553,28 @@ def _paper_update(cfg, st, phi, dp, cnt):
 
 
 @njit
+def _informative(cfg, phi):
+    """Whether the odometry moved at least ``min_travel`` over the interval (the heading
+    change counted at ``heading_weight`` m/rad): the validation scores only such intervals,
+    so a vehicle at rest does not fade the evidence for a learned kappa away (with
+    :data:`LEARNED_MARGIN` the paper's step of Fig. 8 fell back to kappa = 1 after 20 s at
+    rest)."""
+    n2 = 0.0
+    for r in range(3):
+        d = phi[r, 0] + phi[r, 1] + phi[r, 2] + phi[r, 3]
+        if r == 2:
+            d *= cfg.heading_weight
+        n2 += d * d
+    return n2 >= cfg.min_travel * cfg.min_travel
+
+
+@njit
 def _validate(cfg, st, phi, dp):
-    """Score the learned kappa out of sample: how much worse it predicted this new interval
-    (learned from the intervals before it) than the nominal kappa (1, or the calibration's)
-    did, added to the faded score of the intervals before. The fix noise is in both residuals
-    alike, so the score's expectation is the difference of the two kappas' own errors."""
+    """Score the learned kappa and its long-run mean out of sample: how much worse each
+    predicted this new interval (learned from the intervals before it) than the nominal kappa
+    (1, or the calibration's) did, added to the faded score of the intervals before. The fix
+    noise is in every residual alike, so a score's expectation is the difference of the two
+    kappas' own errors."""
     r1 = _residual(cfg, phi, dp, st.nominal)
     if math.isnan(st.score):
         # no learned kappa has predicted an interval yet: the evidence is this interval's
@@ -481,21 +582,40 @@ def _validate(cfg, st, phi, dp):
         # as one such noise unit: it is in-sample, so the first interval the learned kappa
         # predicts worse than the nominal one out of sample outweighs it
         st.score = max(cfg.noise_residual - r1, -cfg.noise_residual)
+        st.score_mean = st.score
     else:
         d = _residual(cfg, phi, dp, st.learned) - r1
         st.score = cfg.validation_forgetting * st.score + d
+        d = _residual(cfg, phi, dp, st.kappa_mean) - r1
+        st.score_mean = cfg.validation_forgetting * st.score_mean + d
+
+
+@njit
+def _step_mean(cfg, st):
+    """The long-run mean steps by ``mean_gain`` toward the factors just learned."""
+    for c in range(4):
+        st.kappa_mean[c] += cfg.mean_gain * (st.learned[c] - st.kappa_mean[c])
 
 
 @njit
 def _apply_learned(cfg, st, cnt):
-    """The kappa in use: the learned one while its out-of-sample score is below 0 (it
-    predicted the fixes better than the nominal kappa; always without validation), else the
-    nominal one (counted as ``kappa_fallbacks``)."""
-    use = (not cfg.validate) or st.score < 0.0
+    """The kappa in use: without validation the learned one; with it, of the learned factors
+    and their long-run mean (``mean_gain`` > 0) the one with the lower out-of-sample score
+    while that is below -:data:`LEARNED_MARGIN` (the mean: -:data:`MEAN_MARGIN`) noise units
+    (it predicted the fixes better than the nominal kappa; the mean counted as
+    ``kappa_mean_uses``), else the nominal one (``kappa_fallbacks``)."""
+    src = st.learned
+    if cfg.validate:
+        mean_bar = -MEAN_MARGIN * cfg.noise_residual
+        use_mean = cfg.mean_gain > 0.0 and st.score_mean < min(st.score, mean_bar)
+        if use_mean:
+            src = st.kappa_mean
+            cnt.kappa_mean_uses += 1
+        elif not st.score < -LEARNED_MARGIN * cfg.noise_residual:
+            src = st.nominal
+            cnt.kappa_fallbacks += 1
     for c in range(4):
-        st.kappa[c] = st.learned[c] if use else st.nominal[c]
-    if not use:
-        cnt.kappa_fallbacks += 1
+        st.kappa[c] = src[c]
 
 
 @njit(inline=False)
@@ -562,6 +682,8 @@ def rectifier_fix(est, rec):
     copy_vec(st.kappa, st.undo_kappa)
     copy_vec(st.learned, st.undo_learned)
     st.undo_score = st.score
+    copy_vec(st.kappa_mean, st.undo_kappa_mean)
+    st.undo_score_mean = st.score_mean
     copy_vec(st.kappa_prev, st.undo_kappa_prev)
     copy_mat(st.P, st.undo_P)
     copy_vec(st.prev_fix_pose, st.undo_prev_pose)
@@ -579,7 +701,9 @@ def rectifier_fix(est, rec):
             st.kappa[c] = st.nominal[c]
             st.learned[c] = st.nominal[c]
             st.kappa_prev[c] = st.nominal[c]
+            st.kappa_mean[c] = st.nominal[c]
         st.score = math.nan
+        st.score_mean = math.nan
     cnt.fixes_used += 1
     on_use(st.doubt)
     for j in range(3):
@@ -616,22 +740,39 @@ def rectifier_fix(est, rec):
                 phi[r, c] = row[Row.PHI + 4 * r + c] - prev_row[Row.PHI + 4 * r + c]
         dp[0] = fx - prev_pose[0]
         dp[1] = fy - prev_pose[1]
-        dp[2] = wrap_angle(fth - prev_pose[2])
+        # the fixes' heading change is known modulo 2 pi only: the one nearest the
+        # odometry's kappa = 1 change (a figure-eight turns 10 rad between fixes 10 s apart;
+        # the wrapped change made the learner fit a 2 pi residual)
+        h1 = phi[2, 0] + phi[2, 1] + phi[2, 2] + phi[2, 3]
+        dp[2] = h1 + wrap_angle(fth - prev_pose[2] - h1)
         skidded = row[Row.SKID] - prev_row[Row.SKID] > 0.5
         if skidded or reanchor:  # the interval teaches nothing
             if not reanchor:
                 cnt.skid_skips += 1
         else:
-            _validate(cfg, st, phi, dp)
-            _refuse_if_worse(cfg, st, phi, dp, cnt)
+            _sensitivity(st, row, prev_row)
+            # each learner is judged by its own model: the paper's factor is a projection on
+            # Φ·1, the per-wheel one a fit of S (scored by S the paper learner took noise
+            # for slip on the traction plant: worse than odometry on 3 of 18 runs, up to 6x)
+            paper = cfg.preventive == Preventive.PAPER
+            if _informative(cfg, phi):  # an interval at rest is no evidence either way
+                if paper:
+                    _validate(cfg, st, phi, dp)
+                else:
+                    _validate(cfg, st, st.sens, st.dpl)
+            if paper:
+                _refuse_if_worse(cfg, st, phi, dp, cnt)
+            else:
+                _refuse_if_worse(cfg, st, st.sens, st.dpl, cnt)
             if cfg.preventive == Preventive.PAPER:
                 _paper_update(cfg, st, phi, dp, cnt)
             else:
                 for c in range(4):
                     st.kappa_prev[c] = st.learned[c]
-                _rls_update(cfg, st, phi, dp)
+                _rls_update(cfg, st, st.sens, st.dpl)
                 _limit_step(cfg, st)
                 cnt.kappa_updates += 1
+            _step_mean(cfg, st)
             _apply_learned(cfg, st, cnt)
     prev_pose = st.prev_fix_pose
     prev_pose[0] = fx
@@ -739,6 +880,8 @@ def _roll_back(cfg, st, nu, v, al):
     copy_vec(st.undo_kappa, st.kappa)
     copy_vec(st.undo_learned, st.learned)
     st.score = st.undo_score
+    copy_vec(st.undo_kappa_mean, st.kappa_mean)
+    st.score_mean = st.undo_score_mean
     copy_vec(st.undo_kappa_prev, st.kappa_prev)
     copy_mat(st.undo_P, st.P)
     copy_vec(st.undo_prev_pose, st.prev_fix_pose)
