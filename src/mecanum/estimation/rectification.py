@@ -750,11 +750,12 @@ def rectifier_fix(est, rec):
             if not reanchor:
                 cnt.skid_skips += 1
         else:
-            _sensitivity(st, row, prev_row)
             # each learner is judged by its own model: the paper's factor is a projection on
             # Φ·1, the per-wheel one a fit of S (scored by S the paper learner took noise
             # for slip on the traction plant: worse than odometry on 3 of 18 runs, up to 6x)
             paper = cfg.preventive == Preventive.PAPER
+            if not paper:
+                _sensitivity(st, row, prev_row)
             if _informative(cfg, phi):  # an interval at rest is no evidence either way
                 if paper:
                     _validate(cfg, st, phi, dp)
