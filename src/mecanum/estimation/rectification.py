@@ -186,6 +186,7 @@ RECTIFIER_CONFIG_DTYPE = record_dtype(
         ("covariance_limit", np.float64),
         ("heading_weight", np.float64),  # m/rad
         ("measurement_var", np.float64),  # m²: variance of one fix displacement component
+        # (measurement_sigma², or twice the camera's variance when that is larger)
         ("kappa_min", np.float64),
         ("kappa_max", np.float64),
         ("max_kappa_step", np.float64),
@@ -317,7 +318,6 @@ def make_rectifier(
     c["forgetting"] = rect.forgetting
     c["covariance_limit"] = rect.covariance_limit
     c["heading_weight"] = rect.heading_weight
-    c["measurement_var"] = rect.measurement_sigma**2
     c["kappa_min"] = rect.kappa_min
     c["kappa_max"] = rect.kappa_max
     c["max_kappa_step"] = rect.max_kappa_step
@@ -338,6 +338,8 @@ def make_rectifier(
     else:
         sig_xy, sig_th = float(fix_noise[0]), float(fix_noise[1])
     c["avg_r_xy"] = sig_xy**2
+    # the per-wheel fit's noise: measurement_sigma, or the camera's own when that is larger
+    c["measurement_var"] = max(rect.measurement_sigma**2, 2.0 * sig_xy**2)
     c["avg_r_heading"] = sig_th**2
     sig_xy = max(sig_xy, KALMAN_FIX_SIGMA_MIN[0])
     sig_th = max(sig_th, KALMAN_FIX_SIGMA_MIN[1])
@@ -438,8 +440,7 @@ def _rls_update(cfg, st, phi, dp):
     matmul_bt(P, h, ph)  # P·Hᵀ
     matmul(h, ph, s)  # H·P·Hᵀ
     for j in range(3):
-        # the fixes' noise: measurement_sigma, or the camera's own when that is larger
-        s[j, j] += cfg.forgetting * max(cfg.measurement_var, 2.0 * cfg.avg_r_xy)
+        s[j, j] += cfg.forgetting * cfg.measurement_var
     if inv3(s, sinv) == 0.0:
         return
     matmul(ph, sinv, gain)
@@ -535,8 +536,8 @@ def _refuse_if_worse(cfg, st, phi, dp, cnt):
 def _paper_update(cfg, st, phi, dp, cnt):
     """The paper's one factor: the projection of the fixes' displacement on the kappa = 1
     one, smoothed and step-limited (skipped, ``short_skips``, below ``min_travel``)."""
-    d1x = phi[0, 0] + phi[0, 1] + phi[0, 2] + phi[0, 3]
-    d1y = phi[1, 0] + phi[1, 1] + phi[1, 2] + phi[1, 3]
+    d1x = _phi_one(phi, 0)
+    d1y = _phi_one(phi, 1)
     n2 = d1x * d1x + d1y * d1y
     if n2 < cfg.min_travel * cfg.min_travel:
         cnt.short_skips += 1
@@ -553,19 +554,22 @@ def _paper_update(cfg, st, phi, dp, cnt):
 
 
 @njit
+def _phi_one(phi, r):
+    """Component r of Φ·1: the interval's odometry displacement with kappa = 1."""
+    return phi[r, 0] + phi[r, 1] + phi[r, 2] + phi[r, 3]
+
+
+@njit
 def _informative(cfg, phi):
     """Whether the odometry moved at least ``min_travel`` over the interval (the heading
     change counted at ``heading_weight`` m/rad): the validation scores only such intervals,
     so a vehicle at rest does not fade the evidence for a learned kappa away (with
     :data:`LEARNED_MARGIN` the paper's step of Fig. 8 fell back to kappa = 1 after 20 s at
     rest)."""
-    n2 = 0.0
-    for r in range(3):
-        d = phi[r, 0] + phi[r, 1] + phi[r, 2] + phi[r, 3]
-        if r == 2:
-            d *= cfg.heading_weight
-        n2 += d * d
-    return n2 >= cfg.min_travel * cfg.min_travel
+    dx = _phi_one(phi, 0)
+    dy = _phi_one(phi, 1)
+    dh = cfg.heading_weight * _phi_one(phi, 2)
+    return dx * dx + dy * dy + dh * dh >= cfg.min_travel * cfg.min_travel
 
 
 @njit
@@ -743,7 +747,7 @@ def rectifier_fix(est, rec):
         # the fixes' heading change is known modulo 2 pi only: the one nearest the
         # odometry's kappa = 1 change (a figure-eight turns 10 rad between fixes 10 s apart;
         # the wrapped change made the learner fit a 2 pi residual)
-        h1 = phi[2, 0] + phi[2, 1] + phi[2, 2] + phi[2, 3]
+        h1 = _phi_one(phi, 2)
         dp[2] = h1 + wrap_angle(fth - prev_pose[2] - h1)
         skidded = row[Row.SKID] - prev_row[Row.SKID] > 0.5
         if skidded or reanchor:  # the interval teaches nothing
@@ -754,18 +758,14 @@ def rectifier_fix(est, rec):
             # Φ·1, the per-wheel one a fit of S (scored by S the paper learner took noise
             # for slip on the traction plant: worse than odometry on 3 of 18 runs, up to 6x)
             paper = cfg.preventive == Preventive.PAPER
+            model, fit = phi, dp
             if not paper:
                 _sensitivity(st, row, prev_row)
+                model, fit = st.sens, st.dpl
             if _informative(cfg, phi):  # an interval at rest is no evidence either way
-                if paper:
-                    _validate(cfg, st, phi, dp)
-                else:
-                    _validate(cfg, st, st.sens, st.dpl)
+                _validate(cfg, st, model, fit)
+            _refuse_if_worse(cfg, st, model, fit, cnt)
             if paper:
-                _refuse_if_worse(cfg, st, phi, dp, cnt)
-            else:
-                _refuse_if_worse(cfg, st, st.sens, st.dpl, cnt)
-            if cfg.preventive == Preventive.PAPER:
                 _paper_update(cfg, st, phi, dp, cnt)
             else:
                 for c in range(4):
