@@ -41,7 +41,14 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
 - preventive, over the interval since the previous fix (the start pose counts as fix 0):
   ``paper``: one factor for all wheels, kappa = (Δp_vis·Δp_o1)/|Δp_o1|² with
   Δp_o1 = Φ·1 the κ = 1 odometry displacement (position part), skipped when |Δp_o1| is
-  below ``min_travel``; beta = 1 - kappa is the paper's slip rate. ``per-wheel``: recursive
+  below ``min_travel``; beta = 1 - kappa is the paper's slip rate. Beyond the paper, the
+  projection is taken on the displacement linearised at the kappa in use, S·1 (S below:
+  the heading coupling included) and the fit dpl: on a straight interval at kappa = 1 it
+  is the paper's formula; where the heading turns between fixes, a common factor also
+  turns the path, which Φ·1 alone reads as a change of length (figure-eight at 1 m/s, a
+  fix every 10 s, seeds 300-319 it was never tuned on: worse than odometry on 8 runs, up
+  to 2.04x; now 1, 1.05x; benchmark uneven slip 321 -> 344 mm, realistic varying
+  234 -> 196 mm). ``per-wheel``: recursive
   least squares on Δp_vis ≈ S·kappa (3 equations, the heading row weighted by
   ``heading_weight`` m/rad, each of standard deviation ``measurement_sigma`` m) with
   forgetting, and a covariance bound that regularises the
@@ -534,8 +541,10 @@ def _refuse_if_worse(cfg, st, phi, dp, cnt):
 
 @njit
 def _paper_update(cfg, st, phi, dp, cnt):
-    """The paper's one factor: the projection of the fixes' displacement on the kappa = 1
-    one, smoothed and step-limited (skipped, ``short_skips``, below ``min_travel``)."""
+    """The paper's one factor: the projection of the fit ``dp`` (the fixes' displacement) on
+    the model's displacement at kappa = 1, ``phi``·1 (the caller gives S and dpl: the paper's
+    Φ and Δp_vis when the heading does not turn), smoothed and step-limited (skipped,
+    ``short_skips``, below ``min_travel``)."""
     d1x = _phi_one(phi, 0)
     d1y = _phi_one(phi, 1)
     n2 = d1x * d1x + d1y * d1y
@@ -754,19 +763,20 @@ def rectifier_fix(est, rec):
             if not reanchor:
                 cnt.skid_skips += 1
         else:
-            # each learner is judged by its own model: the paper's factor is a projection on
-            # Φ·1, the per-wheel one a fit of S (scored by S the paper learner took noise
-            # for slip on the traction plant: worse than odometry on 3 of 18 runs, up to 6x)
+            # both learners fit the displacement linearised with the heading coupling (S,
+            # dpl); the paper's factor is judged by the kappa-linear Φ, the per-wheel one by
+            # S (scored by S the paper learner took noise for slip on the traction plant:
+            # worse than odometry on 1 of 18 runs, 2.18x)
             paper = cfg.preventive == Preventive.PAPER
+            _sensitivity(st, row, prev_row)
             model, fit = phi, dp
             if not paper:
-                _sensitivity(st, row, prev_row)
                 model, fit = st.sens, st.dpl
             if _informative(cfg, phi):  # an interval at rest is no evidence either way
                 _validate(cfg, st, model, fit)
             _refuse_if_worse(cfg, st, model, fit, cnt)
             if paper:
-                _paper_update(cfg, st, phi, dp, cnt)
+                _paper_update(cfg, st, st.sens, st.dpl, cnt)
             else:
                 for c in range(4):
                     st.kappa_prev[c] = st.learned[c]
