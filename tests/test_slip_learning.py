@@ -489,6 +489,39 @@ def test_a_turn_of_more_than_pi_between_fixes_teaches_the_true_factors() -> None
     np.testing.assert_allclose(jp_r @ (est.kappa * w), 0.95 * (jp_r @ w), atol=2e-3 * 1e-3)
 
 
+@pytest.mark.parametrize("period", [3.0, 10.0])
+def test_the_paper_learner_on_a_circle_learns_the_common_factor(period: float) -> None:
+    """Every wheel 5 % short on a circle at 0.5 m/s and 1 rad/s, exact fixes every
+    ``period`` s (2.85 and 9.5 rad of turn between them): a common factor scales the whole
+    twist, so kappa = 0.95 makes the odometry exact. The paper's projection on the kappa = 1
+    chord (Φ·1) reads the turn a factor gives the path as a change of length: it crept from
+    0.989 to 0.962 over six 3 s intervals and stayed at 1.0 with 10 s ones (checked on the
+    code before the heading coupling). Linearised with the coupling, the first fix gives
+    0.95 to 3e-3 and the next ones to 1e-4."""
+    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+    est = RectifiedOdometry(V, rect, 1e-3)
+    w = inverse(V, (0.5, 0.0, 1.0)) * 1e-3
+    theta = np.zeros(4)
+    v, om = 0.95 * 0.5, 0.95 * 1.0
+    n = round(period / 1e-3)
+    learned = []
+    for k in range(1, 5):
+        for i in range(n * (k - 1) + 1, n * k + 1):
+            theta = theta + w
+            est.encoder(i * 1e-3, theta)
+        t = period * k
+        th = om * t
+        pose = (
+            v / om * math.sin(th),
+            v / om * (1.0 - math.cos(th)),
+            math.remainder(th, 2 * math.pi),
+        )
+        assert est.fix(t, pose)
+        learned.append(est.kappa.copy())
+    np.testing.assert_allclose(learned[0], 0.95, atol=3e-3)
+    np.testing.assert_allclose(np.array(learned[1:]), 0.95, atol=1e-4)
+
+
 @pytest.mark.parametrize("name", [registry.PREVENTIVE_PAPER, registry.PREVENTIVE_PER_WHEEL])
 def test_noisy_fixes_on_a_slip_free_floor_teach_the_odometry_nothing(name: str) -> None:
     """No slip, realistic fixes (10 mm, 0.5 degrees, latency, dropouts, outliers): a kappa
