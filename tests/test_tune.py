@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -192,17 +193,20 @@ def test_default_lowpass_is_the_tuned_law_at_the_vision_period() -> None:
     from mecanum.params import RectificationParams
 
     both = registry.spec(registry.BOTH)
-    assert registry.default_lowpass(both, 3.0) == pytest.approx(0.567 * 3.0**0.146)
-    assert registry.default_lowpass(both, 10.0) == pytest.approx(0.567 * 10.0**0.146)
+    assert registry.default_lowpass(both, 3.0) == pytest.approx(0.03)
+    assert registry.default_lowpass(both, 10.0) == pytest.approx(0.03)
+    # a power law (none is tuned now; ``both`` had 0.567·T_v^0.146)
+    law = replace(both, lowpass_law=(0.5, 0.2))
+    assert registry.default_lowpass(law, 3.0) == pytest.approx(0.5 * 3.0**0.2)
     sym = registry.spec(registry.SYMPTOMATIC)
     assert registry.default_lowpass(sym, 7.0) == pytest.approx(0.03)
     assert registry.default_lowpass(registry.spec(registry.RECTIFIED), 3.0) == 4.0
     unset = RectificationParams()
     assert unset.lowpass_time_constant is None
-    got = registry.rectification_for(both, unset, 6.0).lowpass_time_constant
-    assert got == pytest.approx(0.567 * 6.0**0.146)
+    got = registry.rectification_for(law, unset, 6.0).lowpass_time_constant
+    assert got == pytest.approx(0.5 * 6.0**0.2)
     given = RectificationParams(lowpass_time_constant=2.5)
-    assert registry.rectification_for(both, given, 6.0).lowpass_time_constant == 2.5
+    assert registry.rectification_for(law, given, 6.0).lowpass_time_constant == 2.5
 
 
 def test_a_scenario_without_tf_runs_the_law_of_its_vision_period() -> None:
@@ -215,11 +219,11 @@ def test_a_scenario_without_tf_runs_the_law_of_its_vision_period() -> None:
         "estimator": {"kind": "both"},
     }
     sc = from_dict(base)
-    assert sc.effective_rectification().lowpass_time_constant == pytest.approx(0.567)
-    explicit = dict(base, rectification={"lowpass_time_constant": 0.567})
-    # the run with T_f unset is the run with the law's T_f written out
+    assert sc.effective_rectification().lowpass_time_constant == pytest.approx(0.03)
+    explicit = dict(base, rectification={"lowpass_time_constant": 0.03})
+    # the run with T_f unset is the run with the tuned T_f written out
     a = simulate(sc).metrics
-    b = simulate(from_dict({**explicit, "rectification": {"lowpass_time_constant": 0.567}}))
+    b = simulate(from_dict({**explicit, "rectification": {"lowpass_time_constant": 0.03}}))
     assert a == b.metrics
 
 
@@ -232,15 +236,12 @@ def test_the_documented_law_is_the_one_the_estimators_use() -> None:
         (Path(__file__).resolve().parents[1] / "docs" / "tune" / "law.json").read_text()
     )
     assert doc["param"] == TF and doc["over"] == TV and doc["relative_to"] == "oracle"
-    law = doc["laws"]["both"]
-    a, b = registry.TUNED_LOWPASS[registry.BOTH]
-    assert a == pytest.approx(law["a"], abs=5e-4) and b == pytest.approx(law["b"], abs=5e-4)
-    for name in (registry.SYMPTOMATIC, registry.BOTH_PAPER):
+    for name in (registry.SYMPTOMATIC, registry.BOTH_PAPER, registry.BOTH):
         fitted = doc["laws"][name]
-        assert fitted["a"] is None  # no interior optimum: the grid's shortest T_f everywhere
-        shortest = {o["grid"] for o in fitted["optima"]}
-        assert registry.TUNED_LOWPASS[name] == (min(shortest), 0.0)
-        assert all(o["edge"] for o in fitted["optima"])
+        assert fitted["a"] is None  # no law: the grid's shortest T_f wins (nearly) everywhere
+        edge = [o["grid"] for o in fitted["optima"] if o["edge"]]
+        assert len(edge) >= len(fitted["optima"]) - 1
+        assert registry.TUNED_LOWPASS[name] == (min(edge), 0.0)
 
 
 def test_tune_refuses_workers_with_a_scheduler(tmp_path, capsys) -> None:
@@ -275,7 +276,7 @@ def test_the_controller_takes_its_tf_from_the_law_at_its_vision_period() -> None
     v, timing = VehicleParams(), TimingParams()
     for period in (1.0, 10.0):
         ctl = Controller(v, estimator="both", vision_period=period)
-        tf = 0.567 * period**0.146
+        tf = 0.03  # the tuned T_f, at every vision period
         alpha = float(ctl.record.estimator.cfg[0]["alpha"])
         assert alpha == pytest.approx(-math.expm1(-timing.encoder_period / tf), rel=1e-12)
     given = Controller(

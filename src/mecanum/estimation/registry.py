@@ -98,7 +98,7 @@ DEFAULT = ODOMETRY
 """The estimator of a scenario that names none."""
 
 TUNED_LOWPASS: dict[str, tuple[float, float]] = {
-    BOTH: (0.567, 0.146),
+    BOTH: (0.03, 0.0),
     BOTH_PAPER: (0.03, 0.0),
     SYMPTOMATIC: (0.03, 0.0),
 }
@@ -112,10 +112,14 @@ floor too, three vision seeds each), as measured by::
         --over vision.period=1,2,3,6,10 --set vision.seed=0:3 \
         --estimator both,both-paper,symptomatic --out results/tune
 
-(docs/tune/: tune.md and law.json). ``both``: the power law through its interior optima
-(weak: R² 0.05, the scores are flat within ~10 % from 0.03 s to 1 s). ``symptomatic`` and
-``both-paper`` have no interior optimum: the shortest T_f of the grid wins at every T_v (the
-filter costs accuracy and buys smoothness), so their default is that T_f, for every T_v.
+(docs/tune/: tune.md and law.json). None has a law: the shortest T_f of the grid wins at
+every T_v (``both``: at 1-6 s; at 10 s 0.3 s scores 1.6 % better), so each default is that
+T_f for every T_v: the filter costs accuracy and buys smoothness, and since the held error
+is the drift models' average of the fixes (``rectification.symptomatic_drift``) the fix
+noise is averaged before the low-pass sees it. ``both`` had a power law, 0.567·T_v^0.146
+(0.666 s at 3 s), from the estimators of an earlier version; re-run on this version its
+score at T_v = 3 s is 2.07 at 0.03 s against 2.37 at 0.666 s (at 10 s 11.48 against
+11.19: the long fix period is where a slower filter still pays, by 2.5 %).
 """
 
 LOWPASS_FALLBACK = 4.0
