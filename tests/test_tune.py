@@ -135,6 +135,7 @@ def test_tune_end_to_end_matches_independent_simulations(tmp_path, capsys) -> No
     out = tmp_path / "out"
     code = cli.main(
         [
+            "-q",
             "tune",
             str(path),
             "--param",
@@ -166,6 +167,10 @@ def test_tune_end_to_end_matches_independent_simulations(tmp_path, capsys) -> No
     assert float(row["score"]) == pytest.approx(mine / oracle, rel=1e-12)
     doc = json.loads((out / "law.json").read_text())
     assert doc["param"] == TF and doc["over"] == TV and "symptomatic" in doc["laws"]
+    # the report names the command as given, global options included
+    assert (
+        f"Produced by `mecanum -q tune {path} --param {TF}=0.1,1,4" in (out / "tune.md").read_text()
+    )
 
 
 @pytest.mark.parametrize(

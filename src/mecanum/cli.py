@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import shlex
 import signal
 import sys
 import warnings
@@ -267,7 +268,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         metric=args.metric,
         relative_to=relative,
     )
-    command = "mecanum " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else "mecanum tune"
+    command = shlex.join(["mecanum", *getattr(args, "words", ["tune"])])
     engine = tune.sweep_engine(args.scheduler, args.workers, spec)
     report = tune.run(
         args.scenario, spec, args.out, command=command, engine=engine, progress=_progress
@@ -512,10 +513,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (see the module docstring)."""
     parser = build_parser()
+    words = list(sys.argv[1:] if argv is None else argv)
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(words)
     except SystemExit as exc:  # --help, --version, usage errors
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    args.words = words  # the command as given (global options included), for the reports
     from . import output
 
     global _progress
