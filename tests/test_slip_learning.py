@@ -565,7 +565,7 @@ def test_on_a_quiet_floor_the_fixes_noise_is_averaged_away() -> None:
     fixes): the paper's held error is the last fix's error (-10 mm); each drift model is the
     scalar Kalman filter of its drift over the motion budget (sqrt(2) x the 1.2 m driven per
     interval: the four wheels' travel, each along its roller direction), and the quiet
-    floor's (drift 1e-4: gain below 1e-3) is handed out: its likelihood (S ~ R) beats the
+    floor's (drift 1e-5: gain below 1e-4) is handed out: its likelihood (S ~ R) beats the
     slipping floor's (S ~ R + (0.05 x 1.7 m)²)."""
     offsets = [0.01, -0.01] * 4
     rect = RectificationParams(symptomatic=True)
@@ -574,7 +574,7 @@ def test_on_a_quiet_floor_the_fixes_noise_is_averaged_away() -> None:
     st = avg.record.state[0]
     assert paper.record.state[0]["held"][0] == pytest.approx(-0.01, abs=1e-9)
     budget = math.sqrt(2.0) * 1.2
-    quiet = _scalar_kalman(offsets, 1e-4, budget, 1e-4)
+    quiet = _scalar_kalman(offsets, 1e-5, budget, 1e-4)
     slipping = _scalar_kalman(offsets, 0.05, budget, 1e-4)
     assert abs(quiet) < 2e-5  # 10 mm fixes: 0.02 mm
     assert st["held_avg"][0, 0] == pytest.approx(quiet, abs=1e-9)

@@ -469,7 +469,7 @@ class RectificationParams:
     validate_kappa: bool = True
     validation_forgetting: float = 0.8
     mean_gain: float = 0.2
-    symptomatic_drift: float = 0.0001
+    symptomatic_drift: float = 1e-5
 
     def __post_init__(self) -> None:
         if not isinstance(self.validate_kappa, bool):

@@ -29,8 +29,10 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
 - symptomatic: e_k = p_vis(t_k) - p_odo(t_k) (odometry looked up at the fix's own time:
   latency compensated; heading part wrapped) becomes the held error (the paper's form,
   ``symptomatic_drift = 0``); by default (beyond the paper) the low-pass follows instead the
-  average of the e_k that two drift models give, a quiet floor (``symptomatic_drift``, 1e-4
-  of the motion budget) and a slipping one (``gate_drift``): each a Kalman filter per axis on
+  average of the e_k that two drift models give, a quiet floor (``symptomatic_drift``, 1e-5
+  of the motion budget; 1e-4 before: traction plant, realistic fixes, 7.39 -> 7.24 mm
+  against odometry's 7.24, MuJoCo `both` 36.5 -> 30.3, symptomatic alone 28.0 -> 30.3) and a
+  slipping one (``gate_drift``): each a Kalman filter per axis on
   the odometry's error (random walk of that drift between fixes, the camera's noise), the
   likelier on the recent fixes handed out (:func:`_averaging_update`). Measured, realistic
   fixes (10 mm, 0.5 degrees; ``benchmarks/slip_learning.py``, seeds 200-209): on a slip-free
