@@ -465,47 +465,18 @@ def test_the_learners_regression_includes_the_heading_a_factor_turns() -> None:
     assert np.abs(phi[:2] - fd[:2]).max() > 0.5
 
 
-def test_a_turn_of_more_than_pi_between_fixes_teaches_the_true_factors() -> None:
-    """Every wheel 5 % short on a circle at 0.5 m/s and 1 rad/s, an exact fix every 10 s,
-    heading wrapped: between two fixes the vehicle turns 9.5 rad. The fixes' heading change
-    is taken nearest the odometry's (a wrapped one left a 2 pi misfit the learner fitted
-    with a front/rear split at its step limit): the per-wheel learner's factors give the
-    true twist (with one wheel-rate pattern all the way, the factors along the Jacobian's
-    null direction stay unobservable; the twist they give is what the fixes teach)."""
-    rect = RectificationParams(preventive="per-wheel", gate_chi2=1e6)
-    est = RectifiedOdometry(V, rect, 1e-3)
-    w = inverse(V, (0.5, 0.0, 1.0)) * 1e-3
-    theta = np.zeros(4)
-    v, om = 0.95 * 0.5, 0.95 * 1.0  # the true twist: every wheel's effect 5 % short
-    for k in range(1, 7):
-        for i in range(10000 * (k - 1) + 1, 10000 * k + 1):
-            theta = theta + w
-            est.encoder(i * 1e-3, theta)
-        t = 10.0 * k
-        th = om * t
-        wrapped = math.remainder(th, 2 * math.pi)
-        assert est.fix(t, (v / om * math.sin(th), v / om * (1.0 - math.cos(th)), wrapped))
-    jp_r = jacobian_pinv(V) * V.wheel_radius
-    np.testing.assert_allclose(jp_r @ (est.kappa * w), 0.95 * (jp_r @ w), atol=2e-3 * 1e-3)
-
-
-@pytest.mark.parametrize("period", [3.0, 10.0])
-def test_the_paper_learner_on_a_circle_learns_the_common_factor(period: float) -> None:
-    """Every wheel 5 % short on a circle at 0.5 m/s and 1 rad/s, exact fixes every
-    ``period`` s (2.85 and 9.5 rad of turn between them): a common factor scales the whole
-    twist, so kappa = 0.95 makes the odometry exact. The paper's projection on the kappa = 1
-    chord (Φ·1) reads the turn a factor gives the path as a change of length: it crept from
-    0.989 to 0.962 over six 3 s intervals and stayed at 1.0 with 10 s ones (checked on the
-    code before the heading coupling). Linearised with the coupling, the first fix gives
-    0.95 to 3e-3 and the next ones to 1e-4."""
-    rect = RectificationParams(preventive="paper", gate_chi2=1e6)
+def _circle_drive(preventive: str, period: float, fixes: int):
+    """Every wheel 5 % short on a circle at 0.5 m/s and 1 rad/s (the true twist is 0.95 x the
+    wheels' one), an exact fix every ``period`` s, its heading wrapped to ±pi. Returns the
+    wheel increment per 1 ms sample and the kappa in use after each fix."""
+    rect = RectificationParams(preventive=preventive, gate_chi2=1e6)
     est = RectifiedOdometry(V, rect, 1e-3)
     w = inverse(V, (0.5, 0.0, 1.0)) * 1e-3
     theta = np.zeros(4)
     v, om = 0.95 * 0.5, 0.95 * 1.0
     n = round(period / 1e-3)
-    learned = []
-    for k in range(1, 5):
+    kappas = []
+    for k in range(1, fixes + 1):
         for i in range(n * (k - 1) + 1, n * k + 1):
             theta = theta + w
             est.encoder(i * 1e-3, theta)
@@ -517,7 +488,32 @@ def test_the_paper_learner_on_a_circle_learns_the_common_factor(period: float) -
             math.remainder(th, 2 * math.pi),
         )
         assert est.fix(t, pose)
-        learned.append(est.kappa.copy())
+        kappas.append(est.kappa.copy())
+    return w, kappas
+
+
+def test_a_turn_of_more_than_pi_between_fixes_teaches_the_true_factors() -> None:
+    """Every wheel 5 % short on a circle, an exact fix every 10 s, heading wrapped: between
+    two fixes the vehicle turns 9.5 rad. The fixes' heading change is taken nearest the
+    odometry's (a wrapped one left a 2 pi misfit the learner fitted with a front/rear split
+    at its step limit): the per-wheel learner's factors give the true twist (with one
+    wheel-rate pattern all the way, the factors along the Jacobian's null direction stay
+    unobservable; the twist they give is what the fixes teach)."""
+    w, kappas = _circle_drive("per-wheel", 10.0, 6)
+    jp_r = jacobian_pinv(V) * V.wheel_radius
+    np.testing.assert_allclose(jp_r @ (kappas[-1] * w), 0.95 * (jp_r @ w), atol=2e-3 * 1e-3)
+
+
+@pytest.mark.parametrize("period", [3.0, 10.0])
+def test_the_paper_learner_on_a_circle_learns_the_common_factor(period: float) -> None:
+    """Every wheel 5 % short on a circle, exact fixes every ``period`` s (2.85 and 9.5 rad of
+    turn between them): a common factor scales the whole twist, so kappa = 0.95 makes the
+    odometry exact. The paper's projection on the kappa = 1 chord (Φ·1) reads the turn a
+    factor gives the path as a change of length: it crept from 0.989 to 0.962 over six 3 s
+    intervals and stayed at 1.0 with 10 s ones (checked on the code before the heading
+    coupling). Linearised with the coupling, the first fix gives 0.95 to 3e-3 and the next
+    ones to 1e-4."""
+    _, learned = _circle_drive("paper", period, 4)
     np.testing.assert_allclose(learned[0], 0.95, atol=3e-3)
     np.testing.assert_allclose(np.array(learned[1:]), 0.95, atol=1e-4)
 

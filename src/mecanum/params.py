@@ -404,16 +404,16 @@ class RectificationParams:
     each fix is taken nearly whole (:mod:`mecanum.estimation.rectification`).
 
     Preventive: the effective-radius factors kappa = 1 - beta are learned from the fixes and
-    used in the odometry and in the inverse kinematics. ``paper``: one beta for all wheels by
-    least squares over the interval between fixes (skipped when the odometry travelled less
-    than ``min_travel`` m; in both modes such an interval does not enter the validation);
-    ``per-wheel``: recursive least squares with forgetting factor ``forgetting`` and a
-    covariance bound ``covariance_limit`` (regularises towards the previous estimate) on the
-    interval's displacement linearised at the kappa in use, the heading a factor turns
-    included; ``initial_covariance`` is the prior variance of each factor,
-    ``measurement_sigma`` (m) the standard deviation of one displacement component of a fix
-    (or the camera's own, when larger)
-    (the heading row is scaled by ``heading_weight`` m/rad). kappa stays in
+    used in the odometry and in the inverse kinematics. Both learners fit the interval's
+    displacement linearised at the kappa in use, the heading a factor turns included.
+    ``paper``: one beta for all wheels by least squares over the interval between fixes
+    (skipped when the odometry travelled less than ``min_travel`` m; in both modes such an
+    interval does not enter the validation); ``per-wheel``: recursive least squares with
+    forgetting factor ``forgetting`` and a covariance bound ``covariance_limit``
+    (regularises towards the previous estimate); ``initial_covariance`` is the prior
+    variance of each factor, ``measurement_sigma`` (m) the standard deviation of one
+    displacement component of a fix (or the camera's own, when larger; the heading row is
+    scaled by ``heading_weight`` m/rad). kappa stays in
     [``kappa_min``, ``kappa_max``]; ``smoothing`` in (0, 1]
     is the fraction of each paper-mode update applied. An interval whose redundancy residual
     exceeded, over a block of ``skid_window`` s, ``skid_threshold`` times the mean wheel
