@@ -100,6 +100,9 @@ def test_bad_parameters_are_mecanum_errors() -> None:
         Controller({"mass": 100})  # type: ignore[arg-type]
     with pytest.raises(MecanumError, match=r"^output"):
         Controller(V, output="volts")
+    for h in (float("nan"), 1e9, 0.0, -1.0, "2"):
+        with pytest.raises(MecanumError, match=r"^history_s"):
+            Controller(V, history_s=h)  # type: ignore[arg-type]
 
 
 def _still(ctl: Controller, n: int, fix_at: dict[int, tuple], t0: float | None = None):
@@ -116,6 +119,51 @@ def test_future_fixes_are_rejected_and_counted() -> None:
     assert ctl.counters["future_fixes"] == 1
     assert ctl.counters["fixes_used"] == 1
     assert abs(ctl.estimate[0]) < 0.011  # the 0.5 m future fix never acted
+
+
+@pytest.mark.parametrize("estimator", ["preventive-paper", "preventive-per-wheel", "both"])
+def test_a_stray_re_anchor_is_undone_by_the_next_true_fix(estimator: str) -> None:
+    """Holding the origin with exact fixes every 0.5 s: three 1 m outliers rejected, a
+    0.2 m one re-anchors by force, the next true fix rolls it back. The re-anchor moved the
+    odometry itself, so the rollback has to move it back: before, the preventive-only
+    rectifiers (whose estimate is the odometry) stayed 0.2 m off for good with every later
+    fix counted as used, and ``both`` took 20 s to creep back."""
+    outliers = {1000: (1, 0, 0), 1500: (-1, 0, 0), 2000: (0, 1, 0), 2500: (0.2, 0, 0)}
+    ctl = Controller(V, estimator=estimator)
+    plant = KinematicSlipPlant(V, slip.none(), T)
+    for i in range(6000):
+        fix = None
+        if i and i % 500 == 0:
+            fix = (i * T, plant.pose + np.array(outliers.get(i, (0, 0, 0))))
+        plant.step(
+            ctl.tick(plant.wheel_angles, plant.wheel_rates, np.zeros(3), np.zeros(3), fix=fix), T
+        )
+    assert ctl.counters["reanchors"] == 1 and ctl.counters["rollbacks"] == 1
+    assert np.hypot(*plant.pose[:2]) < 1e-3, plant.pose
+
+
+def test_a_fix_out_of_range_is_dropped_and_counted() -> None:
+    """A finite but absurd fix (1e200 m) never reaches the estimator: the Kalman filter,
+    re-anchored onto it by force after three rejections, was NaN for good."""
+    ctl = Controller(V, estimator="kalman")
+    fixes = {100: (0.1, (5.0, 0, 0)), 200: (0.2, (-5.0, 0, 0)), 300: (0.3, (0, 5.0, 0))}
+    fixes[400] = (0.4, (1e200, 0.0, 0.0))
+    fixes.update({k: (k * T, (0.0, 0.0, 0.0)) for k in range(500, 1500, 100)})
+    _still(ctl, 1500, fixes)
+    assert ctl.counters["bad_fixes"] == 1
+    assert np.all(np.abs(ctl.estimate) < 1e-3), ctl.estimate
+    with pytest.raises(MecanumError, match=r"^fix: expected finite numbers, \|x\|"):
+        Controller(V, on_bad_input="raise").tick(
+            np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), fix=(0.0, (1e7, 0.0, 0.0))
+        )
+
+
+def test_an_out_of_range_reference_is_named() -> None:
+    for name in ("r", "r_dot"):
+        args = {"r": np.zeros(3), "r_dot": np.zeros(3)}
+        args[name] = np.array([1e13, 0.0, 0.0])
+        with pytest.raises(MecanumError, match=f"^{name}: 1 tick"):
+            Controller(V, on_bad_input="raise").tick(np.zeros(4), np.zeros(4), **args)
 
 
 def test_fix_times_are_on_the_users_clock_when_t_is_given() -> None:

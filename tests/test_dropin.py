@@ -152,3 +152,36 @@ def test_the_fixes_choose_the_model() -> None:
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), kalman=KalmanParams()
     )
     assert set(_drive_slips(given, [(0.3, 3.0)], 0.0)) == {"given"}
+
+
+@pytest.mark.parametrize("what", ["wheel", "gyro", "fix", "fix_std0", "fix_stdnan", "fix_far"])
+def test_one_bad_reading_or_fix_never_poisons_it(what: str) -> None:
+    """One NaN wheel position or gyro angle, one NaN or 1e200 m fix, or zero / NaN standard
+    deviations: dropped and counted; the estimate stays on the true path (each made it NaN
+    for good; WPILib's own estimator survives the NaN gyro only)."""
+    e = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0), _wp(0.0), Pose2d())
+    nan = float("nan")
+    for i in range(1, 3001):
+        t, d = i * 1e-3, i * 1e-3 * 0.5
+        w = _wp(nan) if (what == "wheel" and i == 1000) else _wp(d)
+        g = Rotation2d(nan) if (what == "gyro" and i == 1000) else Rotation2d(0)
+        e.updateWithTime(t, g, w)
+        if i % 500 == 0:
+            pose, std = Pose2d(d, 0, Rotation2d(0)), None
+            if i == 1000:
+                pose = {
+                    "fix": Pose2d(nan, 0, Rotation2d(0)),
+                    "fix_far": Pose2d(1e200, 0, Rotation2d(0)),
+                }.get(what, pose)
+                std = {"fix_std0": (0.0, 0.0, 0.0), "fix_stdnan": (nan,) * 3}.get(what)
+            e.addVisionMeasurement(pose, t, std) if std else e.addVisionMeasurement(pose, t)
+    p = e.getEstimatedPosition()
+    assert abs(p.X() - 1.5) < 1e-3 and abs(p.Y()) < 1e-3, (p.X(), p.Y())
+    bad = e.counters["bad_samples"] + e.counters["bad_fixes"]
+    assert bad == 1
+
+
+def test_a_reset_to_a_non_finite_pose_is_refused() -> None:
+    e = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0), _wp(0.0), Pose2d())
+    with pytest.raises(MecanumError, match=r"^pose"):
+        e.resetPosition(Rotation2d(0), _wp(0.0), Pose2d(float("nan"), 0, Rotation2d(0)))

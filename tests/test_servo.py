@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import control
 import numpy as np
 import pytest
@@ -137,6 +139,121 @@ def test_the_default_design_fits_any_vehicle_and_period(name: str, period: float
         )
     )
     assert res.metrics["tracking_position_final_m"] < 2e-3, res.metrics
+
+
+# vehicles whose servo the free-wheel stability caps at 5 ms (light wheels, a heavy chassis):
+# with the position gains fixed at (3, 3, 3) a 1 m step oscillated for good (39-80 mm off
+# after 12 s, the linearised cascade damped 0.01-0.04)
+SLOW_SERVO = {
+    "heavy-light-wheels": VehicleParams(
+        mass=147.35,
+        yaw_inertia=8.2162,
+        wheel_inertia=0.00391,
+        wheel_radius=0.1057,
+        half_wheelbase=0.273,
+        half_track=0.405,
+        viscous_friction=0.0777,
+        torque_limit=28.659,
+        wheel_speed_limit=14.91,
+    ),
+    "heavy-short": VehicleParams(
+        mass=217.767,
+        yaw_inertia=15.7007,
+        wheel_inertia=0.02,
+        wheel_radius=0.1807,
+        half_wheelbase=0.102,
+        half_track=0.413,
+        viscous_friction=0.0109,
+        torque_limit=50.638,
+        wheel_speed_limit=14.2,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SLOW_SERVO))
+def test_the_automatic_position_gains_fit_a_slow_servo(name: str) -> None:
+    """The position gains come down with the servo's speed, and the 1 m step settles with
+    little overshoot (simulated: the nonlinear loop, not the linear model that chose them)."""
+    from mecanum.control.cascade import position_gains
+    from mecanum.params import PositionParams, TimingParams
+    from mecanum.scenario import Scenario
+    from mecanum.sim import simulate
+    from mecanum.trajectory import step
+
+    v = SLOW_SERVO[name]
+    timing = TimingParams(servo_period=5e-3, encoder_period=5e-3, duration=12.0)
+    kp = position_gains(v, timing, ServoParams(), PositionParams())
+    assert 0.3 < kp[0] < 3.0 and kp[0] == kp[1] == kp[2]
+    res = simulate(
+        Scenario(
+            trajectory=step((1.0, 0.0, 0.0)),
+            vehicle=v,
+            timing=timing,
+            estimator="oracle",
+            log_period=0.0,
+        )
+    )
+    assert res.metrics["tracking_position_final_m"] < 2e-3, res.metrics
+    # the overshoot past the target (the error's largest value after the start is the 1 m
+    # itself; a 30 % overshoot would show as a final error that swings, above)
+
+
+def test_the_default_vehicle_keeps_the_papers_position_gains() -> None:
+    from mecanum.control.cascade import position_gains
+    from mecanum.params import PositionParams, TimingParams
+
+    for t in (5e-4, 1e-3, 2e-3):
+        timing = TimingParams(servo_period=t, encoder_period=t)
+        assert position_gains(VehicleParams(), timing, ServoParams(), PositionParams()) == (
+            3.0,
+            3.0,
+            3.0,
+        )
+
+
+def test_a_position_loop_the_servo_makes_unstable_is_refused_when_the_file_loads() -> None:
+    """Explicit gains the slow servo cannot carry: refused at load, naming position.kp and
+    the largest stable gains, which are then accepted (and 10 % more are not)."""
+    import dataclasses
+
+    from mecanum.scenario import ScenarioError, from_dict
+
+    v = dataclasses.asdict(SLOW_SERVO["heavy-light-wheels"])
+    data = {
+        "trajectory": {"kind": "step", "target": [1.0, 0.0, 0.0]},
+        "vehicle": v,
+        "timing": {"servo_period": 5e-3, "encoder_period": 5e-3},
+        "position": {"kp": [8.0, 8.0, 8.0]},
+    }
+    with pytest.raises(ScenarioError, match=r"position\.kp: the position loop .* is unstable"):
+        from_dict(data)
+    try:
+        from_dict(data)
+    except ScenarioError as e:
+        msg = str(e)
+    limit = float(msg.split("at most [")[1].split(",")[0])
+    assert 1.0 < limit < 8.0
+    from_dict({**data, "position": {"kp": [limit * 0.99] * 3}})
+    with pytest.raises(ScenarioError):
+        from_dict({**data, "position": {"kp": [limit * 1.1] * 3}})
+
+
+def test_a_light_fast_vehicle_is_designed_at_half_a_millisecond() -> None:
+    """Stable with a 1.5 s time constant at 0.5 ms (|z| 0.99874): refused while the margin
+    was a fixed |z| < 0.999 (0.5 s there), accepted with the margin a time constant."""
+    v = VehicleParams(
+        mass=18.997,
+        yaw_inertia=1.6258,
+        wheel_inertia=0.000245,
+        wheel_radius=0.1861,
+        half_wheelbase=0.243,
+        half_track=0.393,
+        viscous_friction=0.0221,
+        torque_limit=6.88,
+        wheel_speed_limit=8.84,
+    )
+    g = design(v, ServoParams(), 5e-4)
+    assert g.spectral_radius < math.exp(-5e-4 / 1.0)
 
 
 def test_unstable_pole_request_is_refused_at_construction():

@@ -152,7 +152,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_model(args: argparse.Namespace) -> int:
     from . import _checks, model_info
-    from .params import ServoParams, VehicleParams
+    from .params import RANGES, ServoParams, VehicleParams
 
     vehicle, servo, period, source, period_from = VehicleParams(), ServoParams(), 1e-3, None, ""
     if args.scenario is not None:
@@ -162,7 +162,8 @@ def _cmd_model(args: argparse.Namespace) -> int:
         vehicle, servo, period, source = sc.vehicle, sc.servo, sc.timing.servo_period, args.scenario
         period_from = " (timing.servo_period)"
     if args.period is not None:
-        period, period_from = _checks.positive("--period", args.period), " (--period)"
+        lo, hi, _ = RANGES["timing.servo_period"]  # the range a scenario file has
+        period, period_from = _checks.bounded("--period", args.period, lo, hi, "s"), " (--period)"
     model_info.report(
         vehicle,
         servo,

@@ -247,7 +247,8 @@ class ServoParams:
 
     ``design="lq"``: discrete LQ on the reduced augmented model (theta_dot, z) with diagonal
     weights ``q_velocity`` on each wheel-rate error state ((rad/s)^-2), ``q_integral`` on each
-    integrator state ((rad)^-2: z is summed rad/s over samples, i.e. rad / T_s) and
+    integrator state ((rad/s)^-2: z sums the wheel-rate error over the samples, so it is in
+    rad/s and T_s·z is the error's integral in rad) and
     ``r_torque`` on each torque ((N·m)^-2; None: chosen for the vehicle and the period, see
     :func:`mecanum.control.servo.auto_r_torque`). ``design="poles"``: the closed-loop poles of the
     reduced augmented system (z-plane): 8 values, or 2 values each used for all four wheels.
@@ -289,20 +290,25 @@ class PositionParams:
     limited to ``speed_limit`` in norm and the yaw rate to ``yaw_rate_limit``.
     """
 
-    kp: tuple[float, float, float] = (3.0, 3.0, 3.0)
-    """Proportional gains on x, y, theta errors, 1/s."""
+    kp: tuple[float, float, float] | None = None
+    """Proportional gains on x, y, theta errors, 1/s. None (the default): automatic,
+    :data:`~mecanum.control.cascade.KP_NOMINAL` (3, 3, 3) scaled down together until the
+    linearised cascade with the servo is damped at least
+    :data:`~mecanum.control.cascade.ZETA_MIN` (:func:`~mecanum.control.cascade.position_gains`):
+    (3, 3, 3) for the design reference's vehicle at 0.5-2 ms, lower where the servo is slow
+    (light wheels, long servo periods)."""
     speed_limit: float = 0.5
     """Largest commanded translation speed, m/s."""
     yaw_rate_limit: float = 1.0
     """Largest commanded yaw rate, rad/s."""
 
     def __post_init__(self) -> None:
-        if len(self.kp) != 3:
+        if self.kp is not None and len(self.kp) != 3:
             raise MecanumError(
                 f"position.kp: expected 3 gains [kx, ky, kth], got {_checks.show(self.kp)}"
             )
         check_ranges(self, "position")
-        for i, k in enumerate(self.kp):
+        for i, k in enumerate(self.kp or ()):
             _checks.nonnegative(f"position.kp[{i}]", k)
         _checks.positive("position.speed_limit", self.speed_limit)
         _checks.positive("position.yaw_rate_limit", self.yaw_rate_limit)

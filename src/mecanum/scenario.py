@@ -26,6 +26,7 @@ from . import calibration as calibration_module
 from . import slip as slip_module
 from . import trajectory as trajectory_module
 from .calibration import Calibration
+from .control.cascade import position_gains
 from .control.servo_design import design
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
@@ -379,6 +380,11 @@ def _checker_for(tp: object) -> _Checker:
         return _number_list
     if origin in (Union, types.UnionType) and set(args) == {float, type(None)}:
         return _optional_number
+    if origin in (Union, types.UnionType) and len(args) == 2 and type(None) in args:
+        # an optional list (omitted: automatic; a file cannot spell None)
+        inner = next(a for a in args if a is not type(None))
+        if get_origin(inner) is tuple:
+            return _number_list
     raise TypeError(f"no scenario-file type check for field type {tp!r}")
 
 
@@ -928,9 +934,12 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             )
 
     servo: ServoParams | None = params["servo"]
+    position_p: PositionParams | None = params["position"]
     if servo is not None and params["vehicle"] is not None and timing is not None:
+        designed = False
         try:  # a refused servo design is a problem of the file, not of the run
             design(params["vehicle"], servo, timing.servo_period)
+            designed = True
         except MecanumError as exc:
             out.add(str(exc))
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
@@ -938,6 +947,11 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
                 f"servo.design: no servo can be designed for this vehicle at timing.servo_period "
                 f"= {timing.servo_period:g} s ({type(exc).__name__}: {_checks.show(str(exc))})"
             )
+        if designed and position_p is not None:
+            try:  # and so is a position loop the servo makes unstable
+                position_gains(params["vehicle"], timing, servo, position_p)
+            except MecanumError as exc:
+                out.add(str(exc))
 
     vision_p: VisionParams | None = params["vision"]
     faults_p: FaultParams | None = params["faults"]

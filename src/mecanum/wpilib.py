@@ -140,6 +140,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         self._history = float(history_s)
         self._fix = np.zeros(FIX_SIZE)
         self._out = np.zeros(3)
+        self._bad = {"bad_samples": 0, "bad_fixes": 0}
         self.resetPosition(gyroAngle, wheelPositions, initialPose)
 
     @staticmethod
@@ -147,9 +148,17 @@ class SlipAwareMecanumDrivePoseEstimator:
         return np.array([wp.frontLeft, wp.frontRight, wp.rearLeft, wp.rearRight], dtype=float)
 
     def resetPosition(self, gyroAngle, wheelPositions, pose) -> None:
-        """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept)."""
+        """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept).
+        Non-finite or out-of-range values are a MecanumError naming the argument (a reset
+        is the program's, not a sensor's)."""
         old = getattr(self, "_models", None)
         p0 = (pose.X(), pose.Y(), pose.rotation().radians())
+        if not _pose_ok(np.array(p0)):
+            raise MecanumError(f"pose: expected a finite pose within {POSE_BOUND:g} m, got {p0}")
+        if not _wheels_ok(self._positions(wheelPositions)):
+            raise MecanumError("wheelPositions: expected finite wheel positions")
+        if not np.isfinite(gyroAngle.radians()):
+            raise MecanumError("gyroAngle: expected a finite angle")
         self._models = {}
         for name, params in self._params.items():
             est = make_kalman(params, 1.0, 1e-3, self._history, p0, self._positions(wheelPositions))
@@ -166,16 +175,24 @@ class SlipAwareMecanumDrivePoseEstimator:
     def updateWithTime(self, currentTime: float, gyroAngle, wheelPositions):
         """One odometry sample at ``currentTime`` s: returns the estimated ``Pose2d``."""
         t = float(currentTime)
+        wheels = self._positions(wheelPositions)
+        heading = gyroAngle.radians() - self._gyro0
+        if not (np.isfinite(t) and _wheels_ok(wheels)):
+            # a sample that cannot be placed: skipped (the next good one carries the motion)
+            self._bad["bad_samples"] += 1
+            return self.getEstimatedPosition()
         if self._t is not None and not t > self._t:
             return self.getEstimatedPosition()
         if self._t is None:
             self._t0 = t
         self._t = t
-        wheels = self._positions(wheelPositions)
-        heading = gyroAngle.radians() - self._gyro0
+        gyro_ok = bool(np.isfinite(heading) and abs(heading) <= HEADING_BOUND)
+        if not gyro_ok:  # the wheels still count; the heading measurement is missing
+            self._bad["bad_samples"] += 1
         for est in self._models.values():
             kalman_encoder(est, self._jp, t - self._t0 + 1e-3, wheels)
-            kalman_heading(est, heading, self._gyro_var)
+            if gyro_ok:
+                kalman_heading(est, heading, self._gyro_var)
         return self.getEstimatedPosition()
 
     def update(self, gyroAngle, wheelPositions):
@@ -184,18 +201,28 @@ class SlipAwareMecanumDrivePoseEstimator:
         return self.updateWithTime(time.monotonic(), gyroAngle, wheelPositions)
 
     def addVisionMeasurement(self, visionRobotPose, timestamp: float, stdDevs=None) -> None:
-        """A fix of the pose taken at ``timestamp`` s (same clock as the updates)."""
-        if stdDevs is not None:
-            s = [float(v) for v in stdDevs]
+        """A fix of the pose taken at ``timestamp`` s (same clock as the updates). A fix
+        with a non-finite or out-of-range pose or timestamp, or standard deviations that are
+        not finite and positive, is dropped and counted (``bad_fixes``): one such fix made
+        the estimate NaN for good."""
+        p = visionRobotPose
+        z = np.array([p.X(), p.Y(), p.rotation().radians()])
+        s = None if stdDevs is None else [float(v) for v in stdDevs]
+        if not (
+            _pose_ok(z)
+            and np.isfinite(float(timestamp))
+            and (s is None or (len(s) == 3 and all(np.isfinite(v) and v > 0 for v in s)))
+        ):
+            self._bad["bad_fixes"] += 1
+            return
+        if s is not None:
             for est in self._models.values():
                 cfg = est.cfg[0]
                 cfg["r_xy"] = (0.5 * (s[0] + s[1])) ** 2
                 cfg["r_heading"] = s[2] ** 2
         if self._t is None:
             return
-        p = visionRobotPose
         t = float(timestamp) - self._t0 + 1e-3
-        z = np.array([p.X(), p.Y(), p.rotation().radians()])
         put_fix(self._fix, t, *z)
         for name, est in self._models.items():
             ll = _log_likelihood(est, t, z)
@@ -226,14 +253,38 @@ class SlipAwareMecanumDrivePoseEstimator:
     @property
     def counters(self) -> dict[str, int]:
         """Fixes used, refused by the gate, too late for the history, ... (of the model
-        handed out)."""
-        return record_dict(self._est.counters)
+        handed out), and the samples and fixes dropped as bad input (``bad_samples``,
+        ``bad_fixes``)."""
+        return {**record_dict(self._est.counters), **self._bad}
 
     @property
     def model(self) -> str:
         """The model handed out: ``"still"``, ``"steady"`` or ``"lively"`` (:data:`MODELS`), or
         ``"given"`` with ``kalman=``."""
         return self._active
+
+
+POSE_BOUND = 1e6
+"""|x|, |y| of a fix or a reset pose above this (m) are out of range (as the Controller's)."""
+
+HEADING_BOUND = 1e9
+"""|heading| above this (rad) is out of range."""
+
+WHEEL_BOUND = 1e9
+"""|wheel position| above this (m) is out of range."""
+
+
+def _pose_ok(p: np.ndarray) -> bool:
+    return bool(
+        np.isfinite(p).all()
+        and abs(p[0]) <= POSE_BOUND
+        and abs(p[1]) <= POSE_BOUND
+        and abs(p[2]) <= HEADING_BOUND
+    )
+
+
+def _wheels_ok(w: np.ndarray) -> bool:
+    return bool(np.isfinite(w).all() and (np.abs(w) <= WHEEL_BOUND).all())
 
 
 def _log_likelihood(est, t: float, z: np.ndarray) -> float | None:

@@ -51,6 +51,7 @@ from ..params import (
     TimingParams,
     VehicleParams,
 )
+from .cascade import position_gains
 from .position import position_record, position_step
 from .servo import ServoGains, design, servo_record, servo_step
 
@@ -105,7 +106,9 @@ def make_controller(
     s["jp_r"] = vehicle.wheel_radius * jacobian_pinv(vehicle)
     rec = ControllerRecord(
         schedule=sched,
-        position=position_record(vehicle, position),
+        position=position_record(
+            vehicle, position, position_gains(vehicle, timing, servo, position)
+        ),
         servo=servo_record(gains, vehicle.torque_limit, servo.anti_windup),
         state=new_record(CONTROLLER_STATE_DTYPE),
         estimator=estimator,
@@ -212,7 +215,7 @@ def controller_tick_packed(blob, theta_meas, rate_meas, r, r_dot):
     b = blob[0]
     g = blob.guard[0]
     bad = _take(theta_meas, g.theta, g.angle_bound) + _take(rate_meas, g.rate, g.rate_bound)
-    bad += _take(r, g.r, 1e12) + _take(r_dot, g.r_dot, 1e12)
+    bad += _take(r, g.r, REFERENCE_BOUND) + _take(r_dot, g.r_dot, REFERENCE_BOUND)
     g.bad = bad
     ctl = ControllerRecord(
         blob.schedule, blob.position, blob.servo, blob.state, estimator_from_blob(blob)
@@ -224,6 +227,21 @@ def controller_tick_packed(blob, theta_meas, rate_meas, r, r_dot):
 
 
 BAD_INPUT_MODES = ("hold", "raise")
+
+REFERENCE_BOUND = 1e12
+"""|r|, |r_dot| components above this (m, rad; m/s, rad/s) are out of range: missing."""
+
+POSE_BOUND = 1e6
+"""|x|, |y| of a fix or a given pose above this (m: a thousand kilometres) are out of range:
+the fix is dropped, the pose missing (a re-anchor onto 1e200 m made the Kalman filter NaN
+for good)."""
+
+HEADING_BOUND = 1e9
+"""|theta| of a fix or a given pose above this (rad) is out of range, as for wheel angles."""
+
+
+def _pose_in_range(p: np.ndarray) -> bool:
+    return bool(abs(p[0]) <= POSE_BOUND and abs(p[1]) <= POSE_BOUND and abs(p[2]) <= HEADING_BOUND)
 
 
 class Controller:
@@ -259,7 +277,9 @@ class Controller:
     (default: ideal encoders; give it, or quantisation reads as skids). ``vision_period``
     (s, default 3): the nominal period of your fixes; with ``lowpass_time_constant`` unset
     in ``rectification``, T_f is the estimator's tuned law at that period
-    (:func:`mecanum.estimation.registry.default_lowpass`).
+    (:func:`mecanum.estimation.registry.default_lowpass`). ``history_s`` (s, 1e-3 to 3600,
+    default 2): the span of encoder samples kept so that a late fix is applied at its
+    capture time; a fix older than that is late (counted, not used).
     """
 
     def __init__(
@@ -308,6 +328,9 @@ class Controller:
         ):
             raise MecanumError(f"max_bad_ticks: expected an integer >= 1, got {max_bad_ticks!r}")
         _checks.bounded("vision_period", vision_period, 1e-3, 1e4, "s")
+        # the history holds every encoder sample of that span (a fix older is late): at
+        # least one servo period, at most an hour (1e9 s asked for 7 TiB)
+        history_s = _checks.bounded("history_s", history_s, 1e-3, 3600.0, "s")
         timing = timing or TimingParams()
         self._first_angles = initial_angles is None
         est = make_estimator(
@@ -425,9 +448,12 @@ class Controller:
         fp = self._vector("fix pose", fp, 3)
         if self._t0 is not None:
             tc -= self._t0
-        if not (math.isfinite(tc) and np.isfinite(fp).all()):
+        if not (math.isfinite(tc) and _pose_in_range(fp)):
             if self._raise:
-                raise MecanumError(f"fix: expected finite numbers, got {str(fix)[:80]}")
+                raise MecanumError(
+                    f"fix: expected finite numbers, |x|, |y| <= {POSE_BOUND:g} m and |theta| "
+                    f"<= {HEADING_BOUND:g} rad, got {str(fix)[:80]}"
+                )
             self._extra["bad_fixes"] += 1
             return
         if tc > self.time + self._period:
@@ -458,7 +484,7 @@ class Controller:
             self._take_fix(fix)
         if pose is not None:
             given = self._vector("pose", pose, 3)
-            if np.isfinite(given).all():
+            if _pose_in_range(given):
                 self._given[:] = given
             else:
                 self._extra["bad_samples"] += 1
@@ -477,16 +503,17 @@ class Controller:
             self._extra["bad_samples"] += int(bad)
             self._bad_run += 1
             if self._raise or self._bad_run >= self._max_bad:
+                g = self._blob["guard"][0]
                 which = [
                     name
-                    for name, v in (
-                        ("wheel_angles", theta),
-                        ("wheel_rates", rate),
-                        ("r", r),
-                        ("r_dot", r_dot),
+                    for name, v, bound in (
+                        ("wheel_angles", theta, g["angle_bound"]),
+                        ("wheel_rates", rate, g["rate_bound"]),
+                        ("r", r, REFERENCE_BOUND),
+                        ("r_dot", r_dot, REFERENCE_BOUND),
                     )
-                    if not np.isfinite(v).all()
-                ] or ["wheel_angles/wheel_rates (out of range)"]
+                    if not (np.abs(v) <= bound).all()  # NaN fails too
+                ] or ["wheel_angles/wheel_rates"]
                 raise MecanumError(
                     f"{', '.join(which)}: {self._bad_run} tick(s) in a row with non-finite or "
                     "out-of-range values"

@@ -22,11 +22,8 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from ..dynamics import discretize
-from ..estimation import registry
-from ..kinematics import jacobian, jacobian_pinv
 from ..params import PositionParams, ServoParams, TimingParams, VehicleParams
-from .servo import design
+from .cascade import closed_matrix, lifted_parts, position_gains
 
 
 def lifted_closed_loop(
@@ -35,28 +32,12 @@ def lifted_closed_loop(
     servo: ServoParams,
     position: PositionParams,
 ) -> control.StateSpace:
-    """The closed loop (reference pose r (3,) in, true pose p (3,) out) lifted to T_p."""
-    ts = timing.servo_period
-    n = timing.position_ticks
-    d = discretize(vehicle, ts)
-    g = design(vehicle, servo, ts)
-    z4, i4 = np.zeros((4, 4)), np.eye(4)
-    top = np.hstack([d.A[:, :4], d.A[:, 4:] - d.B @ g.h_rate, d.B @ g.k])
-    bottom = np.hstack([z4, -i4, i4])
-    a1 = np.vstack([top, bottom])
-    b1 = np.vstack([np.zeros((8, 4)), i4])
-    s = np.zeros((12, 12))
-    p = np.eye(12)
-    for _ in range(n):
-        s += p
-        p = a1 @ p
-    c_p = vehicle.wheel_radius * jacobian_pinv(vehicle)  # (3, 4): pose from wheel angles
-    gain = jacobian(vehicle) / vehicle.wheel_radius @ np.diag(position.kp)  # (4, 3)
-    e = np.hstack([i4, z4, z4])  # theta from X
-    a_cl = p - s @ b1 @ gain @ c_p @ e
-    b_cl = s @ b1 @ gain
-    c = c_p @ e
-    return control.ss(a_cl, b_cl, c, np.zeros((3, 3)), timing.position_period)
+    """The closed loop (reference pose r (3,) in, true pose p (3,) out) lifted to T_p (the
+    position gains :func:`position_gains` resolves: the automatic ones when ``kp`` is None)."""
+    lift = lifted_parts(vehicle, timing, servo)
+    kp = position_gains(vehicle, timing, servo, position)
+    b_cl = lift.sb @ lift.j_over_r @ np.diag(kp)
+    return control.ss(closed_matrix(lift, kp), b_cl, lift.c, np.zeros((3, 3)), lift.period)
 
 
 def linear_step_scenario(target=(1.0, 0.0, 0.0), duration: float = 30.0):
@@ -65,6 +46,7 @@ def linear_step_scenario(target=(1.0, 0.0, 0.0), duration: float = 30.0):
     period. Simulate it and compare with ``control.forced_response`` of
     :func:`lifted_closed_loop` on its parameters."""
     from .. import trajectory
+    from ..estimation import registry
     from ..params import VisionParams
     from ..scenario import Scenario
 

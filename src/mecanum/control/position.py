@@ -15,10 +15,11 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
+from ..errors import MecanumError
 from ..geometry import rotate, wrap_angle
 from ..kinematics import desaturate_inplace, jacobian
 from ..layout import new_record, record_dtype
-from ..params import PositionParams, VehicleParams
+from ..params import PositionParams, ServoParams, TimingParams, VehicleParams
 
 POSITION_DTYPE = record_dtype(
     [
@@ -32,11 +33,18 @@ POSITION_DTYPE = record_dtype(
 """The position loop's numbers (one record; see :func:`position_step`)."""
 
 
-def position_record(vehicle: VehicleParams, position: PositionParams) -> np.ndarray:
-    """The :data:`POSITION_DTYPE` record of a vehicle and its position-loop parameters."""
+def position_record(
+    vehicle: VehicleParams, position: PositionParams, kp: object = None
+) -> np.ndarray:
+    """The :data:`POSITION_DTYPE` record of a vehicle and its position-loop parameters;
+    ``kp`` (3,) 1/s overrides ``position.kp`` (the resolved gains when that is None:
+    :func:`mecanum.control.cascade.position_gains`)."""
+    gains = position.kp if kp is None else kp
+    if gains is None:
+        raise MecanumError("position.kp: automatic gains need the servo: resolve them first")
     rec = new_record(POSITION_DTYPE)
     r = rec[0]
-    r["kp"] = np.array(position.kp, dtype=float)
+    r["kp"] = np.array(gains, dtype=float)
     r["speed_limit"] = float(position.speed_limit)
     r["yaw_rate_limit"] = float(position.yaw_rate_limit)
     r["j_over_r"] = jacobian(vehicle) / vehicle.wheel_radius
@@ -68,10 +76,23 @@ def position_step(pos, kappa, k0, r, r_dot, est, ref):
 class PositionController:
     """The outer loop as an object: ``step(r, r_dot, estimate, kappa)`` -> wheel references."""
 
-    def __init__(self, vehicle: VehicleParams, position: PositionParams) -> None:
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        position: PositionParams,
+        timing: TimingParams | None = None,
+        servo: ServoParams | None = None,
+    ) -> None:
+        """``timing`` and ``servo`` (default: their defaults) resolve automatic gains
+        (``position.kp`` None: :func:`mecanum.control.cascade.position_gains`)."""
+        from .cascade import position_gains
+
         self.vehicle = vehicle
         self.position = position
-        self._rec = position_record(vehicle, position)
+        self.kp = position_gains(
+            vehicle, timing or TimingParams(), servo or ServoParams(), position
+        )
+        self._rec = position_record(vehicle, position, self.kp)
 
     def step(
         self, r: object, r_dot: object, estimate: object, kappa: object = (1.0, 1.0, 1.0, 1.0)

@@ -28,12 +28,14 @@ from ..layout import new_record, record_dtype
 from .servo_design import (  # noqa: F401  (the design's names, re-exported)
     R_TORQUE_BASE,
     RADIUS_LIMIT,
+    RADIUS_TIME,
     ServoGains,
     augmented,
     auto_r_torque,
     closed_loop,
     design,
     min_r_torque,
+    radius_limit,
 )
 
 SERVO_DTYPE = record_dtype(

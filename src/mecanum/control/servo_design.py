@@ -69,8 +69,20 @@ def design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoG
     return _design(params, servo, float(period_s))
 
 
-RADIUS_LIMIT = 0.999
-"""The largest |pole| an automatic design accepts (on both models): a margin below 1."""
+RADIUS_TIME = 1.0
+"""The slowest closed-loop time constant, s, an automatic design accepts on both models:
+every |pole| < exp(-T / 1 s) (0.999 at the design reference's 1 ms). A time constant, not a
+fixed z-plane radius: 0.999 meant 0.5 s at 0.5 ms (refusing stable designs) and 5 s at 5 ms
+(accepting a velocity loop far slower than the position loop)."""
+
+RADIUS_LIMIT = math.exp(-1e-3 / RADIUS_TIME)
+"""The radius limit at the design reference's 1 ms period (:func:`radius_limit`)."""
+
+
+def radius_limit(period_s: float) -> float:
+    """The largest |pole| an automatic design accepts at ``period_s`` (s)."""
+    return math.exp(-period_s / RADIUS_TIME)
+
 
 R_TORQUE_BASE = 1e-4
 """The LQ torque weight the automatic design starts from (the design reference's vehicle)."""
@@ -90,16 +102,23 @@ def _lq_poles(params: VehicleParams, servo: ServoParams, period_s: float, r_torq
 
 
 def _radius(params, servo, period_s, r_torque) -> float:
-    _, locked, free = _lq_poles(params, servo, period_s, r_torque)
+    """Largest |pole| of the LQ design with torque weight r over both models; inf when the
+    Riccati solver fails (an ill-conditioned weight: the search goes on past it)."""
+    try:
+        _, locked, free = _lq_poles(params, servo, period_s, r_torque)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+        return math.inf
     return float(max(np.max(np.abs(locked)), np.max(np.abs(free))))
 
 
 def min_r_torque(
-    params: VehicleParams, servo: ServoParams, period_s: float, radius: float = RADIUS_LIMIT
+    params: VehicleParams, servo: ServoParams, period_s: float, radius: float | None = None
 ) -> float:
     """The smallest LQ torque weight (within 10 %) whose design has every pole, locked and
-    free-wheel, inside ``radius`` (a larger r means gentler gains); inf if none up to 1e12x
-    the base."""
+    free-wheel, inside ``radius`` (default :func:`radius_limit`; a larger r means gentler
+    gains); inf if none up to 1e12x the base."""
+    if radius is None:
+        radius = radius_limit(period_s)
     lo = R_TORQUE_BASE * 1e-6
     if _radius(params, servo, period_s, lo) < radius:
         return lo
@@ -122,13 +141,15 @@ def auto_r_torque(params: VehicleParams, servo: ServoParams, period_s: float) ->
     vehicle at 1 ms, unchanged) when that is stable on both models with margin, else twice
     the smallest weight that is (:func:`min_r_torque`): the stiffest servo that stays stable
     when a wheel loses traction and carries only J_w."""
-    if _radius(params, servo, period_s, R_TORQUE_BASE) < RADIUS_LIMIT:
+    if _radius(params, servo, period_s, R_TORQUE_BASE) < radius_limit(period_s):
         return R_TORQUE_BASE
     r = min_r_torque(params, servo, period_s)
     if not math.isfinite(r):
         raise MecanumError(
-            f"servo: no torque weight stabilises this vehicle at timing.servo_period = "
-            f"{period_s} s on the free-wheel model; shorten the period"
+            f"timing.servo_period: no servo torque weight keeps this vehicle's velocity loop "
+            f"stable with margin (every pole inside exp(-T/{RADIUS_TIME:g} s), locked and with "
+            f"a wheel free of the floor, J_w = {params.wheel_inertia:g} kg m^2) at "
+            f"{period_s:g} s; shorten it, or give servo.r_torque"
         )
     return 2.0 * r
 
@@ -140,7 +161,14 @@ def _design(params: VehicleParams, servo: ServoParams, period_s: float) -> Servo
         r_torque = servo.r_torque
         if r_torque is None:
             r_torque = auto_r_torque(params, servo, period_s)
-        gain, _, _ = _lq_poles(params, servo, period_s, r_torque)
+        try:
+            gain, _, _ = _lq_poles(params, servo, period_s, r_torque)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            raise MecanumError(
+                f"servo.r_torque: the LQ design fails with {r_torque:g} for this vehicle at "
+                f"timing.servo_period = {period_s:g} s ({type(exc).__name__}: the Riccati "
+                "equation is ill-conditioned); choose another torque weight"
+            ) from exc
     else:
         poles = list(servo.poles)
         if len(poles) == 2:

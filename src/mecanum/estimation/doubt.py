@@ -236,15 +236,23 @@ def undone_pose(doubt, pose, out):
     if doubt[Doubt.UNDO] < 0.5:
         return False
     b, a = Doubt.BEFORE, Doubt.AFTER
-    dth = doubt[b + 2] - doubt[a + 2]
+    undo_map(doubt[b : b + 3], doubt[a : a + 3], pose, out)
+    return True
+
+
+@njit
+def undo_map(before, after, pose, out):
+    """Undo a jump of a pose from ``before`` to ``after`` (3,) for a pose that has moved on
+    since, to ``pose`` (3,): the motion since ``after``, turned by the heading the jump
+    changed, added to ``before``, into ``out`` (3,) (m, m, rad)."""
+    dth = before[2] - after[2]
     c = math.cos(dth)
     s = math.sin(dth)
-    ex = pose[0] - doubt[a]
-    ey = pose[1] - doubt[a + 1]
-    out[0] = doubt[b] + c * ex - s * ey
-    out[1] = doubt[b + 1] + s * ex + c * ey
+    ex = pose[0] - after[0]
+    ey = pose[1] - after[1]
+    out[0] = before[0] + c * ex - s * ey
+    out[1] = before[1] + s * ex + c * ey
     out[2] = pose[2] + dth
-    return True
 
 
 @njit

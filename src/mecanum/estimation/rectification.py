@@ -129,6 +129,7 @@ from .doubt import (
     mahalanobis_diag,
     on_use,
     remember,
+    undo_map,
     undone_pose,
 )
 from .odometry import clip_kappa
@@ -272,6 +273,10 @@ RECTIFIER_STATE_DTYPE = record_dtype(
         ("undo_P", np.float64, (4, 4)),
         ("undo_prev_pose", np.float64, (3,)),
         ("undo_prev_row", np.float64, (ROW_WIDTH,)),
+        ("nu_undo", np.float64, (3,)),  # scratch: the odometry's pose undone
+        ("undo_shifted", np.float64),  # 1: the last used fix re-anchored (shifted the odometry)
+        ("shift_before", np.float64, (3,)),  # the odometry's pose just before that shift
+        ("shift_after", np.float64, (3,)),  # and just after
         ("undo_held_avg", np.float64, (N_DRIFTS, 3)),
         ("undo_P_avg", np.float64, (N_DRIFTS, 3)),
         ("undo_avg_score", np.float64, (N_DRIFTS,)),
@@ -729,6 +734,8 @@ def rectifier_fix(est, rec):
         # turning every later displacement); the held error restarts at 0 and the correction
         # takes the opposite of the shift, so the estimate does not jump: the low-pass moves
         # it onto the fix (without symptomatic rectification the estimate is the odometry)
+        copy_vec(st.pose, st.shift_before)
+        st.undo_shifted = 1.0
         for j in range(3):
             e = held[j] + nu[j]
             al[j] = e  # the shift, kept for the interval's start row below
@@ -738,11 +745,13 @@ def rectifier_fix(est, rec):
                 st.held_avg[m, j] = 0.0
             if cfg.symptomatic:
                 st.corr[j] -= e
+        copy_vec(st.pose, st.shift_after)
         for m in range(N_DRIFTS):  # the fix's noise is in the shifted odometry now
             st.P_avg[m, 0] = cfg.avg_r_xy
             st.P_avg[m, 1] = cfg.avg_r_xy
             st.P_avg[m, 2] = cfg.avg_r_heading
     else:
+        st.undo_shifted = 0.0
         if st.avg_best >= 0:
             _averaging_update(cfg, st, row, fx, fy, fth)
         # the held error, its heading continuous: the low-pass then turns the short way round
@@ -903,6 +912,21 @@ def _roll_back(cfg, st, nu, v, al):
     copy_mat(st.undo_P_avg, st.P_avg)
     copy_vec(st.undo_avg_score, st.avg_score)
     st.avg_best = st.undo_avg_best
+    if st.undo_shifted > 0.5:
+        # the undone fix re-anchored: it moved the odometry itself (the estimate of a
+        # preventive-only rectifier), not the held error; the odometry goes back too, the
+        # motion since turned by the heading it changed, and the held error keeps the target
+        # at the undone one (the symptomatic correction takes the opposite of the move, so
+        # the estimate does not jump: the low-pass brings it back)
+        d = st.nu_undo
+        undo_map(st.shift_before, st.shift_after, st.pose, d)
+        for j in range(3):
+            dj = d[j] - st.pose[j]
+            st.pose[j] = d[j]
+            st.held[j] -= dj
+            if cfg.symptomatic:
+                st.corr[j] -= dj
+        st.undo_shifted = 0.0
     copy_vec(alt, tgt)  # = pose + the held error as shifted
     return True
 
