@@ -272,3 +272,60 @@ def test_write_run_renders_before_writing(monkeypatch: pytest.MonkeyPatch, tmp_p
     with pytest.raises(RuntimeError):
         output.write_run(object(), tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_model_period_out_of_range(capsys: pytest.CaptureFixture[str]) -> None:
+    """--period has the range timing.servo_period has (1e9 s printed -inf+nanj poles)."""
+    assert cli.main(["model", "--period", "1e9"]) == 2
+    assert capsys.readouterr().err.startswith("mecanum: error: --period: expected a value in")
+
+
+STEP = '[trajectory]\nkind = "step"\ntarget = [0.1, 0.0, 0.0]\n[timing]\nduration = 0.2\n'
+
+
+@pytest.mark.parametrize("name", ["/tmp/abs", "../../escape", "", ".", "x" * 300])
+def test_a_scenario_name_that_is_no_file_name_needs_out(tmp_path: Path, name: str) -> None:
+    """Without --out the run goes to out/<name>: a name that would leave out/ (or be out/
+    itself, or be too long) is refused before anything runs, naming --out."""
+    f = tmp_path / "s.toml"
+    f.write_text(f"name = {json.dumps(name)}\n" + STEP)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    res = run_cli("simulate", str(f), "-q", cwd=cwd)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.startswith("mecanum: error: --out (default out/<scenario name>)")
+    assert list(tmp_path.rglob("metrics.json")) == [] and not (cwd / "out").exists()
+
+
+def test_too_long_an_out_is_refused_before_the_run(tmp_path: Path) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(STEP)
+    assert cli.main(["simulate", str(f), "--out", str(tmp_path / ("y" * 300)), "-q"]) == 2
+
+
+@pytest.mark.parametrize("name", ["metrics.json", "log.csv", "FIXES.CSV"])
+def test_a_calibration_output_named_as_a_run_file_is_refused(tmp_path: Path, name: str) -> None:
+    from mecanum.scenario import ScenarioError, load
+
+    f = tmp_path / "s.toml"
+    f.write_text(STEP + f'[estimator]\nkind = "kalman"\n[output]\ncalibration = "{name}"\n')
+    with pytest.raises(ScenarioError, match=r"output\.calibration: .* is a file of the run"):
+        load(f)
+
+
+def test_calibration_inputs_that_are_no_files(tmp_path: Path) -> None:
+    """An empty name, a device (read without end) and a FIFO (would block) are refused with
+    a clear line, without reading them."""
+    from mecanum.scenario import ScenarioError, load
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for path, why in (
+        ("", "expected a calibration file name"),
+        ("/dev/zero", "regular file"),
+        (str(fifo), "regular file"),
+    ):
+        f = tmp_path / "s.toml"
+        f.write_text(STEP + f'[estimator]\nkind = "kalman"\ncalibration = "{path}"\n')
+        with pytest.raises(ScenarioError, match=f"estimator.calibration: .*{why}"):
+            load(f)

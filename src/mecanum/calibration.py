@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,6 +68,10 @@ class Calibration:
         return json.dumps(data, indent=2) + "\n"
 
 
+MAX_BYTES = 1 << 20
+"""The largest calibration file read (a few hundred bytes is what one holds)."""
+
+
 def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
     """Write ``calibration`` to ``path`` atomically."""
     return atomic_write_text(path, calibration.to_json())
@@ -75,15 +80,28 @@ def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
 def load(path: str | os.PathLike[str]) -> Calibration:
     """Read a calibration file; a :class:`MecanumError` names the file and the field."""
     shown = str(path)
+    if not shown.strip():
+        raise MecanumError(f"expected a calibration file name, got {shown!r}")
     shown = shown if len(shown) <= 80 else shown[:77] + "..."
     try:
         p = Path(path)
+        st = p.stat()
+        if not stat.S_ISREG(st.st_mode):  # a directory, a device, a FIFO (would block)
+            raise MecanumError(f"{shown}: not a calibration file (not a regular file)")
+        if st.st_size > MAX_BYTES:
+            raise MecanumError(
+                f"{shown}: not a calibration file ({st.st_size} bytes, at most {MAX_BYTES})"
+            )
         data = json.loads(p.read_text(encoding="utf-8"))
+    except MecanumError:
+        raise
     except FileNotFoundError:
         raise MecanumError(f"{shown}: no such calibration file") from None
-    except (OSError, ValueError, TypeError) as exc:  # a directory, a bad name, not JSON
-        reason = str(exc).replace(str(path), "...")[:80]
+    except OSError as exc:  # permissions, a bad name: the reason without the path
+        reason = exc.strerror or type(exc).__name__
         raise MecanumError(f"{shown}: not a calibration file ({reason})") from None
+    except (ValueError, TypeError) as exc:  # not UTF-8, not JSON
+        raise MecanumError(f"{shown}: not a calibration file ({str(exc)[:80]})") from None
     p = Path(shown)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise MecanumError(f"{p}: format: expected {FORMAT!r}")

@@ -133,8 +133,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
     if args.out is None:
+        from .errors import MecanumError
         from .output import check_out_dir
 
+        name = scenario.name
+        if (
+            name.strip() in ("", ".", "..")
+            or any(c in name for c in ("/", "\\", "\x00"))
+            or len(name.encode("utf-8", "replace")) > 200
+        ):  # the name is a label; as a directory it would escape out/ or be out/ itself
+            raise MecanumError(
+                f"--out (default out/<scenario name>): the scenario name {name[:60]!r} is not "
+                "a file name; give --out"
+            )
         check_out_dir(out_dir, "--out (default out/<scenario name>)")
     compiling_notice(_progress)
     try:

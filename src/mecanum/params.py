@@ -41,7 +41,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "timing.encoder_period": (1e-5, 100.0, "s"),
     "timing.duration": (1e-6, 86400.0, "s"),
     "servo.q_velocity": (1e-9, 1e9, "(rad/s)⁻²"),
-    "servo.q_integral": (1e-12, 1e9, "rad⁻²"),
+    "servo.q_integral": (1e-12, 1e9, "(rad/s)⁻²"),
     "servo.r_torque": (1e-12, 1e9, "(N·m)⁻²"),
     "position.kp": (0.0, 1e3, "1/s"),
     "position.speed_limit": (1e-6, 1e12, "m/s"),

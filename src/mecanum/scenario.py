@@ -31,6 +31,7 @@ from .control.servo_design import design
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 from .layout import LOG_WIDTH
+from .output import RUN_FILES
 from .params import (
     RANGES,
     EncoderParams,
@@ -896,6 +897,12 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
         out.add(
             "output.calibration: expected a file name (written inside the output directory), "
             f"got {_checks.show(cal_out)}"
+        )
+        cal_out = None
+    elif cal_out is not None and cal_out.lower() in {n.lower() for n in RUN_FILES}:
+        out.add(
+            f"output.calibration: {_checks.show(cal_out)} is a file of the run's output "
+            f"({', '.join(RUN_FILES)}); choose another name"
         )
         cal_out = None
     log_period = out_value.get("log_period", 0.01)
