@@ -84,6 +84,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "kalman.model_forgetting": (0.0, 1.0, ""),
     "kalman.nominal_travel_noise": (1e-9, 10.0, "rad/√rad"),
     "kalman.model_margin": (0.0, 1e6, ""),
+    "kalman.switch_chi2": (1e-3, 1e15, ""),
     "kalman.model_lead_max": (0.0, 1e6, ""),
     "kalman.kappa_correlation_length": (0.0, 1e9, "m"),
     "kalman.kappa_mean_gain": (0.0, 1.0, ""),
@@ -614,6 +615,13 @@ class KalmanParams:
     model_margin: float = 2.0
     """Log-likelihood lead a model needs over the one handed out to take over (2: the
     fixes have been e² ≈ 7 times likelier under it), so a tie never switches."""
+    switch_chi2: float = 30.66
+    """A single fix beyond this squared Mahalanobis distance of the handed-out model's own
+    prediction (3 dof; 30.66: 1 in 10^6 for a consistent fix), and likelier by
+    ``model_margin`` under the other model, hands the other out at once (a floor that starts
+    slipping). At ``gate_chi2`` (1 in 1000) one noisy fix in a thousand handed out the
+    filter that had just learned it (traction plant, realistic fixes, camera seed 23: 2.5x
+    odometry's tracking RMS, 0.98x now)."""
     model_lead_max: float = 5.0
     """The most the model in the background may trail the one handed out, in faded
     log-likelihood: a model that missed badly for a while (the shadow on a wet patch) is

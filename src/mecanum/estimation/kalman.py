@@ -55,7 +55,7 @@ rather than the filter's model slack), updated by every fix the filter uses. Eac
 used fix scores both: its log-likelihood under each (the innovation against that model's
 P_pose + R at the fix's capture), past scores fading by ``model_forgetting``; the one handed
 out (pose to the estimate, factors to the controller) changes when the other leads by
-``model_margin``, or at once when a fix is beyond ``gate_chi2`` of the handed-out model's own
+``model_margin``, or at once when a fix is beyond ``switch_chi2`` of the handed-out model's own
 prediction and likelier by the margin under the other (a floor that starts slipping; the
 faded scores would take another fix period to catch up), counted as ``model_switches``;
 re-anchors score nothing. The shadow is handed out first (before the first fix both are the
@@ -183,6 +183,7 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("q_travel0", np.float64),  # the shadow's travel noise, rad² per rad
         ("model_forgetting", np.float64),
         ("model_margin", np.float64),
+        ("switch_chi2", np.float64),
         ("model_lead_max", np.float64),
         ("kappa_length", np.float64),  # m: the factors' correlation length (0: random walk)
         ("kappa_mean_gain", np.float64),  # the long-run mean's step at a fix that teaches
@@ -317,6 +318,7 @@ def make_kalman(
     c["q_travel0"] = params.nominal_travel_noise**2
     c["model_forgetting"] = params.model_forgetting
     c["model_margin"] = params.model_margin
+    c["switch_chi2"] = params.switch_chi2
     c["model_lead_max"] = params.model_lead_max
     c["kappa_length"] = kappa_length(params)
     c["kappa_mean_gain"] = params.kappa_mean_gain
@@ -634,7 +636,7 @@ def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
     """Fade both models' scores by ``model_forgetting`` and add the fix's log-likelihood
     under each: the filter's innovation nu against its P + R, the shadow's nu0 against its
     P0 + R (both at the fix's capture, before this fix). Returns whether the model handed
-    out is surprised: this fix is beyond ``gate_chi2`` of its own prediction and likelier by
+    out is surprised: this fix is beyond ``switch_chi2`` of its own prediction and likelier by
     ``model_margin`` under the other (then the other is handed out at once, and the old
     one's score is brought down to the new one's, so it has to earn the lead again)."""
     lam = cfg.model_forgetting
@@ -652,9 +654,9 @@ def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
         st.score[1] = max(st.score[1], st.score[0] - cfg.model_lead_max)
     st.shadow_lost = d2_s > cfg.gate_chi2
     if st.shadow_out:
-        surprised = d2_s > cfg.gate_chi2 and ll_f - ll_s > cfg.model_margin
+        surprised = d2_s > cfg.switch_chi2 and ll_f - ll_s > cfg.model_margin
     else:
-        surprised = d2_f > cfg.gate_chi2 and ll_s - ll_f > cfg.model_margin
+        surprised = d2_f > cfg.switch_chi2 and ll_s - ll_f > cfg.model_margin
     if surprised:
         old, new = (1, 0) if st.shadow_out else (0, 1)
         st.score[old] = min(st.score[old], st.score[new])
