@@ -23,6 +23,8 @@ Cases (``--cases`` selects; all by default):
   vs odometry;
 - ``traction-sweep``: the ``traction`` case with realistic fixes on mu 0.2, 0.3 and 0.4 and
   camera seeds 1-6 (18 runs): every estimator vs odometry (mean, worst, runs worse);
+- ``traction-seeds``: the ``traction`` case with realistic fixes, mu 0.3, ``--seeds`` camera
+  seeds (the same figures);
 - ``slip-free``: the benchmark on the kinematic plant without slip, realistic fixes,
   ``--seeds`` camera seeds: every estimator vs odometry (a learner reading fix noise as
   slip shows here);
@@ -251,6 +253,19 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
             for mu in (0.2, 0.3, 0.4)
             for s in range(1, 7)
         ]
+    if case == "traction-seeds":
+        return [
+            (
+                f"traction-0.3-{s}",
+                {
+                    "trajectory": _fast_benchmark(),
+                    "position": {"speed_limit": 1.0},
+                    "plant": {"kind": "traction", "friction": 0.3},
+                    "vision": {**REALISTIC, "seed": s},
+                },
+            )
+            for s in seeds
+        ]
     if case == "slip-free":
         return [
             (f"slip-free-{s}", {"trajectory": bench, "vision": {**REALISTIC, "seed": s}})
@@ -293,6 +308,7 @@ CASES = (
     "direction",
     "traction",
     "traction-sweep",
+    "traction-seeds",
     "slip-free",
     "eight",
 )
@@ -354,7 +370,7 @@ def report(case: str, labels: list[str], ests: list[str], res: dict) -> None:
                 q = [res[lab, e][key] / best[lab] for lab in labels if "dirty" in lab]
                 tail = f"; dirty / perfect rejector: worst {max(q):.2f}x"
             print(f"  {e:22s} dirty / clean: worst {max(r):.2f}x{tail}")
-    if case in ("traction", "eight", "traction-sweep", "slip-free"):
+    if case in ("traction", "eight", "traction-sweep", "traction-seeds", "slip-free"):
         for e in ests:
             r = [res[lab, e][key] / res[lab, registry.ODOMETRY][key] for lab in labels]
             print(
