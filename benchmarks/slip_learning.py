@@ -239,7 +239,10 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
             )
             for v, vis in (("ideal", IDEAL), ("realistic", REALISTIC))
         ]
-    if case == "traction-sweep":
+    if case in ("traction-sweep", "traction-seeds"):
+        grid = [(mu, s) for mu in (0.2, 0.3, 0.4) for s in range(1, 7)]
+        if case == "traction-seeds":
+            grid = [(0.3, s) for s in seeds]
         return [
             (
                 f"traction-{mu}-{s}",
@@ -250,21 +253,7 @@ def case_data(case: str, seeds: list[int]) -> list[tuple[str, dict[str, Any]]]:
                     "vision": {**REALISTIC, "seed": s},
                 },
             )
-            for mu in (0.2, 0.3, 0.4)
-            for s in range(1, 7)
-        ]
-    if case == "traction-seeds":
-        return [
-            (
-                f"traction-0.3-{s}",
-                {
-                    "trajectory": _fast_benchmark(),
-                    "position": {"speed_limit": 1.0},
-                    "plant": {"kind": "traction", "friction": 0.3},
-                    "vision": {**REALISTIC, "seed": s},
-                },
-            )
-            for s in seeds
+            for mu, s in grid
         ]
     if case == "slip-free":
         return [

@@ -121,14 +121,20 @@ VEHICLES = {
 def test_the_default_design_fits_any_vehicle_and_period(name: str, period: float) -> None:
     """Accepted, stable on the locked and free-wheel models, and a 1 m step settles."""
     from mecanum.params import TimingParams
-    from mecanum.scenario import Scenario
-    from mecanum.sim import simulate
-    from mecanum.trajectory import step
 
     v = VEHICLES[name]
     g = design(v, ServoParams(), period)
     assert np.max(np.abs(g.poles_locked)) < 1.0 and np.max(np.abs(g.poles_free)) < 1.0
     timing = TimingParams(servo_period=period, encoder_period=period, duration=12.0)
+    assert _step_final_error(v, timing) < 2e-3
+
+
+def _step_final_error(v: VehicleParams, timing) -> float:
+    """Tracking error (m) at the end of a 1 m step in x with the oracle estimator."""
+    from mecanum.scenario import Scenario
+    from mecanum.sim import simulate
+    from mecanum.trajectory import step
+
     res = simulate(
         Scenario(
             trajectory=step((1.0, 0.0, 0.0)),
@@ -138,7 +144,7 @@ def test_the_default_design_fits_any_vehicle_and_period(name: str, period: float
             log_period=0.0,
         )
     )
-    assert res.metrics["tracking_position_final_m"] < 2e-3, res.metrics
+    return res.metrics["tracking_position_final_m"]
 
 
 # vehicles whose servo the free-wheel stability caps at 5 ms (light wheels, a heavy chassis):
@@ -176,26 +182,12 @@ def test_the_automatic_position_gains_fit_a_slow_servo(name: str) -> None:
     little overshoot (simulated: the nonlinear loop, not the linear model that chose them)."""
     from mecanum.control.cascade import position_gains
     from mecanum.params import PositionParams, TimingParams
-    from mecanum.scenario import Scenario
-    from mecanum.sim import simulate
-    from mecanum.trajectory import step
 
     v = SLOW_SERVO[name]
     timing = TimingParams(servo_period=5e-3, encoder_period=5e-3, duration=12.0)
     kp = position_gains(v, timing, ServoParams(), PositionParams())
     assert 0.3 < kp[0] < 3.0 and kp[0] == kp[1] == kp[2]
-    res = simulate(
-        Scenario(
-            trajectory=step((1.0, 0.0, 0.0)),
-            vehicle=v,
-            timing=timing,
-            estimator="oracle",
-            log_period=0.0,
-        )
-    )
-    assert res.metrics["tracking_position_final_m"] < 2e-3, res.metrics
-    # the overshoot past the target (the error's largest value after the start is the 1 m
-    # itself; a 30 % overshoot would show as a final error that swings, above)
+    assert _step_final_error(v, timing) < 2e-3
 
 
 def test_the_default_vehicle_keeps_the_papers_position_gains() -> None:
