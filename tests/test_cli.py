@@ -329,3 +329,26 @@ def test_calibration_inputs_that_are_no_files(tmp_path: Path) -> None:
         f.write_text(STEP + f'[estimator]\nkind = "kalman"\ncalibration = "{path}"\n')
         with pytest.raises(ScenarioError, match=f"estimator.calibration: .*{why}"):
             load(f)
+
+
+def test_a_scenario_that_is_no_regular_file_or_a_huge_number(tmp_path: Path) -> None:
+    """A FIFO (read would block), a device (read without end) and an integer literal beyond
+    the float range: one line each, exit 2."""
+    fifo = tmp_path / "s.toml"
+    os.mkfifo(fifo)
+    for path in (str(fifo), "/dev/zero"):
+        assert cli.main(["simulate", path, "--out", str(tmp_path / "o"), "-q"]) == 2
+    big = tmp_path / "big.toml"
+    big.write_text(STEP + "[vehicle]\nmass = 1" + "0" * 400 + "\n")
+    from mecanum.scenario import ScenarioError, load
+
+    with pytest.raises(ScenarioError, match=r"vehicle\.mass: expected a finite number"):
+        load(big)
+
+
+def test_compare_with_no_plant_and_animate_at_a_tiny_fps(tmp_path: Path) -> None:
+    assert cli.main(["compare", "--plant", ",", "--out", str(tmp_path / "c"), "-q"]) == 2
+    f = tmp_path / "s.toml"
+    f.write_text(STEP)
+    assert cli.main(["animate", str(f), "--out", str(tmp_path / "a.gif"), "--fps", "0.001"]) == 2
+    assert not (tmp_path / "c").exists() and not (tmp_path / "a.gif").exists()

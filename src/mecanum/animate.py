@@ -91,6 +91,8 @@ def check_gif_path(path: str | os.PathLike[str], option: str = "--out") -> Path:
     out = Path(os.path.abspath(text))
     if out.suffix.lower() != ".gif":
         raise MecanumError(f"{option}: {text}: expected a file name ending in .gif")
+    if len(out.name.encode("utf-8", "replace")) > 200:
+        raise MecanumError(f"{option}: {text[:60]}...: too long a file name (at most 200 bytes)")
     if out.is_dir():
         raise MecanumError(f"{option}: {text} is an existing directory, expected a .gif file")
     check_writable_parent(out, option, text)
@@ -111,8 +113,8 @@ def frame_times(
     ``max_frames`` (default :data:`MAX_FRAMES`) frames. A given speedup that needs more
     frames is refused, naming the options to change."""
     fps_v = _positive("--fps", fps, DEFAULT_FPS)
-    if fps_v > 100.0:
-        raise MecanumError(f"--fps: expected at most 100 frames per second, got {fps_v:g}")
+    if not 0.01 <= fps_v <= 100.0:  # a GIF's frame delay is a 16-bit count of 10 ms
+        raise MecanumError(f"--fps: expected 0.01 to 100 frames per second, got {fps_v:g}")
     limit = MAX_FRAMES if max_frames is None else max_frames
     if isinstance(limit, bool) or not isinstance(limit, int) or limit < 2:
         raise MecanumError(f"--max-frames: expected an integer of at least 2, got {limit!r}")

@@ -133,7 +133,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     out_dir = Path(args.out) if args.out is not None else Path("out") / scenario.name
     if args.out is None:
-        from .errors import MecanumError
         from .output import check_out_dir
 
         name = scenario.name
@@ -226,6 +225,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     run = _lazy("compare", "compare")
     extra = {"sweep_wpilib": True} if args.sweep_wpilib else {}
     plants = [p.strip() for p in args.plant.split(",") if p.strip()]
+    if not plants:
+        raise MecanumError(f"--plant: expected one or more plants, got {args.plant!r}")
     if plants != ["kinematic"]:  # checked by the comparison before anything runs
         extra["plants"] = plants
     report = run(args.out, progress=_progress, **extra)

@@ -139,10 +139,15 @@ def check_ranges(obj: object, section: str, prefix: str | None = None) -> None:
         value = getattr(obj, f.name)
         if r is None or (value is None and f.default is None):
             continue
-        if isinstance(value, (tuple, list)):
+        listed = "tuple" in str(f.type)  # the field holds a list of values
+        if isinstance(value, (tuple, list)) and listed:
             for i, v in enumerate(value):
                 _checks.bounded(f"{where}.{f.name}[{i}]", v, *r)
-        else:
+        elif listed:
+            raise MecanumError(
+                f"{where}.{f.name}: expected a list of numbers, got {_checks.show(value)}"
+            )
+        else:  # a list here is no number (bounded says so)
             _checks.bounded(f"{where}.{f.name}", value, *r)
 
 
@@ -304,7 +309,9 @@ class PositionParams:
     """Largest commanded yaw rate, rad/s."""
 
     def __post_init__(self) -> None:
-        if self.kp is not None and len(self.kp) != 3:
+        if self.kp is not None and (
+            not isinstance(self.kp, (tuple, list, np.ndarray)) or len(self.kp) != 3
+        ):
             raise MecanumError(
                 f"position.kp: expected 3 gains [kx, ky, kth], got {_checks.show(self.kp)}"
             )

@@ -11,6 +11,7 @@ import functools
 import math
 import os
 import re
+import stat
 import tomllib
 import types
 import warnings
@@ -312,7 +313,12 @@ def _is_number(value: object) -> bool:
 def _number(where: str, value: object) -> float:
     if not _is_number(value):
         raise _TypeProblem(f"{where}: expected a number, got {_checks.show(value)}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer literal beyond the float range
+        raise _TypeProblem(
+            f"{where}: expected a finite number, got an integer of {len(str(value))} digits"
+        ) from None
 
 
 def _optional_number(where: str, value: object) -> float | None:
@@ -1016,10 +1022,21 @@ def loads(text: str, source: str = "<string>") -> Scenario:
     return from_dict(data, source)
 
 
+MAX_FILE_BYTES = 16 << 20
+"""The largest scenario file read (a table slip profile of 10^5 rows is about 5 MB)."""
+
+
 def read(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The parsed TOML of a scenario file, unvalidated (ScenarioError if unreadable)."""
     p = Path(path)
     try:
+        st = p.stat()
+        if not stat.S_ISREG(st.st_mode):  # a directory, a device, a FIFO (would block)
+            raise ScenarioError([f"{p}: not a scenario file (not a regular file)"])
+        if st.st_size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                [f"{p}: not a scenario file ({st.st_size} bytes, at most {MAX_FILE_BYTES})"]
+            )
         with p.open("rb") as f:
             return tomllib.load(f)
     except FileNotFoundError as exc:

@@ -146,10 +146,9 @@ def auto_r_torque(params: VehicleParams, servo: ServoParams, period_s: float) ->
     r = min_r_torque(params, servo, period_s)
     if not math.isfinite(r):
         raise MecanumError(
-            f"timing.servo_period: no servo torque weight keeps this vehicle's velocity loop "
-            f"stable with margin (every pole inside exp(-T/{RADIUS_TIME:g} s), locked and with "
-            f"a wheel free of the floor, J_w = {params.wheel_inertia:g} kg m^2) at "
-            f"{period_s:g} s; shorten it, or give servo.r_torque"
+            f"timing.servo_period: no torque weight keeps every servo pole inside "
+            f"exp(-T/{RADIUS_TIME:g} s), locked and free-wheel (J_w {params.wheel_inertia:g}), "
+            f"at {period_s:g} s; shorten it (or give servo.r_torque for a slower loop)"
         )
     return 2.0 * r
 
