@@ -109,14 +109,14 @@ def position_gains(
     the gains given); None: :data:`KP_NOMINAL` scaled down together to the largest gains
     whose linearised cascade (:func:`lifted_closed_loop`) is damped at least
     :data:`ZETA_MIN`. Raises MecanumError naming ``position.kp``."""
-    return _position_gains(vehicle, timing, servo, position.kp)
+    kp = None if position.kp is None else tuple(float(k) for k in position.kp)
+    return _position_gains(vehicle, timing, servo, kp)
 
 
 @functools.lru_cache(maxsize=256)
 def _position_gains(vehicle, timing, servo, kp) -> tuple[float, float, float]:
     lift = lifted_parts(vehicle, timing, servo)
     if kp is not None:
-        kp = tuple(float(k) for k in kp)
         if loop_damping(lift, kp) > -math.inf:
             return kp
         a = _largest_scale(lambda a: loop_damping(lift, [a * k for k in kp]) > -math.inf)
