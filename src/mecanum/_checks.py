@@ -157,3 +157,17 @@ def kappa_bounds(section: str, kappa_min: object, kappa_max: object) -> None:
         )
     bounded(f"{section}.kappa_min", lo, 0.01, 1.0)
     bounded(f"{section}.kappa_max", hi, 1.0, 100.0)
+
+
+POSE_BOUND = 1e6
+"""|x|, |y| of a pose from outside (a fix, a given or reset pose) above this (m: a thousand
+kilometres) are out of range (a re-anchor onto 1e200 m made the Kalman filter NaN for good)."""
+
+HEADING_BOUND = 1e9
+"""|theta| of such a pose above this (rad) is out of range, as for wheel angles."""
+
+
+def pose_in_range(p) -> bool:
+    """Whether the pose p (3,) (m, m, rad) is finite and within :data:`POSE_BOUND` and
+    :data:`HEADING_BOUND` (NaN fails every comparison)."""
+    return bool(abs(p[0]) <= POSE_BOUND and abs(p[1]) <= POSE_BOUND and abs(p[2]) <= HEADING_BOUND)

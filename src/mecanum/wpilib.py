@@ -45,6 +45,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import _checks
+from ._checks import pose_in_range
 from .errors import MecanumError
 from .estimation.kalman import (
     NX,
@@ -153,8 +155,10 @@ class SlipAwareMecanumDrivePoseEstimator:
         is the program's, not a sensor's)."""
         old = getattr(self, "_models", None)
         p0 = (pose.X(), pose.Y(), pose.rotation().radians())
-        if not _pose_ok(np.array(p0)):
-            raise MecanumError(f"pose: expected a finite pose within {POSE_BOUND:g} m, got {p0}")
+        if not pose_in_range(np.array(p0)):
+            raise MecanumError(
+                f"pose: expected a finite pose within {_checks.POSE_BOUND:g} m, got {p0}"
+            )
         if not _wheels_ok(self._positions(wheelPositions)):
             raise MecanumError("wheelPositions: expected finite wheel positions")
         if not np.isfinite(gyroAngle.radians()):
@@ -186,7 +190,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         if self._t is None:
             self._t0 = t
         self._t = t
-        gyro_ok = bool(np.isfinite(heading) and abs(heading) <= HEADING_BOUND)
+        gyro_ok = bool(np.isfinite(heading) and abs(heading) <= _checks.HEADING_BOUND)
         if not gyro_ok:  # the wheels still count; the heading measurement is missing
             self._bad["bad_samples"] += 1
         for est in self._models.values():
@@ -209,7 +213,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         z = np.array([p.X(), p.Y(), p.rotation().radians()])
         s = None if stdDevs is None else [float(v) for v in stdDevs]
         if not (
-            _pose_ok(z)
+            pose_in_range(z)
             and np.isfinite(float(timestamp))
             and (s is None or (len(s) == 3 and all(np.isfinite(v) and v > 0 for v in s)))
         ):
@@ -264,23 +268,8 @@ class SlipAwareMecanumDrivePoseEstimator:
         return self._active
 
 
-POSE_BOUND = 1e6
-"""|x|, |y| of a fix or a reset pose above this (m) are out of range (as the Controller's)."""
-
-HEADING_BOUND = 1e9
-"""|heading| above this (rad) is out of range."""
-
 WHEEL_BOUND = 1e9
 """|wheel position| above this (m) is out of range."""
-
-
-def _pose_ok(p: np.ndarray) -> bool:
-    return bool(
-        np.isfinite(p).all()
-        and abs(p[0]) <= POSE_BOUND
-        and abs(p[1]) <= POSE_BOUND
-        and abs(p[2]) <= HEADING_BOUND
-    )
 
 
 def _wheels_ok(w: np.ndarray) -> bool:

@@ -231,18 +231,6 @@ BAD_INPUT_MODES = ("hold", "raise")
 REFERENCE_BOUND = 1e12
 """|r|, |r_dot| components above this (m, rad; m/s, rad/s) are out of range: missing."""
 
-POSE_BOUND = 1e6
-"""|x|, |y| of a fix or a given pose above this (m: a thousand kilometres) are out of range:
-the fix is dropped, the pose missing (a re-anchor onto 1e200 m made the Kalman filter NaN
-for good)."""
-
-HEADING_BOUND = 1e9
-"""|theta| of a fix or a given pose above this (rad) is out of range, as for wheel angles."""
-
-
-def _pose_in_range(p: np.ndarray) -> bool:
-    return bool(abs(p[0]) <= POSE_BOUND and abs(p[1]) <= POSE_BOUND and abs(p[2]) <= HEADING_BOUND)
-
 
 class Controller:
     """Deployable controller: call :meth:`tick` once per servo period.
@@ -448,11 +436,11 @@ class Controller:
         fp = self._vector("fix pose", fp, 3)
         if self._t0 is not None:
             tc -= self._t0
-        if not (math.isfinite(tc) and _pose_in_range(fp)):
+        if not (math.isfinite(tc) and _checks.pose_in_range(fp)):
             if self._raise:
                 raise MecanumError(
-                    f"fix: expected finite numbers, |x|, |y| <= {POSE_BOUND:g} m and |theta| "
-                    f"<= {HEADING_BOUND:g} rad, got {str(fix)[:80]}"
+                    f"fix: expected finite numbers, |x|, |y| <= {_checks.POSE_BOUND:g} m and "
+                    f"|theta| <= {_checks.HEADING_BOUND:g} rad, got {str(fix)[:80]}"
                 )
             self._extra["bad_fixes"] += 1
             return
@@ -484,7 +472,7 @@ class Controller:
             self._take_fix(fix)
         if pose is not None:
             given = self._vector("pose", pose, 3)
-            if _pose_in_range(given):
+            if _checks.pose_in_range(given):
                 self._given[:] = given
             else:
                 self._extra["bad_samples"] += 1
