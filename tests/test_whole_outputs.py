@@ -298,6 +298,49 @@ def test_a_diverged_run_exits_3_and_writes_nothing(
     assert not out.exists() and _temps(tmp_path) == []
 
 
+TIPPING = """\
+name = "tip"
+[timing]
+duration = 1.0
+[plant]
+kind = "traction"
+cog_height = 2.0
+[trajectory]
+kind = "step"
+target = [0.5, 0.0, 0.0]
+[estimator]
+kind = "%s"
+"""
+"""The traction plant with the centre of gravity 2 m up on a 0.5 m wheelbase: the weight
+transfer of the first acceleration lifts wheels off the floor (a negative normal load), and
+the state is NaN from t = 0.02 s."""
+
+
+@pytest.mark.parametrize("est", ["oracle", "both", "kalman"])
+def test_simulate_raises_where_the_state_turns_non_finite(est: str) -> None:
+    """The library call raises, at the first logged row holding a NaN (it returned NaN
+    metrics; the Kalman filter's calibration refused its NaN covariance instead)."""
+    from mecanum.scenario import loads
+    from mecanum.sim import simulate
+
+    with pytest.raises(SimulationDiverged, match=r"^diverged at t = 0\.0[1-9]\d* s \(log column"):
+        simulate(loads(TIPPING % est))
+
+
+def test_a_sweep_with_a_diverged_row_exits_3_naming_it_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scenario = _scenario(tmp_path, TIPPING % "oracle")
+    out = tmp_path / "sweep"
+    argv = ["-q", "sweep", str(scenario), "--set", "vision.period=1,2", "--out", str(out)]
+    assert cli.main(argv) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert err[0].startswith(f"mecanum: error: {scenario}: tip-")
+    assert "diverged at t <= 1 s" in err[0]
+    assert not out.exists()
+
+
 def test_metrics_json_is_strict_and_refuses_non_finite_numbers() -> None:
     from types import SimpleNamespace
 

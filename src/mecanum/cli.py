@@ -554,6 +554,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_TERMINATED
     except SimulationDiverged as exc:
         source = getattr(args, "scenario", None)
+        if isinstance(source, list):  # tune and compare take several files
+            source = ", ".join(map(str, source))
         _err(f"{source}: {exc}" if source else str(exc))
         return EXIT_DIVERGED
     except MecanumError as exc:

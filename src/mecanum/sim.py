@@ -29,7 +29,7 @@ from ._jit import njit
 from .calibration import Calibration
 from .control.controller import ControllerRecord, controller_tick, make_controller
 from .control.servo import ServoGains
-from .errors import MecanumError
+from .errors import MecanumError, SimulationDiverged
 from .estimation import registry
 from .estimation.doubt import Doubt
 from .estimation.family import Given, estimator_kappa, estimator_truth, make_estimator
@@ -67,6 +67,7 @@ from .output import (
     RUN_FILES,
     VERDICTS,
     building,
+    check_finite_metrics,
     check_finite_rows,
     fixes_csv,
     fixes_units_csv,
@@ -460,7 +461,8 @@ class Prepared:
         return np.ascontiguousarray(r, dtype=float), np.ascontiguousarray(rd, dtype=float)
 
     def result(self) -> SimResult:
-        """The SimResult of the (finished) run."""
+        """The SimResult of the (finished) run; :class:`~mecanum.errors.SimulationDiverged`
+        if its state turned non-finite (:func:`check_finite_run`)."""
         rec = self.record
         est = self.python_estimator
         if est is None:
@@ -470,15 +472,18 @@ class Prepared:
         else:
             kappa = np.array(est.kappa, dtype=float)
             counters = {k: int(v) for k, v in est.counters.items()}
+        metrics = metrics_from(rec.metrics, self.duration, self.n_ticks)
+        final_pose = rec.plant.state[0]["pose"].copy()
+        check_finite_run(self.log, metrics, final_pose, kappa, self.duration)
         return SimResult(
             scenario=self.scenario,
             log=self.log,
-            metrics=metrics_from(rec.metrics, self.duration, self.n_ticks),
+            metrics=metrics,
             fixes=rec.sensors.fix_log,
             kappa=kappa,
             counters=counters,
             gains=self.gains,
-            final_pose=rec.plant.state[0]["pose"].copy(),
+            final_pose=final_pose,
             calibration=(
                 calibration.of_record(rec.controller.estimator, self.scenario.estimator)
                 if est is None and self.scenario.learns_kappa
@@ -671,10 +676,29 @@ def simulate(scenario: Scenario, log_sink: Callable[[np.ndarray], None] | None =
 
     With ``log_sink``, log rows are handed over chunk by chunk instead of kept (the result's
     log is then empty): constant memory for runs of any length.
+
+    Raises :class:`~mecanum.errors.SimulationDiverged` when the run's state turned
+    non-finite (a vehicle the plant cannot carry, say the traction plant's weight transfer
+    with the centre of gravity 2 m high): at the first logged row holding a NaN or an
+    infinity where the log is kept, else naming the first non-finite metric, final pose or
+    kappa. No result with NaN metrics is returned.
     """
     p = prepare(scenario, keep_log=log_sink is None)
     run_prepared(p, log_sink)
     return p.result()
+
+
+def check_finite_run(
+    log: np.ndarray, metrics: dict[str, float], final_pose: np.ndarray, kappa: np.ndarray, t: float
+) -> None:
+    """Raise :class:`~mecanum.errors.SimulationDiverged` if any number of a run that lasted
+    ``t`` s (its log rows, metrics, final pose, kappa) is non-finite."""
+    if log.size:
+        check_finite_rows(log)
+    check_finite_metrics(metrics, t)
+    for what, v in (("the final pose", final_pose), ("kappa", kappa)):
+        if not np.all(np.isfinite(np.asarray(v, dtype=float))):
+            raise SimulationDiverged(None, what, t_max=t)
 
 
 CHUNK_S = 60.0

@@ -60,7 +60,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -400,6 +400,23 @@ def run_one(scenario: Any) -> tuple[dict[str, float], tuple[float, ...], dict[st
 
 
 Outcome = tuple[dict[str, float], tuple[float, ...], dict[str, int]]
+
+
+class _Failed(NamedTuple):
+    """A row's :class:`MecanumError` (a diverged run, say), handed back as a value: raised
+    in a dask worker, each would be logged there as a task failure with its traceback."""
+
+    error: MecanumError
+
+
+def _run_row(scenario: Any) -> Outcome | _Failed:
+    """:func:`run_one`, its :class:`MecanumError` returned (re-raised by :func:`_result`)."""
+    try:
+        return run_one(scenario)
+    except MecanumError as exc:
+        return _Failed(exc)
+
+
 Done = Callable[[str, Outcome], None]
 
 
@@ -473,9 +490,12 @@ def backend(scheduler: str | None, workers: int | None) -> Iterator[Execute]:
 def _result(future: Any, scenario: Any) -> Outcome:
     """A finished job's outcome; a :class:`MecanumError` of the run names its row."""
     try:
-        return future.result()
-    except SimulationDiverged:
-        raise
+        out = future.result()
+        if isinstance(out, _Failed):
+            raise out.error
+        return out
+    except SimulationDiverged as exc:  # the row that diverged is named
+        raise SimulationDiverged(exc.t, exc.what, exc.t_max, run=scenario.name) from exc
     except MecanumError as exc:
         lines = str(exc).splitlines() or [type(exc).__name__]
         raise MecanumError("\n".join(f"{scenario.name}: {ln}" for ln in lines)) from exc
@@ -486,7 +506,7 @@ def _execute_threads(jobs: Sequence[tuple[str, Any]], workers: int, done: Done) 
 
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mecanum-sweep")
     try:
-        futures = {pool.submit(run_one, sc): (key, sc) for key, sc in jobs}
+        futures = {pool.submit(_run_row, sc): (key, sc) for key, sc in jobs}
         for f in as_completed(futures):
             key, sc = futures[f]
             done(key, _result(f, sc))
@@ -501,7 +521,7 @@ def _execute_dask(
 
     tag = uuid.uuid4().hex[:8]
     futures = {
-        client.submit(run_one, sc, key=f"mecanum-row-{key[:16]}-{tag}", pure=False): (key, sc)
+        client.submit(_run_row, sc, key=f"mecanum-row-{key[:16]}-{tag}", pure=False): (key, sc)
         for key, sc in jobs
     }
     try:
