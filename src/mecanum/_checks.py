@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -81,7 +81,10 @@ def finite(name: str, value: object) -> float:
     """Return ``value`` as a finite float, or raise naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise MecanumError(f"{name}: expected a number, got {show(value)}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range (10**400)
+        v = math.inf
     if not math.isfinite(v):
         raise MecanumError(f"{name}: expected a finite number, got {show(value)}")
     return v
@@ -171,3 +174,25 @@ def pose_in_range(p) -> bool:
     """Whether the pose p (3,) (m, m, rad) is finite and within :data:`POSE_BOUND` and
     :data:`HEADING_BOUND` (NaN fails every comparison)."""
     return bool(abs(p[0]) <= POSE_BOUND and abs(p[1]) <= POSE_BOUND and abs(p[2]) <= HEADING_BOUND)
+
+
+def plain_value(value: object) -> object:
+    """``value`` with numpy scalars and arrays as the Python numbers and lists a scenario
+    file gives (``np.arange(3)`` as an axis: its int64 seeds were refused as "not an
+    integer")."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    if isinstance(value, list | tuple):
+        return type(value)(plain_value(v) for v in value)
+    return value
+
+
+def axis_values(where: str, values: object) -> list[object]:
+    """An axis's values as a list (numpy values made plain), or a :class:`MecanumError`
+    naming ``where`` for a string or a single value (a string's characters are no values)."""
+    if isinstance(values, str | bytes | Mapping) or not isinstance(values, Iterable):
+        raise MecanumError(
+            f"{where}: expected a list of values, got {show(values)}"
+            + (f" (for one value: [{values!r}])" if not isinstance(values, Mapping) else "")
+        )
+    return [plain_value(v) for v in values]

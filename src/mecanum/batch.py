@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
+from . import _checks
 from .errors import MecanumError
 from .estimation import registry
 from .scenario import Scenario
@@ -25,7 +26,7 @@ from .sim import SimResult, prepare, run_prepared, simulate
 
 
 def simulate_many(
-    scenarios: Sequence[Scenario],
+    scenarios: Iterable[Scenario],
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[SimResult]:
@@ -35,10 +36,12 @@ def simulate_many(
     Python (not ``compiled`` in the registry) run in the calling thread.
     ``progress(done, total)`` is called after each run.
     """
+    scenarios = list(scenarios)  # any iterable (a generator too)
     n = len(scenarios)
-    w = (os.cpu_count() or 1) if workers is None else int(workers)
-    if w < 1:
-        raise MecanumError(f"workers: expected >= 1, got {workers!r}")
+    w = (os.cpu_count() or 1) if workers is None else _checks.integer("workers", workers, 1, 4096)
+    for i, s in enumerate(scenarios):
+        if not isinstance(s, Scenario):
+            raise MecanumError(f"scenarios[{i}]: expected a Scenario, got {_checks.show(s, 60)}")
     results: list[SimResult | None] = [None] * n
     compiled = [i for i, s in enumerate(scenarios) if registry.spec(s.estimator).compiled]
     done = 0
@@ -69,11 +72,18 @@ def variants(base: Scenario, **axes: Iterable[object]) -> list[Scenario]:
     Keys are :class:`~mecanum.scenario.Scenario` field names (``slip``, ``vision``,
     ``position``, ...) or ``section__field`` for one field of a parameter section
     (``vision__seed=range(10)``, ``rectification__lowpass_time_constant=[2, 4, 8]``).
-    Names are suffixed with the index of the variant.
+    Names are suffixed with the index of the variant. Each value is a list (one value:
+    ``[v]``); a section and one of its fields are not both axes (the section would replace
+    the field's values, or the field the section's).
     """
     names = list(axes)
+    for n in names:
+        section = n.split("__", 1)[0]
+        if "__" in n and section in axes:
+            raise MecanumError(f"variants: {n} and {section} are both axes; give one of them")
+    lists = [_checks.axis_values(f"variants: {n}", axes[n]) for n in names]
     out: list[Scenario] = []
-    for k, combo in enumerate(itertools.product(*(list(axes[n]) for n in names))):
+    for k, combo in enumerate(itertools.product(*lists)):
         sc = base
         for name, value in zip(names, combo, strict=True):
             sc = _replace(sc, name, value)

@@ -135,6 +135,8 @@ def check_ranges(obj: object, section: str, prefix: str | None = None) -> None:
     name ``prefix.field`` (default: ``section.field``)."""
     where = section if prefix is None else prefix
     for f in fields(obj):  # type: ignore[arg-type]
+        _check_type(f"{where}.{f.name}", getattr(obj, f.name), str(f.type))
+    for f in fields(obj):  # type: ignore[arg-type]
         r = RANGES.get(f"{section}.{f.name}")
         value = getattr(obj, f.name)
         if r is None or (value is None and f.default is None):
@@ -149,6 +151,22 @@ def check_ranges(obj: object, section: str, prefix: str | None = None) -> None:
             )
         else:  # a list here is no number (bounded says so)
             _checks.bounded(f"{where}.{f.name}", value, *r)
+
+
+def _check_type(name: str, value: object, declared: str) -> None:
+    """The checks a field's declared type asks for beyond its range: a ``bool`` is True or
+    False (the string "false" is truthy, and was taken as on), a ``str`` a string, a list
+    a list or tuple (a numpy array is neither hashable nor what a scenario file gives)."""
+    optional = declared.endswith("| None")
+    if value is None and optional:
+        return
+    base = declared.removesuffix("| None").strip()
+    if base == "bool" and not isinstance(value, (bool, np.bool_)):
+        raise MecanumError(f"{name}: expected true or false, got {_checks.show(value)}")
+    if base == "str" and not isinstance(value, str):
+        raise MecanumError(f"{name}: expected a string, got {_checks.show(value)}")
+    if base.startswith("tuple") and isinstance(value, np.ndarray):
+        raise MecanumError(f"{name}: expected a list, got {_checks.show(value)}")
 
 
 def _check_count(name: str, value: object) -> None:
@@ -844,6 +862,7 @@ class FaultParams:
     def __post_init__(self) -> None:
         for name in ("torque_limits", "counts_per_rev"):
             v = getattr(self, name)
+            _check_type(f"faults.{name}", v, "tuple")
             if v and len(v) != 4:
                 raise MecanumError(f"faults.{name}: expected 4 values, got {_checks.show(v)}")
         check_ranges(self, "faults")

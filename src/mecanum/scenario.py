@@ -58,6 +58,34 @@ ESTIMATORS = tuple(registry.ESTIMATORS)
 ``symptomatic``/``preventive`` switches."""
 
 
+def calibration_out_problem(name: object) -> str | None:
+    """Why ``[output] calibration`` = ``name`` cannot be written (None: it can, or it is
+    None): it must be a plain file name inside the output directory, not one of the run's
+    own files."""
+    if name is None:
+        return None
+    if (
+        not isinstance(name, str)
+        or name in ("", ".", "..")
+        or any(c in name for c in ("/", "\\", "\x00"))
+        or len(name.encode("utf-8", "replace")) > 255
+    ):
+        return (
+            "output.calibration: expected a file name (written inside the output directory), "
+            f"got {_checks.show(name)}"
+        )
+    if name.lower() in {n.lower() for n in RUN_FILES}:
+        return (
+            f"output.calibration: {_checks.show(name)} is a file of the run's output "
+            f"({', '.join(RUN_FILES)}); choose another name"
+        )
+    return None
+
+
+_SECTION_TYPES: dict[str, type] = {}
+"""Scenario field -> the class its value must be (filled below the class)."""
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One closed-loop run. ``trajectory`` gives r(t), r_dot(t) (world frame)."""
@@ -90,16 +118,29 @@ class Scenario:
     is written to at the end of the run."""
 
     def __post_init__(self) -> None:
-        if self.estimator not in ESTIMATORS:
+        for key, cls in _SECTION_TYPES.items():
+            value = getattr(self, key)
+            if not isinstance(value, cls):
+                raise MecanumError(
+                    f"{key}: expected a {cls.__name__}, got {_checks.show(value, 60)}"
+                )
+        if not isinstance(self.name, str):
+            raise MecanumError(f"name: expected a string, got {_checks.show(self.name)}")
+        if not isinstance(self.estimator, str) or self.estimator not in ESTIMATORS:
             raise MecanumError(
                 f"estimator.kind: expected one of {', '.join(ESTIMATORS)}, got "
                 f"{_checks.show(self.estimator, 40)}"
             )
-        if not (self.log_period >= 0.0):
-            raise MecanumError(
-                f"output.log_period: expected >= 0 s, got {_checks.show(self.log_period)}"
-            )
+        _checks.nonnegative("output.log_period", self.log_period)
         problems = log_period_problems(self.log_period)
+        if self.calibration is not None and not isinstance(self.calibration, Calibration):
+            problems.append(
+                "estimator.calibration: expected a Calibration (mecanum.calibration.load), got "
+                f"{_checks.show(self.calibration, 60)}"
+            )
+        why = calibration_out_problem(self.calibration_out)
+        if why is not None:
+            problems.append(why)
         for key, value in (
             ("estimator.calibration", self.calibration),
             ("output.calibration", self.calibration_out),
@@ -147,6 +188,23 @@ class Scenario:
         return fam is registry.Family.RECTIFIER and (
             self.effective_rectification().preventive != "off"
         )
+
+
+_SECTION_TYPES.update(
+    trajectory=Trajectory,
+    vehicle=VehicleParams,
+    plant=PlantParams,
+    timing=TimingParams,
+    servo=ServoParams,
+    position=PositionParams,
+    slip=SlipProfile,
+    encoder=EncoderParams,
+    vision=VisionParams,
+    rectification=RectificationParams,
+    kalman=KalmanParams,
+    wpilib=WpilibParams,
+    faults=FaultParams,
+)
 
 
 MAX_DURATION_S = 86400.0
@@ -895,21 +953,9 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
     out_table = _section_table("output", data, out)
     raw_out, out_value, _ = _read_keys("output", out_table, OUTPUT_KEYS, out)
     cal_out = out_value.get("calibration")
-    if cal_out is not None and (
-        cal_out in ("", ".", "..")
-        or any(c in cal_out for c in ("/", "\\", "\x00"))
-        or len(cal_out.encode("utf-8", "replace")) > 255
-    ):
-        out.add(
-            "output.calibration: expected a file name (written inside the output directory), "
-            f"got {_checks.show(cal_out)}"
-        )
-        cal_out = None
-    elif cal_out is not None and cal_out.lower() in {n.lower() for n in RUN_FILES}:
-        out.add(
-            f"output.calibration: {_checks.show(cal_out)} is a file of the run's output "
-            f"({', '.join(RUN_FILES)}); choose another name"
-        )
+    why = calibration_out_problem(cal_out)
+    if why is not None:
+        out.add(why)
         cal_out = None
     log_period = out_value.get("log_period", 0.01)
     if "log_period" in raw_out:

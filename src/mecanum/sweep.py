@@ -64,6 +64,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from . import _checks
 from .errors import MecanumError, MecanumWarning, SimulationDiverged
 from .progress import Reporter, as_reporter, compiling_notice
 
@@ -77,7 +78,11 @@ WHEELS = ("fl", "fr", "rl", "rr")
 _META_KEY = b"mecanum.sweep"
 _CONNECT_TIMEOUT_S = 10.0
 
-Axes = Sequence[tuple[str, Sequence[Any]]]
+Axes = Sequence[tuple[str, Sequence[Any]]] | Mapping[str, Sequence[Any]]
+
+MAX_ROWS = 1_000_000
+"""Most rows of one sweep (the product of the axes' lengths): a grid beyond it is refused
+before anything is built."""
 
 
 @dataclass(frozen=True)
@@ -110,15 +115,27 @@ def check_axes(axes: Axes) -> list[tuple[str, list[Any]]]:
     not ``section.field``, a key given twice, or an axis without values (an empty range)."""
     out: list[tuple[str, list[Any]]] = []
     seen: set[str] = set()
-    for key, values in axes:
+    items = axes.items() if isinstance(axes, Mapping) else axes
+    rows = 1
+    for item in items:
+        if not (isinstance(item, tuple | list) and len(item) == 2):
+            raise MecanumError(
+                f"axes: expected (section.key, values) pairs, got {_checks.show(item)}"
+            )
+        key, values = item
         if not isinstance(key, str) or "." not in key or key.startswith(".") or key.endswith("."):
             raise MecanumError(f"--set {key!r}: expected section.key")
         if key in seen:
             raise MecanumError(f"--set {key}: given twice (one --set per key)")
         seen.add(key)
-        vals = list(values)
+        vals = _checks.axis_values(f"--set {key}", values)
         if not vals:
             raise MecanumError(f"--set {key}: no values (an empty range or list)")
+        rows *= len(vals)
+        if rows > MAX_ROWS:
+            raise MecanumError(
+                f"--set {key}: the grid would have {rows:,} rows or more (at most {MAX_ROWS:,})"
+            )
         out.append((key, vals))
     return out
 
@@ -632,8 +649,9 @@ def run_sweep(
     checkpoints: str | os.PathLike[str] | None = None,
 ) -> list[SweepRow]:
     """Run ``data`` (scenario data, as :func:`mecanum.scenario.read` gives it) for every
-    combination of ``axes`` (``[(key, values)]``, as :func:`mecanum.batch.parse_axis`);
-    one :class:`SweepRow` per combination, in grid order.
+    combination of ``axes`` (``[(key, values)]``, as :func:`mecanum.batch.parse_axis`, or a
+    mapping ``{key: values}``; numpy values are taken as the Python numbers they hold; at
+    most :data:`MAX_ROWS` rows); one :class:`SweepRow` per combination, in grid order.
 
     Before anything runs: the axes are checked (:func:`check_axes`: an empty range is
     refused), every row is built and validated (all problems of all rows in one
