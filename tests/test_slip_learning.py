@@ -593,6 +593,27 @@ def test_on_a_slipping_floor_every_fix_is_taken_nearly_whole() -> None:
     assert st["held_avg"][1, 0] == pytest.approx(held, rel=0.01)
 
 
+def test_an_exact_heading_does_not_freeze_the_drift_models() -> None:
+    """A 0.2 m step on a 5 % slip (the odometry ends 10 mm long), then standing still; fixes
+    every 1 s with 5 mm of noise in position and an exact heading. With the predicted
+    heading variance clamped at 1e-30, the heading's rounding scored as a huge miss at every
+    fix at rest, both models restarted onto each other, and the estimate kept the whole
+    10 mm for good (also with 300 fixes). Scored with the 1 nm floor, the slipping model
+    takes over at rest and averages the 5 mm noise over some 25 fixes (about 1 mm; measured
+    0.5-0.8 mm with heading noise 1e-9 to 1e-3 rad, 0.8 mm at 0)."""
+    data = {
+        "name": "t",
+        "trajectory": {"kind": "step", "target": [0.2, 0.0, 0.0]},
+        "slip": {"kind": "constant", "values": [0.05] * 4},
+        "estimator": {"kind": registry.SYMPTOMATIC},
+        "vision": {"period": 1.0, "noise_xy": 0.005},
+        "timing": {"duration": 30.0},
+    }
+    r = simulate(from_dict(data))
+    assert r.counters["fixes_used"] == 30
+    assert r.metrics["estimation_position_final_m"] < 3e-3
+
+
 def test_exact_fixes_are_taken_whole_by_both_drift_models() -> None:
     """The camera says its fixes are exact: each model's gain is 1 at every fix, and the run
     is the paper's form to the last digit (slip of the benchmark, symptomatic and both)."""

@@ -160,6 +160,16 @@ DRIFT_MARGIN = 2.0
 """The averaged held error handed out changes when another's faded log-likelihood leads by
 more than this (the Kalman filter's ``model_margin``)."""
 
+DRIFT_VARIANCE_FLOOR = 1e-8
+"""Smallest predicted variance of a fix component (m², rad²) the drift models score it
+with: a standard deviation of 0.1 mm (0.1 mrad), finer than a camera resolves. A camera
+that says its heading is exact (noise 0) on a floor whose heading does not drift gave the
+quiet model a predicted heading variance of nearly 0 while the vehicle crept to a halt: its
+log-determinant won it every fix by ~4 and, at rest, the heading's rounding (1e-13 rad
+against the clamp at 1e-30) restarted the other model onto it at every fix; a 10 mm
+position drift learned in motion was kept for good (0.2 m step on 5 % slip, 5 mm position
+noise, 300 fixes). Only the scoring uses the floor: exact fixes are still taken whole."""
+
 DRIFT_LEAD_MAX = 5.0
 """The one in the background trails by at most this (the Kalman filter's
 ``model_lead_max``)."""
@@ -836,9 +846,9 @@ def _averaging_update(cfg, st, row, fx, fy, fth):
         nu[0] = fx - row[Row.POSE] - ha[0]
         nu[1] = fy - row[Row.POSE + 1] - ha[1]
         nu[2] = wrap_angle(fth - row[Row.POSE + 2] - ha[2])
-        s0 = max(pa[0] + q0 + r0, 1e-30)
-        s1 = max(pa[1] + q0 + r0, 1e-30)
-        s2 = max(pa[2] + q2 + r2, 1e-30)
+        s0 = max(pa[0] + q0 + r0, DRIFT_VARIANCE_FLOOR)
+        s1 = max(pa[1] + q0 + r0, DRIFT_VARIANCE_FLOOR)
+        s2 = max(pa[2] + q2 + r2, DRIFT_VARIANCE_FLOOR)
         d2 = mahalanobis_diag(nu, s0, s1, s2)
         ll = -0.5 * (d2 + math.log(s0) + math.log(s1) + math.log(s2))
         st.avg_score[m] = cfg.validation_forgetting * st.avg_score[m] + ll
