@@ -472,3 +472,31 @@ def test_docs_moves_example_loads() -> None:
     toml = "[trajectory]\nkind = 'moves'\n" + block.split("```")[0].replace("\n  ", "\n")
     sc = from_dict(tomllib.loads(toml))
     assert len(sc.trajectory.moves) == 4
+
+
+@pytest.mark.parametrize(
+    ("plant", "ignored"),
+    [
+        ({"friction": 0.3}, ["friction"]),
+        (
+            {"kind": "kinematic", "cog_height": 0.2, "creep_speed": 0.02},
+            ["cog_height", "creep_speed"],
+        ),
+        ({"kind": "mujoco", "friction": 0.3, "cog_height": 0.2}, ["cog_height"]),
+        ({"kind": "traction", "friction": 0.3, "cog_height": 0.2}, []),
+    ],
+)
+def test_a_plant_key_its_kind_does_not_use_is_a_warning(plant, ignored) -> None:
+    """``friction = 0.3`` on the default (kinematic) plant changed nothing, silently."""
+    import warnings
+
+    from mecanum.errors import MecanumWarning
+    from mecanum.scenario import from_dict
+
+    data = {"trajectory": {"kind": "step", "target": [0.1, 0, 0]}, "plant": plant}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        from_dict(data)
+    got = [str(w.message) for w in caught if issubclass(w.category, MecanumWarning)]
+    kind = plant.get("kind", "kinematic")
+    assert got == [f"plant.{k}: the {kind} plant does not use it (it is ignored)" for k in ignored]

@@ -33,6 +33,7 @@ def test_refine_keeps_and_flags_an_optimum_at_the_edge() -> None:
     assert tune.refine([0.1, 1.0, 10.0], [3.0, 2.0, 1.0]) == (10.0, 10.0, True)
     # unsorted grids are sorted first
     assert tune.refine([10.0, 0.1, 1.0], [3.0, 1.0, 2.0]) == (0.1, 0.1, True)
+    assert tune.refine([2.0], [1.0]) == (2.0, 2.0, True)  # one value: no law through it
 
 
 def test_fit_law_recovers_a_power_law_and_skips_edges() -> None:

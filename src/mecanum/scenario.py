@@ -915,11 +915,22 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             out.add(str(exc))
 
     params: dict[str, Any] = {}
+    given: dict[str, set[str]] = {}
     for section, cls in _PARAM_SECTIONS.items():
         table = _section_table(section, data, out)
         keys = _dataclass_keys(cls)
         raw, value, failed = _read_keys(section, table, keys, out)
+        given[section] = set(raw)
         params[section] = _construct(section, cls, raw, value, out, failed=failed & keys.keys())
+    plant_p = params["plant"]
+    if plant_p is not None:
+        for key in sorted(given["plant"] - {"kind"} - set(plant_p.options)):
+            warnings.warn(
+                MecanumWarning(
+                    f"plant.{key}: the {plant_p.kind} plant does not use it (it is ignored)"
+                ),
+                stacklevel=3,
+            )
 
     traj = _read_trajectory(data, out)
 

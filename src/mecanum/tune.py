@@ -292,14 +292,16 @@ def refine(grid: Sequence[float], score: Sequence[float]) -> tuple[float, float,
     """(grid optimum, refined optimum, at an edge) of scores over a positive grid.
 
     Interior optimum: the vertex of the parabola through the three points (log g, s) around
-    the lowest score, clipped to the neighbours' interval. Ties go to the smaller value."""
+    the lowest score, clipped to the neighbours' interval. Ties go to the smaller value. A
+    one-value grid's optimum is at its edge (it says nothing of where the best lies: fitted,
+    a law through such optima was that value times the outer value to the power 0)."""
     g = np.asarray(grid, float)
     s = np.asarray(score, float)
     order = np.argsort(g)
     g, s = g[order], s[order]
     i = int(np.argmin(s))
     if i == 0 or i == len(g) - 1 or not np.all(np.isfinite(s[i - 1 : i + 2])):
-        return float(g[i]), float(g[i]), bool(len(g) > 1)
+        return float(g[i]), float(g[i]), True
     x = np.log(g[i - 1 : i + 2])
     y = s[i - 1 : i + 2]
     c2, c1, _ = np.polyfit(x, y, 2)
