@@ -368,3 +368,37 @@ def test_diverged_is_a_mecanum_error_that_pickles() -> None:
         isinstance(exc, SimulationDiverged)
         and str(exc) == "diverged at t = 1.5 s (x became non-finite)"
     )
+
+
+# --------------------------------------------------------------------------- where it lands
+
+
+def test_an_output_path_that_is_a_symlink_is_written_where_it_points(tmp_path: Path) -> None:
+    """The publish rename replaced the link itself (or failed); now the run's files land in
+    the link's target and the link stays."""
+    scenario = _scenario(tmp_path)
+    target = tmp_path / "target"
+    target.mkdir()
+    (target / "old.txt").write_text("kept")
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    assert cli.main(["-q", "simulate", str(scenario), "--out", str(link)]) == 0
+    assert link.is_symlink() and os.readlink(link) == str(target)
+    assert (target / "metrics.json").is_file() and (target / "old.txt").read_text() == "kept"
+
+
+def test_a_new_output_directory_has_the_mode_mkdir_gives(tmp_path: Path) -> None:
+    """The temporary directory it is built in is created 0700; the published one had that
+    mode, unreadable by the group a lab shares results with. Now 0777 less the umask, and
+    an existing directory keeps its own mode."""
+    scenario = _scenario(tmp_path)
+    old = os.umask(0o027)
+    try:
+        assert cli.main(["-q", "simulate", str(scenario), "--out", str(tmp_path / "new")]) == 0
+        (tmp_path / "given").mkdir()
+        (tmp_path / "given").chmod(0o711)
+        assert cli.main(["-q", "simulate", str(scenario), "--out", str(tmp_path / "given")]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "new").stat().st_mode & 0o777 == 0o750
+    assert (tmp_path / "given").stat().st_mode & 0o777 == 0o711

@@ -318,11 +318,15 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
 
     Refused (a :class:`MecanumError` naming ``option``): an empty path, an existing file, a
     path through a file, a directory that cannot be written in, the working directory or
-    one of its parents."""
+    one of its parents. A symbolic link is followed: the run is written where it points
+    (published onto the link itself, the link was replaced by the run's directory, or the
+    publish failed)."""
     text = os.fspath(out_dir)
     if text == "":
         raise MecanumError(f"{option}: expected a directory path, got an empty string")
     out = Path(os.path.abspath(text))
+    if out.is_symlink():
+        out = Path(os.path.realpath(out))
     # the temporary sibling adds ~40 bytes to the name (building): a name the file system
     # refuses would fail only after the run
     if any(len(part.encode("utf-8", "replace")) > 200 for part in out.parts) or (
@@ -373,11 +377,32 @@ def building(out_dir: str | os.PathLike[str], option: str = "--out") -> Iterator
     remove_stale(base, started)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=f".pid{os.getpid()}.tmp", dir=base))
     try:
+        # mkdtemp's 0700 would become the published directory's: take the mode of the
+        # directory it replaces, else what mkdir gives (0777 less the umask)
+        if out.is_dir():
+            shutil.copymode(out, tmp)
+        else:
+            os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         raise_if_aborted()
         publish(tmp, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _umask() -> int:
+    """The process's file mode creation mask (read from /proc where it is there: setting
+    and restoring it is a race with other threads creating files)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _exchange(a: Path, b: Path) -> bool:
