@@ -191,6 +191,21 @@ def test_list_and_mixed_axis_values_are_written_as_toml(tmp_path: Path) -> None:
     ]
 
 
+def test_seeds_beyond_64_bits_are_written_as_toml(tmp_path: Path) -> None:
+    """A seed may be any non-negative integer; a Parquet int64 column cannot hold 2**70
+    (pyarrow raised OverflowError after every row had run)."""
+    data = {**BASE, "vision": {"noise_xy": 0.01, "period": 0.02}}
+    axes = [("vision.seed", [1, 2**70])]
+    rows = sweep.run_sweep(data, axes, source="s")
+    sweep.write_tables(rows, axes, tmp_path)
+    text = list(csv.DictReader((tmp_path / "sweep.csv").read_text().splitlines(True)))
+    assert [t["vision.seed"] for t in text] == ["1", str(2**70)]
+    assert [r.values for r in sweep.read_table(tmp_path / "sweep.parquet")] == [
+        {"vision.seed": 1},
+        {"vision.seed": 2**70},
+    ]
+
+
 # --------------------------------------------------------------------------- command
 
 

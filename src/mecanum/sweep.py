@@ -781,13 +781,15 @@ def clear_checkpoints(out: str | os.PathLike[str]) -> None:
 
 def _axis_kind(values: Sequence[Any]) -> str:
     """How an axis column holds its values: ``bool``, ``int``, ``float``, ``str`` (one
-    scalar type; ints among floats as floats) or ``toml`` (the TOML literal of each)."""
+    scalar type; ints among floats as floats) or ``toml`` (the TOML literal of each; also
+    integers beyond 64 bits, which a Parquet column cannot hold: a seed may be any size)."""
     types = {type(v) for v in values}
     if types == {bool}:
         return "bool"
-    if types == {int}:
+    wide = any(type(v) is int and not -(2**63) <= v < 2**63 for v in values)
+    if types == {int} and not wide:
         return "int"
-    if types and types <= {int, float}:
+    if types and types <= {int, float} and not wide:
         return "float"
     if types == {str}:
         return "str"
