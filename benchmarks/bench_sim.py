@@ -276,6 +276,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--quick", action="store_true", help="small batch and memory runs")
+    ap.add_argument(
+        "--no-compile",
+        action="store_true",
+        help="skip the compile measurement (two fresh processes, one compiling every kernel "
+        "of the run from an empty cache: about a minute)",
+    )
     args = ap.parse_args()
     quick = args.quick
     res: dict[str, object] = {
@@ -284,7 +290,8 @@ def main() -> int:
     }
     res["realtime_factor_single"], res["single_run_s"] = realtime_factor()
     res["traction_realtime_factor"] = traction_realtime_factor()
-    res["compile_s"], res["cached_load_s"] = compile_times()
+    if not args.no_compile:
+        res["compile_s"], res["cached_load_s"] = compile_times()
     res["batch_steps_per_s"], res["batch_workers"] = batch_throughput(20 if quick else 1000)
     res["batch_size"] = 20 if quick else 1000
     res["tick_median_us"], res["tick_p99_us"] = tick_latency(5000 if quick else 30000)
@@ -316,8 +323,8 @@ def main() -> int:
         ),
         (
             "compile, first run / cached load",
-            f"{res['compile_s']:.1f} s",
-            f"{res['cached_load_s']:.1f} s",
+            f"{res['compile_s']:.1f} s" if "compile_s" in res else "not measured",
+            f"{res['cached_load_s']:.1f} s" if "cached_load_s" in res else "(--no-compile)",
         ),
         (
             f"batch of {res['batch_size']}",

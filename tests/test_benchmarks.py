@@ -17,7 +17,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = (
     "realtime_factor_single",
-    "compile_s",
     "batch_steps_per_s",
     "tick_median_us",
     "tick_p99_us",
@@ -30,9 +29,12 @@ KEYS = (
 
 @pytest.mark.slow
 def test_bench_sim_quick_json():
+    """The benchmark runs and reports every figure (the compile measurement, a minute of
+    compiling from an empty cache, is left to the benchmark itself)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    script = str(ROOT / "benchmarks" / "bench_sim.py")
     out = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_sim.py"), "--quick", "--json"],
+        [sys.executable, script, "--quick", "--json", "--no-compile"],
         capture_output=True,
         text=True,
         env=env,

@@ -76,3 +76,27 @@ def test_without_the_extra_the_error_names_it(monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(MecanumError, match=r"mecanum\[mujoco\]"):
         MujocoPlant(V)
+
+
+def test_a_torque_too_small_to_roll_over_the_rollers_is_a_warning() -> None:
+    """A 2 t vehicle with 40 N·m drives: the MuJoCo wheel never turned (the capsule rim is
+    a polygon; measured: stays with 55 N·m, drives with 60). The start torque by hand:
+    0.75 x 2000 x 9.81 / 4 N x 0.06 m x sin(15 deg) = 57.1 N·m; 40 N·m warns, 100 does not,
+    and the default vehicle (2.86 N·m against 40) does not."""
+    import warnings
+
+    from mecanum.errors import MecanumWarning
+    from mecanum.mujoco_plant import start_torque
+
+    heavy = VehicleParams(mass=2000.0, yaw_inertia=400.0, wheel_inertia=0.5)
+    by_hand = 0.75 * 2000.0 * GRAVITY / 4.0 * 0.06 * math.sin(math.pi / 12.0)
+    assert start_torque(heavy) == pytest.approx(by_hand, rel=1e-12)
+    assert by_hand == pytest.approx(57.1, abs=0.05)
+    with pytest.warns(MecanumWarning, match=r"^vehicle\.torque_limit: 40 N·m is within 25 %"):
+        MujocoPlant(heavy)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        MujocoPlant(
+            VehicleParams(mass=2000.0, yaw_inertia=400.0, wheel_inertia=0.5, torque_limit=100.0)
+        )
+        MujocoPlant(V)

@@ -17,17 +17,33 @@ from zero). See docs/plants.md for what was measured against the friction limits
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
 from . import _checks
-from .errors import MecanumError
+from .errors import MecanumError, MecanumWarning
 from .kinematics import jacobian, wheel_positions
 from .params import VehicleParams
 from .traction import GRAVITY, ROLLER_SIGN, measured_slip
 
 SETTLE_S = 0.2
 """Time the model settles on its rollers before time 0, s."""
+
+START_TORQUE_FACTOR = 0.75
+"""The torque a wheel needs to roll from one capsule roller onto the next, over its load
+N·r_c·sin(pi/n) (r_c the rollers' centre radius, n the rollers): the rim is a polygon, and
+the load on the roller ahead acts at up to r_c·sin(pi/n) from the axle. Measured: a 2 t
+vehicle (4.9 kN per wheel, default wheel: N·r_c·sin(pi/12) = 76 N·m) stays put with
+55 N·m and drives with 60 N·m: 0.75 of it."""
+
+
+def start_torque(vehicle: VehicleParams, n_rollers: int = 12) -> float:
+    """About the torque, N·m, one MuJoCo wheel needs to start rolling under a quarter of the
+    vehicle's weight (:data:`START_TORQUE_FACTOR`)."""
+    rc = 0.6 * vehicle.wheel_radius  # the rollers' centres (mjcf: r - 0.4 r)
+    load = vehicle.mass * GRAVITY / 4.0
+    return START_TORQUE_FACTOR * load * rc * math.sin(math.pi / n_rollers)
 
 
 def _mujoco():
@@ -130,6 +146,17 @@ class MujocoPlant:
         mj = _mujoco()
         self._mj = mj
         self.vehicle = vehicle
+        need = start_torque(vehicle, n_rollers) if isinstance(n_rollers, int) else 0.0
+        if vehicle.torque_limit < 1.25 * need:
+            warnings.warn(
+                MecanumWarning(
+                    f"vehicle.torque_limit: {vehicle.torque_limit:g} N·m is within 25 % of "
+                    f"the ~{need:.3g} N·m a MuJoCo wheel needs to roll over its capsule "
+                    f"rollers under {vehicle.mass * GRAVITY / 4.0:.4g} N (a polygonal rim): "
+                    "the vehicle may not start; real wheels' barrel rollers do not cog"
+                ),
+                stacklevel=2,
+            )
         self.period_s = _checks.positive("period_s", period_s)
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise MecanumError(f"substeps: expected an integer >= 1, got {substeps!r}")
