@@ -100,3 +100,54 @@ def test_simulate_many_takes_any_iterable_of_scenarios() -> None:
         batch.simulate_many([short, "s.toml"], workers=1)
     with pytest.raises(MecanumError, match=r"^workers: expected an integer"):
         batch.simulate_many([short], workers="2")
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: batch.simulate_many(BASE), "scenarios: expected a list of Scenario (one: [s])"),
+        (lambda: batch.simulate_many([BASE], progress=1), "progress: expected a callable"),
+        (lambda: sweep.run_sweep(BASE, [("vision.seed", [1])], source="x"), "data: expected"),
+        (lambda: sweep.run_sweep(None, [("vision.seed", [1])], source="x"), "data: expected"),
+        (
+            lambda: sweep.run_sweep(DATA, [("vision.seed", [1])], source="x", progress=1),
+            "progress: expected a Reporter",
+        ),
+        (
+            lambda: sweep.run_sweep(DATA, [("vision.seed", [1])], source="x", resume=123),
+            "resume: expected an output directory or finished SweepRows, got 123",
+        ),
+        (
+            lambda: sweep.run_sweep(DATA, [("vision.seed", [1])], source="x", resume=[{}]),
+            "resume[0]: expected a SweepRow",
+        ),
+        (lambda: sweep.write_tables(None, [], "."), "rows: expected a list of SweepRow"),
+        (lambda: sweep.write_tables([{}], [], "."), "rows[0]: expected a SweepRow"),
+        (lambda: sweep.write_tables([], "vision.seed", "."), "axes: expected a list of axes"),
+    ],
+)
+def test_a_bad_argument_of_the_batch_and_sweep_calls_is_named(call, message: str) -> None:
+    """Each was a TypeError or AttributeError from inside (the audit's API fuzzer)."""
+    with pytest.raises(MecanumError) as exc:
+        call()
+    assert str(exc.value).startswith(message), str(exc.value)
+
+
+def test_simulate_names_what_is_no_scenario() -> None:
+    from mecanum.sim import simulate
+
+    for bad in ({"trajectory": {}}, None, "s.toml"):
+        with pytest.raises(MecanumError, match=r"^scenario: expected a mecanum\.scenario\."):
+            simulate(bad)
+
+
+def test_write_tables_names_an_unknown_axis_and_a_file_in_the_way(tmp_path) -> None:
+    data = {**DATA, "vision": {"noise_xy": 0.01, "period": 0.02}}
+    rows = sweep.run_sweep(data, [("vision.seed", [1, 2])], source="x", workers=1)
+    with pytest.raises(MecanumError, match=r"^axes: 'vision\.sede' is no axis of the rows"):
+        sweep.write_tables(rows, ["vision.sede"], tmp_path)
+    (tmp_path / "f").write_text("")
+    with pytest.raises(MecanumError, match="is a file, expected a directory"):
+        sweep.write_tables(rows, ["vision.seed"], tmp_path / "f")
+    paths = sweep.write_tables(rows, ["vision.seed"], tmp_path / "new" / "dir")  # created
+    assert all(p.is_file() for p in paths.values())

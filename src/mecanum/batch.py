@@ -36,6 +36,12 @@ def simulate_many(
     Python (not ``compiled`` in the registry) run in the calling thread.
     ``progress(done, total)`` is called after each run.
     """
+    if isinstance(scenarios, Scenario) or not isinstance(scenarios, Iterable):
+        raise MecanumError(
+            f"scenarios: expected a list of Scenario (one: [s]), got {_checks.show(scenarios, 60)}"
+        )
+    if progress is not None and not callable(progress):
+        raise MecanumError(f"progress: expected a callable(done, total), got {progress!r:.60}")
     scenarios = list(scenarios)  # any iterable (a generator too)
     n = len(scenarios)
     w = (os.cpu_count() or 1) if workers is None else _checks.integer("workers", workers, 1, 4096)

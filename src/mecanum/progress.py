@@ -162,6 +162,12 @@ def as_reporter(progress: Reporter | Callable[[str], None] | None) -> Reporter:
         return progress
     if progress is None:
         return Reporter(quiet=True)
+    if not callable(progress):
+        from .errors import MecanumError
+
+        raise MecanumError(
+            f"progress: expected a Reporter, a callable(str) or None, got {progress!r:.60}"
+        )
     return _Lines(progress)
 
 

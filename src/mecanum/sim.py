@@ -590,6 +590,11 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
 
     ``keep_log=False``: no in-memory log (the rows go to a sink, see :func:`run_prepared`).
     """
+    if not isinstance(scenario, Scenario):
+        raise MecanumError(
+            "scenario: expected a mecanum.scenario.Scenario (mecanum.scenario.load or "
+            f"from_dict builds one), got {_checks.show(scenario, 60)}"
+        )
     sc = scenario
     spec = registry.spec(sc.estimator)
     timing = sc.timing

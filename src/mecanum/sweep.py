@@ -55,7 +55,7 @@ import shutil
 import tomllib
 import uuid
 import warnings
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from enum import Enum
@@ -565,7 +565,25 @@ def _as_finished(resume: Any) -> dict[str, SweepRow]:
         resume = finished_rows(resume)
     if isinstance(resume, Mapping):
         resume = resume.values()
-    return {r.key: r for r in resume}
+    if isinstance(resume, bool) or not isinstance(resume, Iterable):
+        raise MecanumError(
+            "resume: expected an output directory or finished SweepRows, got "
+            f"{_checks.show(resume)}"
+        )
+    rows = list(resume)
+    _check_rows("resume", rows)
+    return {r.key: r for r in rows}
+
+
+def _check_rows(where: str, rows: Any) -> list[SweepRow]:
+    """``rows`` as a list of :class:`SweepRow`, or a MecanumError naming ``where``."""
+    if isinstance(rows, str | bytes | Mapping) or not isinstance(rows, Iterable):
+        raise MecanumError(f"{where}: expected a list of SweepRow, got {_checks.show(rows)}")
+    rows = list(rows)
+    for i, r in enumerate(rows):
+        if not isinstance(r, SweepRow):
+            raise MecanumError(f"{where}[{i}]: expected a SweepRow, got {_checks.show(r, 60)}")
+    return rows
 
 
 def run_cells(
@@ -669,6 +687,11 @@ def run_sweep(
     row is saved as it finishes (:func:`save_checkpoint`; created when the first one
     finishes), None: not saved.
     """
+    if not isinstance(data, Mapping):
+        raise MecanumError(
+            "data: expected scenario data (a mapping, as mecanum.scenario.read gives), got "
+            f"{_checks.show(data, 60)}"
+        )
     axes = check_axes(axes)
     check_backend(scheduler, workers)
     row_cells = cells(data, axes)
@@ -880,6 +903,12 @@ def tables_csv(rows: Sequence[SweepRow], axes: Axes | Sequence[str]) -> str:
 
 
 def _keys(axes: Axes | Sequence[str]) -> list[str]:
+    if isinstance(axes, str | bytes) or not isinstance(axes, Iterable):
+        raise MecanumError(
+            f"axes: expected a list of axes or of their keys, got {_checks.show(axes)}"
+        )
+    if isinstance(axes, Mapping):
+        return [str(k) for k in axes]
     return [a if isinstance(a, str) else a[0] for a in axes]
 
 
@@ -904,8 +933,16 @@ def write_tables(
     ``row_key`` (:func:`row_key`) and ``scenario_toml`` (the row's whole scenario as TOML:
     ``mecanum simulate`` runs it as it is). Without pyarrow only ``sweep.csv`` is written,
     with a :class:`~mecanum.errors.MecanumWarning` naming the extra."""
-    d = Path(directory)
+    rows = _check_rows("rows", rows)
     keys = _keys(axes)
+    for k in keys:
+        missing = [r.name for r in rows if k not in r.values]
+        if missing:
+            raise MecanumError(f"axes: {k!r} is no axis of the rows (not in {missing[0]})")
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise MecanumError(f"directory: {d} is a file, expected a directory")
+    d.mkdir(parents=True, exist_ok=True)
     paths = {}
     try:
         pa, pq = _pyarrow()
