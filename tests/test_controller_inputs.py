@@ -3,6 +3,8 @@ are clear errors, its clock and the first reading, and the velocity output."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -295,3 +297,87 @@ def test_bad_calibration_files_name_the_problem(tmp_path, content: str, where: s
     f.write_text(content)
     with pytest.raises(MecanumError, match=where):
         Controller(V, estimator="kalman").load_calibration(f)
+
+
+# ------------------------------------------------------------ the audit's API fuzzer, pinned
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda c: Controller(None), "vehicle: expected a VehicleParams, got None"),
+        (lambda c: c.tick([10**400] * 4, Z4, Z3, Z3), "wheel_angles: expected numbers"),
+        (lambda c: c.tick(["1", "2", "3", "4"], Z4, Z3, Z3), "wheel_angles: expected numbers"),
+        (lambda c: c.tick(Z4, Z4, [True, False, False], Z3), "r: expected numbers"),
+        (lambda c: c.tick(np.array([1 + 2j, 0, 0, 0]), Z4, Z3, Z3), "wheel_angles: expected"),
+        (lambda c: c.tick(Z4, Z4, Z3, Z3, fix=(10**400, Z3)), "fix: expected (capture_time_s"),
+        (lambda c: c.tick(Z4, Z4, Z3, Z3, fix=("0.0", Z3)), "fix: expected (capture_time_s"),
+        (lambda c: c.tick(Z4, Z4, Z3, Z3, t="0"), "t: expected a number"),
+        (lambda c: c.tick(Z4, Z4, Z3, Z3, pose=[5, 5, 0]), "pose: the 'rectified' estimator"),
+        (lambda c: Controller(V, initial_pose=[10**400, 0, 0]), "initial_pose: expected"),
+        (lambda c: Controller(V, initial_pose=[1e300, 0, 0]), "initial_pose: expected |x|"),
+        (
+            lambda c: Controller(V, estimator="oracle", initial_angles=[0.0]),
+            "initial_angles: expected shape (4,), got (1,)",
+        ),
+        (
+            lambda c: Controller(V, estimator="oracle", initial_angles=[math.nan] * 4),
+            "initial_angles: expected finite values",
+        ),
+        (lambda c: Controller(V, initial_angles=[1e12] * 4), "initial_angles: expected |angle|"),
+    ],
+)
+def test_a_bad_argument_is_named_at_once(call, message: str) -> None:
+    """Each was an OverflowError, AttributeError or broadcast ValueError from inside, or
+    was taken silently (strings as numbers, a complex number's real part, a pose ignored)."""
+    with pytest.raises(MecanumError) as exc:
+        call(_CTL)
+    assert type(exc.value) is MecanumError
+    assert str(exc.value).startswith(message), str(exc.value)
+
+
+def test_a_bad_pose_raises_at_once_in_raise_mode_and_after_the_limit_in_hold_mode() -> None:
+    """A non-finite pose given to the oracle was counted for ever, even with
+    on_bad_input="raise"."""
+    strict = Controller(V, estimator="oracle", on_bad_input="raise")
+    with pytest.raises(MecanumError, match=r"^pose: 1 tick\(s\) in a row"):
+        strict.tick(Z4, Z4, Z3, Z3, pose=[math.nan] * 3)
+    hold = Controller(V, estimator="oracle", max_bad_ticks=5)
+    for _ in range(4):
+        assert np.isfinite(hold.tick(Z4, Z4, Z3, Z3, pose=[math.nan] * 3)).all()
+    with pytest.raises(MecanumError, match=r"^pose: 5 tick\(s\) in a row"):
+        hold.tick(Z4, Z4, Z3, Z3, pose=[math.nan] * 3)
+    assert hold.counters["bad_samples"] == 5
+
+
+def test_calibration_files_out_of_bounds_or_malformed_are_named(tmp_path) -> None:
+    def write(body: str):
+        f = tmp_path / "c.json"
+        f.write_text('{"format": "mecanum-calibration/1", ' + body + "}")
+        return f
+
+    ctl = Controller(V, estimator="kalman")
+    with pytest.raises(MecanumError, match=r"calibration\.kappa\[0\]: 50 is outside .* 1\.2\]"):
+        ctl.load_calibration(write('"kappa": [50, 1, 1, 1]'))
+    with pytest.raises(MecanumError, match="kappa: expected 4 numbers"):
+        ctl.load_calibration(write('"kappa": [1' + "0" * 400 + ", 1, 1, 1]"))
+    with pytest.raises(MecanumError, match="kappa_covariance: expected a 4 x 4 list"):
+        ctl.load_calibration(write('"kappa": [1, 1, 1, 1], "kappa_covariance": "abc"'))
+    with pytest.raises(MecanumError, match=r"calibration\.kappa_covariance: expected a symmetric"):
+        ctl.load_calibration(write('"kappa": [1, 1, 1, 1], "kappa_covariance": [[1], [1, 2]]'))
+    with pytest.raises(MecanumError, match="estimator: expected a string"):
+        ctl.load_calibration(write('"kappa": [1, 1, 1, 1], "estimator": 123'))
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 200_000 + "]" * 200_000)
+    with pytest.raises(MecanumError, match="nested too deeply"):
+        ctl.load_calibration(deep)
+    for bad in (tmp_path, tmp_path / "missing" / "c.json", ""):
+        with pytest.raises(MecanumError, match="calibration"):
+            ctl.save_calibration(bad)
+    with pytest.raises(MecanumError, match=r"^path: expected a calibration file name"):
+        ctl.save_calibration(None)
+
+
+Z3 = [0.0] * 3
+Z4 = [0.0] * 4
+_CTL = Controller(V)

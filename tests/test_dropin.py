@@ -185,3 +185,93 @@ def test_a_reset_to_a_non_finite_pose_is_refused() -> None:
     e = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0), _wp(0.0), Pose2d())
     with pytest.raises(MecanumError, match=r"^pose"):
         e.resetPosition(Rotation2d(0), _wp(0.0), Pose2d(float("nan"), 0, Rotation2d(0)))
+
+
+# ------------------------------------------------------------ the audit's API fuzzer, pinned
+
+
+def _fresh() -> SlipAwareMecanumDrivePoseEstimator:
+    return SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0.0), _wp(0.0), Pose2d())
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(None, Rotation2d(0), _wp(0), Pose2d()),
+            "kinematics: expected a MecanumDriveKinematics",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(KIN, 0.0, _wp(0), Pose2d()),
+            "gyroAngle: expected a Rotation2d",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0), [0] * 4, Pose2d()),
+            "wheelPositions: expected a MecanumDriveWheelPositions",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0), _wp(0), (0, 0, 0)),
+            "pose: expected a Pose2d",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(
+                KIN, Rotation2d(0), _wp(0), Pose2d(), (0.1,) * 3, (0.1, 0.1)
+            ),
+            "visionMeasurementStdDevs: expected 3 numbers",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(
+                KIN, Rotation2d(0), _wp(0), Pose2d(), gyro_std=1e-300
+            ),
+            "gyro_std: expected a value in",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(
+                KIN, Rotation2d(0), _wp(0), Pose2d(), history_s=1e9
+            ),
+            "history_s: expected a value in",
+        ),
+        (
+            lambda: SlipAwareMecanumDrivePoseEstimator(
+                KIN, Rotation2d(0), _wp(0), Pose2d(), kalman="x"
+            ),
+            "kalman: expected a KalmanParams",
+        ),
+        (lambda: _fresh().updateWithTime("abc", Rotation2d(0), _wp(0)), "currentTime: expected"),
+        (lambda: _fresh().addVisionMeasurement((0.5, 0, 0), 1.0), "visionRobotPose: expected"),
+        (lambda: _fresh().addVisionMeasurement(Pose2d(), None), "timestamp: expected a time"),
+        (lambda: _fresh().addVisionMeasurement(Pose2d(), 1.0, 0.1), "stdDevs: expected 3"),
+    ],
+)
+def test_a_bad_argument_of_the_drop_in_is_named(call, message: str) -> None:
+    """Each was an AttributeError, IndexError, TypeError or MemoryError (1e9 s of history:
+    7 TiB) from inside, or was taken (a 1e-300 gyro sigma, whose variance is 0)."""
+    with pytest.raises(MecanumError) as exc:
+        call()
+    assert str(exc.value).startswith(message), str(exc.value)
+
+
+def test_a_clock_glitch_does_not_freeze_the_drop_in_and_a_reset_is_followed() -> None:
+    """One update stamped 1e300 s made every later one "not after the last": the estimate
+    froze for good. Now it is dropped and counted; and a clock that really restarts (back
+    to 0) is taken as reset after REBASE_SAMPLES samples."""
+    from mecanum.wpilib import REBASE_SAMPLES
+
+    est = _fresh()
+    for i in range(1, 51):
+        est.updateWithTime(0.02 * i, Rotation2d(0), _wp(0.01 * i))
+    est.updateWithTime(1e300, Rotation2d(0), _wp(0.5))
+    for i in range(51, 101):
+        est.updateWithTime(0.02 * i, Rotation2d(0), _wp(0.01 * i))
+    assert est.getEstimatedPosition().X() == pytest.approx(1.0, abs=0.01)  # it kept going
+    assert est.counters["bad_samples"] == 1
+    for i in range(1, 51):  # the robot's clock restarts at 0; the wheels go on
+        est.updateWithTime(0.02 * i, Rotation2d(0), _wp(1.0 + 0.01 * i))
+    assert est.counters["bad_samples"] == 1 + REBASE_SAMPLES
+    assert est.getEstimatedPosition().X() == pytest.approx(1.5, abs=0.01)
+
+
+def test_a_fix_before_the_first_update_is_counted() -> None:
+    est = _fresh()
+    est.addVisionMeasurement(Pose2d(1.0, 0.0, Rotation2d(0)), 0.0)
+    assert est.counters["bad_fixes"] == 1

@@ -102,17 +102,29 @@ def in_range(name: str, value: object, lo: float, hi: float, *, closed: bool = T
     return v
 
 
+def numbers(name: str, value: object) -> np.ndarray:
+    """``value`` as a float64 array, or a :class:`MecanumError` naming ``name`` for what is
+    not numbers: strings (numpy turned "1" into 1.0), booleans, complex numbers (their
+    imaginary part was dropped with a warning), objects, integers beyond the float range.
+    Non-finite values pass (the caller decides). Cheap: it runs on every controller tick."""
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in "iuf":
+            raise TypeError
+        return a.astype(np.float64, copy=False)
+    except (TypeError, ValueError, OverflowError):
+        raise MecanumError(f"{name}: expected numbers, got {show(value)}") from None
+
+
 def array(name: str, value: object, shape: Sequence[int | None]) -> np.ndarray:
     """Return ``value`` as a finite float64 array of exactly ``shape`` (None = any length
     on that axis); :func:`trailing` accepts leading batch axes."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise MecanumError(f"{name}: expected an array of numbers, got {show(value)}") from exc
+    a = numbers(name, value)
     if a.ndim != len(shape) or any(
         s is not None and s != n for s, n in zip(shape, a.shape, strict=False)
     ):
-        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape)
+        want += ",)" if len(shape) == 1 else ")"
         raise MecanumError(f"{name}: expected shape {want}, got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise MecanumError(f"{name}: expected finite values, got {show(a.tolist())}")
@@ -124,10 +136,7 @@ def trailing(name: str, value: object, n: int) -> np.ndarray:
 
     Any number of leading (batch) axes is accepted.
     """
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise MecanumError(f"{name}: expected an array of numbers, got {show(value)}") from exc
+    a = numbers(name, value)
     if a.ndim == 0 or a.shape[-1] != n:
         raise MecanumError(f"{name}: expected a last axis of length {n}, got shape {a.shape}")
     if not np.all(np.isfinite(a)):

@@ -36,14 +36,20 @@ class Calibration:
     estimator: str = ""
 
     def __post_init__(self) -> None:
-        k = np.asarray(self.kappa, dtype=float)
+        try:
+            k = np.asarray(self.kappa, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            k = np.full((0,), np.nan)
         if k.shape != (4,) or not np.all(np.isfinite(k)) or np.any(k <= 0.0):
             raise MecanumError(
                 f"calibration.kappa: expected 4 positive numbers, got {self.kappa!r}"
             )
         object.__setattr__(self, "kappa", tuple(float(v) for v in k))
         if self.kappa_covariance is not None:
-            p = np.asarray(self.kappa_covariance, dtype=float)
+            try:
+                p = np.asarray(self.kappa_covariance, dtype=float)
+            except (TypeError, ValueError, OverflowError):  # ragged, strings
+                p = np.full((0,), np.nan)
             if (
                 p.shape != (4, 4)
                 or not np.all(np.isfinite(p))
@@ -73,8 +79,19 @@ MAX_BYTES = 1 << 20
 
 
 def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
-    """Write ``calibration`` to ``path`` atomically."""
-    return atomic_write_text(path, calibration.to_json())
+    """Write ``calibration`` to ``path`` atomically; a :class:`MecanumError` names the path
+    it cannot be written to (a directory, a missing directory, no path)."""
+    if not isinstance(path, str | os.PathLike) or not os.fspath(path).strip():
+        raise MecanumError(f"path: expected a calibration file name, got {path!r:.80}")
+    shown = str(path) if len(str(path)) <= 80 else str(path)[:77] + "..."
+    try:
+        return atomic_write_text(path, calibration.to_json())
+    except OSError as exc:
+        raise MecanumError(
+            f"{shown}: cannot write the calibration ({exc.strerror or type(exc).__name__})"
+        ) from None
+    except ValueError as exc:  # a NUL in the name
+        raise MecanumError(f"{shown}: cannot write the calibration ({exc})") from None
 
 
 def load(path: str | os.PathLike[str]) -> Calibration:
@@ -95,6 +112,8 @@ def load(path: str | os.PathLike[str]) -> Calibration:
         data = json.loads(p.read_text(encoding="utf-8"))
     except MecanumError:
         raise
+    except RecursionError:  # "[[[[...": nested beyond Python's stack
+        raise MecanumError(f"{shown}: not a calibration file (nested too deeply)") from None
     except FileNotFoundError:
         raise MecanumError(f"{shown}: no such calibration file") from None
     except OSError as exc:  # permissions, a bad name: the reason without the path
@@ -108,20 +127,36 @@ def load(path: str | os.PathLike[str]) -> Calibration:
     unknown = set(data) - {"format", "estimator", "kappa", "kappa_covariance"}
     if unknown:
         raise MecanumError(f"{p}: {sorted(unknown)[0]}: unknown key")
-    try:
-        kappa = data["kappa"]
-        if not isinstance(kappa, list) or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            for v in kappa
-        ):
-            raise MecanumError(f"calibration.kappa: expected 4 numbers, got {str(kappa)[:80]}")
-        return Calibration(
-            tuple(kappa), data.get("kappa_covariance"), str(data.get("estimator", ""))
+    if "kappa" not in data:
+        raise MecanumError(f"{p}: kappa: missing key")
+    kappa = data["kappa"]
+    if not isinstance(kappa, list) or not all(_finite_number(v) for v in kappa):
+        raise MecanumError(f"{p}: kappa: expected 4 numbers, got {str(kappa)[:80]}")
+    cov = data.get("kappa_covariance")
+    if cov is not None and not (
+        isinstance(cov, list)
+        and all(isinstance(r, list) and all(_finite_number(v) for v in r) for r in cov)
+    ):
+        raise MecanumError(
+            f"{p}: kappa_covariance: expected a 4 x 4 list of numbers or null, got {str(cov)[:80]}"
         )
-    except KeyError:
-        raise MecanumError(f"{p}: kappa: missing key") from None
-    except (TypeError, ValueError) as exc:
-        raise MecanumError(f"{p}: {str(exc)[:120]}") from None
+    est = data.get("estimator", "")
+    if not isinstance(est, str):
+        raise MecanumError(f"{p}: estimator: expected a string, got {str(est)[:80]}")
+    try:
+        return Calibration(tuple(kappa), cov, est)
+    except MecanumError as exc:
+        raise MecanumError(f"{p}: {str(exc)[:160]}") from None
+
+
+def _finite_number(v: object) -> bool:
+    """A JSON number that is finite as a float (not a boolean; 10**400 is not)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:
+        return False
 
 
 def of_record(record, estimator: str) -> Calibration:
@@ -144,6 +179,15 @@ def apply(record, cal: Calibration) -> None:
     st = record.state[0]
     names = record.state.dtype.names
     k = np.array(cal.kappa)
+    cfg_names = record.cfg.dtype.names if hasattr(record, "cfg") else ()
+    if "kappa_min" in cfg_names and "kappa_max" in cfg_names:
+        lo, hi = float(record.cfg[0]["kappa_min"]), float(record.cfg[0]["kappa_max"])
+        for i, v in enumerate(k):
+            if not lo <= v <= hi:
+                raise MecanumError(
+                    f"calibration.kappa[{i}]: {v:g} is outside the estimator's [kappa_min, "
+                    f"kappa_max] = [{lo:g}, {hi:g}]"
+                )
     if "x" in names:  # the Kalman filter: its factors and its nominal shadow's
         st["x"][3:7] = k
         st["x0"][3:7] = k

@@ -40,6 +40,7 @@ is refused) and works in wheel-surface metres (so the wheel radius is 1 inside).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -118,28 +119,35 @@ class SlipAwareMecanumDrivePoseEstimator:
         kalman: KalmanParams | None = None,
     ) -> None:
         self._geo = wpimath_modules("SlipAwareMecanumDrivePoseEstimator")[1]
-        fl = kinematics.getFrontLeft()
-        L, l = abs(fl.X()), abs(fl.Y())
-        for name, m, sx, sy in (
-            ("getFrontRight", kinematics.getFrontRight(), 1, -1),
-            ("getRearLeft", kinematics.getRearLeft(), -1, 1),
-            ("getRearRight", kinematics.getRearRight(), -1, -1),
-        ):
+        try:
+            fl = kinematics.getFrontLeft()
+            corners = (
+                ("getFrontRight", kinematics.getFrontRight(), 1, -1),
+                ("getRearLeft", kinematics.getRearLeft(), -1, 1),
+                ("getRearRight", kinematics.getRearRight(), -1, -1),
+            )
+            L, l = abs(fl.X()), abs(fl.Y())
+        except AttributeError:
+            raise MecanumError(
+                f"kinematics: expected a MecanumDriveKinematics, got {_checks.show(kinematics)}"
+            ) from None
+        for name, m, sx, sy in corners:
             if abs(m.X() - sx * L) > 1e-9 or abs(m.Y() - sy * l) > 1e-9:
                 raise MecanumError(f"kinematics: {name}: expected a symmetric layout (±L, ±l)")
         self._vehicle = VehicleParams(half_wheelbase=L, half_track=l, wheel_radius=1.0)
         self._jp = jacobian_pinv(self._vehicle)  # R_w = 1: wheel positions are metres
-        sv = [float(v) for v in visionMeasurementStdDevs]
+        _std_devs("stateStdDevs", stateStdDevs)  # not used (see above), but checked
+        sv = _std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs)
         sigmas = {"fix_sigma_xy": 0.5 * (sv[0] + sv[1]), "fix_sigma_heading": sv[2]}
+        if kalman is not None and not isinstance(kalman, KalmanParams):
+            raise MecanumError(f"kalman: expected a KalmanParams, got {_checks.show(kalman)}")
         if kalman is not None:
             bases = {"given": kalman}
         else:
             bases = {name: KalmanParams(**o) for name, o in MODELS.items()}
         self._params = {name: replace(b, **sigmas) for name, b in bases.items()}
-        if not gyro_std > 0.0:
-            raise MecanumError(f"gyro_std: expected > 0 rad, got {gyro_std!r}")
-        self._gyro_var = float(gyro_std) ** 2
-        self._history = float(history_s)
+        self._gyro_var = _checks.bounded("gyro_std", gyro_std, 1e-9, 10.0, "rad") ** 2
+        self._history = _checks.bounded("history_s", history_s, 1e-3, 3600.0, "s")
         self._fix = np.zeros(FIX_SIZE)
         self._out = np.zeros(3)
         self._bad = {"bad_samples": 0, "bad_fixes": 0}
@@ -147,21 +155,26 @@ class SlipAwareMecanumDrivePoseEstimator:
 
     @staticmethod
     def _positions(wp) -> np.ndarray:
-        return np.array([wp.frontLeft, wp.frontRight, wp.rearLeft, wp.rearRight], dtype=float)
+        try:
+            return np.array([wp.frontLeft, wp.frontRight, wp.rearLeft, wp.rearRight], dtype=float)
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            raise MecanumError(
+                f"wheelPositions: expected a MecanumDriveWheelPositions, got {_checks.show(wp)}"
+            ) from None
 
     def resetPosition(self, gyroAngle, wheelPositions, pose) -> None:
         """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept).
         Non-finite or out-of-range values are a MecanumError naming the argument (a reset
         is the program's, not a sensor's)."""
         old = getattr(self, "_models", None)
-        p0 = (pose.X(), pose.Y(), pose.rotation().radians())
+        p0 = _pose_tuple("pose", pose)
         if not pose_in_range(np.array(p0)):
             raise MecanumError(
                 f"pose: expected a finite pose within {_checks.POSE_BOUND:g} m, got {p0}"
             )
         if not _wheels_ok(self._positions(wheelPositions)):
             raise MecanumError("wheelPositions: expected finite wheel positions")
-        if not np.isfinite(gyroAngle.radians()):
+        if not np.isfinite(_radians("gyroAngle", gyroAngle)):
             raise MecanumError("gyroAngle: expected a finite angle")
         self._models = {}
         for name, params in self._params.items():
@@ -173,20 +186,32 @@ class SlipAwareMecanumDrivePoseEstimator:
             self._score = dict.fromkeys(self._params, 0.0)
             self._active = next(iter(self._params))
         self._est = self._models[self._active]
-        self._gyro0 = gyroAngle.radians() - p0[2]
+        self._gyro0 = _radians("gyroAngle", gyroAngle) - p0[2]
         self._t: float | None = None
+        self._off_clock = 0  # samples in a row off the clock (behind it, or far ahead)
 
     def updateWithTime(self, currentTime: float, gyroAngle, wheelPositions):
-        """One odometry sample at ``currentTime`` s: returns the estimated ``Pose2d``."""
-        t = float(currentTime)
+        """One odometry sample at ``currentTime`` s: returns the estimated ``Pose2d``.
+
+        A sample not after the last one, or more than :data:`MAX_STEP_S` after it, is
+        dropped and counted (``bad_samples``); after :data:`REBASE_SAMPLES` such samples in a
+        row the clock is taken as reset and the filter goes on from the new time base (one
+        timestamp of 1e300 froze the estimate for good)."""
+        t = _time("currentTime", currentTime)
         wheels = self._positions(wheelPositions)
-        heading = gyroAngle.radians() - self._gyro0
+        heading = _radians("gyroAngle", gyroAngle) - self._gyro0
         if not (np.isfinite(t) and _wheels_ok(wheels)):
             # a sample that cannot be placed: skipped (the next good one carries the motion)
             self._bad["bad_samples"] += 1
             return self.getEstimatedPosition()
-        if self._t is not None and not t > self._t:
-            return self.getEstimatedPosition()
+        if self._t is not None and not self._t < t <= self._t + MAX_STEP_S:
+            self._off_clock += 1
+            self._bad["bad_samples"] += 1
+            if self._off_clock < REBASE_SAMPLES:
+                return self.getEstimatedPosition()
+            # the clock was reset (or jumped for good): the filter's time goes on from here
+            self._t0 += t - self._t - NOMINAL_STEP_S
+        self._off_clock = 0
         if self._t is None:
             self._t0 = t
         self._t = t
@@ -209,13 +234,13 @@ class SlipAwareMecanumDrivePoseEstimator:
         with a non-finite or out-of-range pose or timestamp, or standard deviations that are
         not finite and positive, is dropped and counted (``bad_fixes``): one such fix made
         the estimate NaN for good."""
-        p = visionRobotPose
-        z = np.array([p.X(), p.Y(), p.rotation().radians()])
-        s = None if stdDevs is None else [float(v) for v in stdDevs]
+        z = np.array(_pose_tuple("visionRobotPose", visionRobotPose))
+        ts = _time("timestamp", timestamp)
+        s = None if stdDevs is None else _std_devs("stdDevs", stdDevs, strict=False)
         if not (
             pose_in_range(z)
-            and np.isfinite(float(timestamp))
-            and (s is None or (len(s) == 3 and all(np.isfinite(v) and v > 0 for v in s)))
+            and np.isfinite(ts)
+            and (s is None or all(np.isfinite(v) and 0 < v <= STD_BOUND for v in s))
         ):
             self._bad["bad_fixes"] += 1
             return
@@ -224,9 +249,10 @@ class SlipAwareMecanumDrivePoseEstimator:
                 cfg = est.cfg[0]
                 cfg["r_xy"] = (0.5 * (s[0] + s[1])) ** 2
                 cfg["r_heading"] = s[2] ** 2
-        if self._t is None:
+        if self._t is None:  # before the first update: no time base yet
+            self._bad["bad_fixes"] += 1
             return
-        t = float(timestamp) - self._t0 + 1e-3
+        t = ts - self._t0 + 1e-3
         put_fix(self._fix, t, *z)
         for name, est in self._models.items():
             ll = _log_likelihood(est, t, z)
@@ -270,6 +296,60 @@ class SlipAwareMecanumDrivePoseEstimator:
 
 WHEEL_BOUND = 1e9
 """|wheel position| above this (m) is out of range."""
+
+MAX_STEP_S = 60.0
+"""Largest time (s) between two odometry samples; a sample further ahead is off the clock."""
+
+REBASE_SAMPLES = 10
+"""Samples in a row off the clock after which it is taken as reset."""
+
+NOMINAL_STEP_S = 0.02
+"""The step (s) the filter's time advances by at a clock reset (WPILib's 20 ms loop)."""
+
+STD_BOUND = 1e6
+"""Largest standard deviation (m, rad) a fix may give; beyond it the fix is dropped."""
+
+
+def _time(name: str, value: object) -> float:
+    """A timestamp, s: a number (non-finite passes: the caller counts it), else a
+    MecanumError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise MecanumError(f"{name}: expected a time in seconds, got {_checks.show(value)}")
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
+def _radians(name: str, rotation: object) -> float:
+    try:
+        return float(rotation.radians())  # type: ignore[attr-defined]
+    except (AttributeError, TypeError):
+        raise MecanumError(f"{name}: expected a Rotation2d, got {_checks.show(rotation)}") from None
+
+
+def _pose_tuple(name: str, pose: object) -> tuple[float, float, float]:
+    try:
+        return (float(pose.X()), float(pose.Y()), _radians(name, pose.rotation()))  # type: ignore[attr-defined]
+    except (AttributeError, TypeError):
+        raise MecanumError(f"{name}: expected a Pose2d, got {_checks.show(pose)}") from None
+
+
+def _std_devs(name: str, value: object, strict: bool = True) -> list[float]:
+    """Three standard deviations (x m, y m, heading rad). ``strict``: each finite and
+    positive, else a MecanumError (the constructor's); otherwise only three numbers (a fix's:
+    a bad value drops the fix, counted)."""
+    try:
+        s = [float(v) for v in value]  # type: ignore[union-attr]
+    except (TypeError, ValueError, OverflowError):
+        raise MecanumError(f"{name}: expected 3 numbers, got {_checks.show(value)}") from None
+    if len(s) != 3:
+        raise MecanumError(f"{name}: expected 3 numbers (x, y, heading), got {len(s)}")
+    if strict and not all(math.isfinite(v) and 0.0 < v <= STD_BOUND for v in s):
+        raise MecanumError(
+            f"{name}: expected 3 finite positive numbers up to {STD_BOUND:g}, got {s}"
+        )
+    return s
 
 
 def _wheels_ok(w: np.ndarray) -> bool:

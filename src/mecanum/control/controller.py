@@ -231,6 +231,10 @@ BAD_INPUT_MODES = ("hold", "raise")
 REFERENCE_BOUND = 1e12
 """|r|, |r_dot| components above this (m, rad; m/s, rad/s) are out of range: missing."""
 
+ANGLE_BOUND = 1e9
+"""Largest |wheel angle| (rad) a reading may hold: beyond it a sample is bad (held, counted);
+``initial_angles`` beyond it are refused."""
+
 
 class Controller:
     """Deployable controller: call :meth:`tick` once per servo period.
@@ -251,14 +255,18 @@ class Controller:
 
     Clock: tick n runs at n·T_s after the first; with ``t=`` (s, your clock) on the first
     tick, fix capture times are on your clock (the first tick's ``t`` is time 0 of the
-    controller). A fix stamped more than one tick after the current tick is rejected and
-    counted (``future_fixes``).
+    controller); a later tick's ``t`` must be a finite number but only the first sets the
+    epoch (the controller's clock is its tick count). A fix stamped more than one tick after
+    the current tick is rejected and counted (``future_fixes``). ``pose=`` is refused for
+    an estimator that takes none.
 
     Bad input never poisons the controller: a non-finite sensor value, an angle beyond
     ±1e9 rad, a rate beyond 10x the wheel-speed limit, a non-finite reference or pose makes
     that value missing (the last good one is held) and is counted (``bad_samples``); after
     ``max_bad_ticks`` ticks in a row with missing values (default 100: 0.1 s at 1 kHz), or at
-    once with ``on_bad_input="raise"``, :class:`MecanumError` names the input. A non-finite
+    once with ``on_bad_input="raise"``, :class:`MecanumError` names the input (a bad
+    ``pose=`` or ``slip=`` too). Values that are not numbers (strings, booleans, complex
+    numbers) are a :class:`MecanumError` at once. A non-finite
     fix is dropped and counted (``bad_fixes``). ``initial_angles=None`` takes the first
     reading as the encoders' zero. ``encoder`` (:class:`~mecanum.params.EncoderParams`: its
     ``counts_per_rev`` and ``noise_rad``) tells the skid test what the encoders alone can do
@@ -288,8 +296,11 @@ class Controller:
         on_bad_input: str = "hold",
         max_bad_ticks: int = 100,
     ) -> None:
+        if not isinstance(vehicle, VehicleParams):
+            raise MecanumError(
+                f"vehicle: expected a VehicleParams, got {_checks.show(vehicle, 60)}"
+            )
         for name, value, cls in (
-            ("vehicle", vehicle, VehicleParams),
             ("timing", timing, TimingParams),
             ("servo", servo, ServoParams),
             ("position", position, PositionParams),
@@ -320,6 +331,19 @@ class Controller:
         # least one servo period, at most an hour (1e9 s asked for 7 TiB)
         history_s = _checks.bounded("history_s", history_s, 1e-3, 3600.0, "s")
         timing = timing or TimingParams()
+        pose0 = _checks.array("initial_pose", initial_pose, (3,))
+        if not _checks.pose_in_range(pose0):
+            raise MecanumError(
+                f"initial_pose: expected |x|, |y| <= {_checks.POSE_BOUND:g} m and |theta| <= "
+                f"{_checks.HEADING_BOUND:g} rad, got {_checks.show(pose0.tolist())}"
+            )
+        if initial_angles is not None:
+            initial_angles = _checks.array("initial_angles", initial_angles, (4,))
+            if not (np.abs(initial_angles) <= ANGLE_BOUND).all():
+                raise MecanumError(
+                    f"initial_angles: expected |angle| <= {ANGLE_BOUND:g} rad (the readings' "
+                    f"bound), got {_checks.show(initial_angles.tolist())}"
+                )
         self._first_angles = initial_angles is None
         est = make_estimator(
             spec,
@@ -349,7 +373,7 @@ class Controller:
         self._given = self._blob["given"][0]
         self._given[:] = _checks.array("initial_pose", initial_pose, (3,))
         guard = self._blob["guard"][0]
-        guard["angle_bound"] = 1e9
+        guard["angle_bound"] = ANGLE_BOUND
         guard["rate_bound"] = 10.0 * vehicle.wheel_speed_limit
         guard["theta"] = 0.0 if initial_angles is None else np.asarray(initial_angles, float)
         self._raise = on_bad_input == "raise"
@@ -417,10 +441,7 @@ class Controller:
     def _vector(name: str, value: object, n: int) -> np.ndarray:
         """An (n,) reading; non-finite values pass (the guard holds them). Not
         :func:`mecanum._checks.array`: this runs four times a tick and must stay cheap."""
-        try:
-            a = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise MecanumError(f"{name}: expected {n} numbers, got {str(value)[:80]!r}") from None
+        a = _checks.numbers(name, value)
         if a.shape != (n,):
             raise MecanumError(f"{name}: expected shape ({n},), got {a.shape}")
         return a
@@ -428,8 +449,10 @@ class Controller:
     def _take_fix(self, fix: object) -> None:
         try:
             tc, fp = fix  # type: ignore[misc]
+            if isinstance(tc, str | bytes | bool):
+                raise TypeError
             tc = float(tc)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise MecanumError(
                 "fix: expected (capture_time_s, (x, y, theta)), got " + str(fix)[:80]
             ) from None
@@ -458,8 +481,10 @@ class Controller:
         rate = self._vector("wheel_rates", wheel_rates, 4)
         r = self._vector("r", r, 3)
         r_dot = self._vector("r_dot", r_dot, 3)
-        if t is not None and self._t0 is None:
-            self._t0 = _checks.finite("t", t)
+        if t is not None:
+            tt = _checks.finite("t", t)  # every tick's: a bad clock is named at once
+            if self._t0 is None:
+                self._t0 = tt
         if self._first_angles:  # the first good reading is the encoders' zero
             if np.isfinite(theta).all():
                 for part in self.record.estimator:
@@ -470,12 +495,19 @@ class Controller:
                 self._first_angles = False
         if fix is not None:
             self._take_fix(fix)
+        bad_given = False
         if pose is not None:
+            if not self._takes_pose:
+                raise MecanumError(
+                    f"pose: the {self.spec.name!r} estimator takes no pose (oracle, "
+                    "oracle-slip and external do)"
+                )
             given = self._vector("pose", pose, 3)
             if _checks.pose_in_range(given):
                 self._given[:] = given
             else:
                 self._extra["bad_samples"] += 1
+                bad_given = True
         elif self._takes_pose:
             raise MecanumError(f"pose: the {self.spec.name!r} estimator needs the pose each tick")
         if slip is not None:
@@ -486,8 +518,15 @@ class Controller:
                 estimator_truth(self.record.estimator, s)  # as in the simulator
             else:
                 self._extra["bad_samples"] += 1
+                bad_given = True
+        if bad_given and (self._raise or self._bad_run + 1 >= self._max_bad):
+            self._bad_run += 1
+            what = "pose" if pose is not None and not _checks.pose_in_range(given) else "slip"
+            raise MecanumError(
+                f"{what}: {self._bad_run} tick(s) in a row with non-finite or out-of-range values"
+            )
         bad = controller_tick_packed(self._blob, theta, rate, r, r_dot)
-        if bad:
+        if bad or bad_given:
             self._extra["bad_samples"] += int(bad)
             self._bad_run += 1
             if self._raise or self._bad_run >= self._max_bad:
