@@ -441,7 +441,10 @@ class Controller:
     def _vector(name: str, value: object, n: int) -> np.ndarray:
         """An (n,) reading; non-finite values pass (the guard holds them). Not
         :func:`mecanum._checks.array`: this runs four times a tick and must stay cheap."""
-        a = _checks.numbers(name, value)
+        if type(value) is np.ndarray and value.dtype == np.float64:  # the common case
+            a = value
+        else:
+            a = _checks.numbers(name, value)
         if a.shape != (n,):
             raise MecanumError(f"{name}: expected shape ({n},), got {a.shape}")
         return a
