@@ -117,6 +117,7 @@ def test_a_loopback_cluster_gives_exactly_the_serial_results(
         n_workers=2,
         threads_per_worker=1,
         dashboard_address=None,
+        scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},  # not 8787
         silence_logs=logging.ERROR,
     ) as cluster:
         address = cluster.scheduler_address

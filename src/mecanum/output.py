@@ -325,8 +325,6 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
     if text == "":
         raise MecanumError(f"{option}: expected a directory path, got an empty string")
     out = Path(os.path.abspath(text))
-    if out.is_symlink():
-        out = Path(os.path.realpath(out))
     # the temporary sibling adds ~40 bytes to the name (building): a name the file system
     # refuses would fail only after the run
     if any(len(part.encode("utf-8", "replace")) > 200 for part in out.parts) or (
@@ -336,6 +334,11 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
             f"{option}: {text[:60]}...: too long a path (a name of at most 200 bytes, a "
             "path of at most 3800)"
         )
+    try:
+        if out.is_symlink():
+            out = Path(os.path.realpath(out))
+    except OSError:  # a name the file system refuses: the checks below say what is wrong
+        pass
     if out.exists() and not out.is_dir():
         raise MecanumError(f"{option}: {text} is an existing file, expected a directory")
     cwd = Path(os.path.abspath(os.getcwd()))

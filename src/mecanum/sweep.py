@@ -490,6 +490,10 @@ def backend(scheduler: str | None, workers: int | None) -> Iterator[Execute]:
                     threads_per_worker=_local_workers(workers),
                     processes=False,
                     dashboard_address=None,
+                    # no dashboard, and the scheduler's HTTP routes on a free port: on the
+                    # default 8787 a second sweep at the same time (two test workers) got
+                    # "Port 8787 is already in use" and a warning
+                    scheduler_kwargs={"dashboard": False, "dashboard_address": ":0"},
                     silence_logs=logging.ERROR,
                 )
             )

@@ -502,8 +502,8 @@ class Controller:
         if pose is not None:
             if not self._takes_pose:
                 raise MecanumError(
-                    f"pose: the {self.spec.name!r} estimator takes no pose (oracle, "
-                    "oracle-slip and external do)"
+                    f"pose: the {self.spec.name!r} estimator takes no pose (oracle and "
+                    "oracle-slip do: give an external estimate as the oracle's pose)"
                 )
             given = self._vector("pose", pose, 3)
             if _checks.pose_in_range(given):
