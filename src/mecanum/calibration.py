@@ -78,12 +78,18 @@ MAX_BYTES = 1 << 20
 """The largest calibration file read (a few hundred bytes is what one holds)."""
 
 
+def _shown(path: object) -> str:
+    """A path as a message names it: cut to 80 characters."""
+    text = str(path)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
     """Write ``calibration`` to ``path`` atomically; a :class:`MecanumError` names the path
     it cannot be written to (a directory, a missing directory, no path)."""
     if not isinstance(path, str | os.PathLike) or not os.fspath(path).strip():
         raise MecanumError(f"path: expected a calibration file name, got {path!r:.80}")
-    shown = str(path) if len(str(path)) <= 80 else str(path)[:77] + "..."
+    shown = _shown(path)
     try:
         return atomic_write_text(path, calibration.to_json())
     except OSError as exc:
@@ -96,10 +102,9 @@ def save(calibration: Calibration, path: str | os.PathLike[str]) -> Path:
 
 def load(path: str | os.PathLike[str]) -> Calibration:
     """Read a calibration file; a :class:`MecanumError` names the file and the field."""
-    shown = str(path)
-    if not shown.strip():
-        raise MecanumError(f"expected a calibration file name, got {shown!r}")
-    shown = shown if len(shown) <= 80 else shown[:77] + "..."
+    if not str(path).strip():
+        raise MecanumError(f"expected a calibration file name, got {str(path)!r}")
+    shown = _shown(path)
     try:
         p = Path(path)
         st = p.stat()

@@ -869,21 +869,11 @@ class FaultParams:
         for name in ("dead", "locked", "stuck"):
             _wheel(f"faults.{name}_wheel", getattr(self, f"{name}_wheel"))
             _window(f"faults.{name}", getattr(self, f"{name}_start"), getattr(self, f"{name}_end"))
-        if self.torque_limits:
-            if len(self.torque_limits) != 4:
-                raise MecanumError(
-                    "faults.torque_limits: expected 4 values (N·m), got "
-                    f"{_checks.show(self.torque_limits)}"
-                )
+        if self.torque_limits:  # 4 of them (checked above)
             for i, v in enumerate(self.torque_limits):
                 _checks.nonnegative(f"faults.torque_limits[{i}]", v)
         _checks.nonnegative("faults.actuator_lag", self.actuator_lag)
-        if self.counts_per_rev:
-            if len(self.counts_per_rev) != 4:
-                raise MecanumError(
-                    "faults.counts_per_rev: expected 4 values, got "
-                    f"{_checks.show(self.counts_per_rev)}"
-                )
+        if self.counts_per_rev:  # 4 of them (checked above)
             for i, v in enumerate(self.counts_per_rev):
                 if not (float(v) == int(v) and 0 <= v <= 2**31):
                     raise MecanumError(

@@ -22,6 +22,8 @@ import time
 from collections.abc import Callable
 from typing import TextIO
 
+from .errors import MecanumError
+
 PLAIN_EVERY_S = 10.0
 """Minimum seconds between two plain (non-terminal) bar lines."""
 
@@ -163,8 +165,6 @@ def as_reporter(progress: Reporter | Callable[[str], None] | None) -> Reporter:
     if progress is None:
         return Reporter(quiet=True)
     if not callable(progress):
-        from .errors import MecanumError
-
         raise MecanumError(
             f"progress: expected a Reporter, a callable(str) or None, got {progress!r:.60}"
         )

@@ -82,8 +82,22 @@ def calibration_out_problem(name: object) -> str | None:
     return None
 
 
-_SECTION_TYPES: dict[str, type] = {}
-"""Scenario field -> the class its value must be (filled below the class)."""
+_SECTION_TYPES: dict[str, type] = {
+    "trajectory": Trajectory,
+    "vehicle": VehicleParams,
+    "plant": PlantParams,
+    "timing": TimingParams,
+    "servo": ServoParams,
+    "position": PositionParams,
+    "slip": SlipProfile,
+    "encoder": EncoderParams,
+    "vision": VisionParams,
+    "rectification": RectificationParams,
+    "kalman": KalmanParams,
+    "wpilib": WpilibParams,
+    "faults": FaultParams,
+}
+"""Scenario field -> the class its value must be."""
 
 
 @dataclass(frozen=True)
@@ -188,23 +202,6 @@ class Scenario:
         return fam is registry.Family.RECTIFIER and (
             self.effective_rectification().preventive != "off"
         )
-
-
-_SECTION_TYPES.update(
-    trajectory=Trajectory,
-    vehicle=VehicleParams,
-    plant=PlantParams,
-    timing=TimingParams,
-    servo=ServoParams,
-    position=PositionParams,
-    slip=SlipProfile,
-    encoder=EncoderParams,
-    vision=VisionParams,
-    rectification=RectificationParams,
-    kalman=KalmanParams,
-    wpilib=WpilibParams,
-    faults=FaultParams,
-)
 
 
 MAX_DURATION_S = 86400.0
@@ -915,16 +912,17 @@ def from_dict(data: Mapping[str, Any], source: str = "<dict>") -> Scenario:
             out.add(str(exc))
 
     params: dict[str, Any] = {}
-    given: dict[str, set[str]] = {}
+    plant_keys: set[str] = set()  # the [plant] keys given
     for section, cls in _PARAM_SECTIONS.items():
         table = _section_table(section, data, out)
         keys = _dataclass_keys(cls)
         raw, value, failed = _read_keys(section, table, keys, out)
-        given[section] = set(raw)
+        if section == "plant":
+            plant_keys = set(raw)
         params[section] = _construct(section, cls, raw, value, out, failed=failed & keys.keys())
     plant_p = params["plant"]
     if plant_p is not None:
-        for key in sorted(given["plant"] - {"kind"} - set(plant_p.options)):
+        for key in sorted(plant_keys - {"kind"} - set(plant_p.options)):
             warnings.warn(
                 MecanumWarning(
                     f"plant.{key}: the {plant_p.kind} plant does not use it (it is ignored)"

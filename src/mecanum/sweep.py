@@ -574,9 +574,7 @@ def _as_finished(resume: Any) -> dict[str, SweepRow]:
             "resume: expected an output directory or finished SweepRows, got "
             f"{_checks.show(resume)}"
         )
-    rows = list(resume)
-    _check_rows("resume", rows)
-    return {r.key: r for r in rows}
+    return {r.key: r for r in _check_rows("resume", resume)}
 
 
 def _check_rows(where: str, rows: Any) -> list[SweepRow]:

@@ -371,11 +371,11 @@ class Controller:
         self._est = state["est"]
         self._fix = self._blob["fix"][0]
         self._given = self._blob["given"][0]
-        self._given[:] = _checks.array("initial_pose", initial_pose, (3,))
+        self._given[:] = pose0
         guard = self._blob["guard"][0]
         guard["angle_bound"] = ANGLE_BOUND
         guard["rate_bound"] = 10.0 * vehicle.wheel_speed_limit
-        guard["theta"] = 0.0 if initial_angles is None else np.asarray(initial_angles, float)
+        guard["theta"] = 0.0 if initial_angles is None else initial_angles
         self._raise = on_bad_input == "raise"
         self._max_bad = max_bad_ticks
         self._bad_run = 0
@@ -498,7 +498,7 @@ class Controller:
                 self._first_angles = False
         if fix is not None:
             self._take_fix(fix)
-        bad_given = False
+        bad_given = ""  # the given input held this tick: "pose" or "slip"
         if pose is not None:
             if not self._takes_pose:
                 raise MecanumError(
@@ -510,7 +510,7 @@ class Controller:
                 self._given[:] = given
             else:
                 self._extra["bad_samples"] += 1
-                bad_given = True
+                bad_given = "pose"
         elif self._takes_pose:
             raise MecanumError(f"pose: the {self.spec.name!r} estimator needs the pose each tick")
         if slip is not None:
@@ -521,12 +521,12 @@ class Controller:
                 estimator_truth(self.record.estimator, s)  # as in the simulator
             else:
                 self._extra["bad_samples"] += 1
-                bad_given = True
+                bad_given = "slip"
         if bad_given and (self._raise or self._bad_run + 1 >= self._max_bad):
             self._bad_run += 1
-            what = "pose" if pose is not None and not _checks.pose_in_range(given) else "slip"
             raise MecanumError(
-                f"{what}: {self._bad_run} tick(s) in a row with non-finite or out-of-range values"
+                f"{bad_given}: {self._bad_run} tick(s) in a row with non-finite or out-of-range "
+                "values"
             )
         bad = controller_tick_packed(self._blob, theta, rate, r, r_dot)
         if bad or bad_given:
