@@ -82,20 +82,25 @@ def calibration_out_problem(name: object) -> str | None:
     return None
 
 
-_SECTION_TYPES: dict[str, type] = {
-    "trajectory": Trajectory,
+_PARAM_SECTIONS: dict[str, type] = {
     "vehicle": VehicleParams,
     "plant": PlantParams,
     "timing": TimingParams,
     "servo": ServoParams,
     "position": PositionParams,
-    "slip": SlipProfile,
     "encoder": EncoderParams,
     "vision": VisionParams,
     "rectification": RectificationParams,
     "kalman": KalmanParams,
     "wpilib": WpilibParams,
     "faults": FaultParams,
+}
+"""Sections whose keys are the field names of a parameter dataclass."""
+
+_SECTION_TYPES: dict[str, type] = {
+    "trajectory": Trajectory,
+    **_PARAM_SECTIONS,
+    "slip": SlipProfile,
 }
 """Scenario field -> the class its value must be."""
 
@@ -463,21 +468,6 @@ def _dataclass_keys(cls: type) -> dict[str, _Key]:
     hints = get_type_hints(cls)
     return {f.name: _Key(_checker_for(hints[f.name])) for f in fields(cls) if f.init}
 
-
-_PARAM_SECTIONS: dict[str, type] = {
-    "vehicle": VehicleParams,
-    "plant": PlantParams,
-    "timing": TimingParams,
-    "servo": ServoParams,
-    "position": PositionParams,
-    "encoder": EncoderParams,
-    "vision": VisionParams,
-    "rectification": RectificationParams,
-    "kalman": KalmanParams,
-    "wpilib": WpilibParams,
-    "faults": FaultParams,
-}
-"""Sections whose keys are the field names of a parameter dataclass."""
 
 _LIMIT_KEYS = _dataclass_keys(Limits)
 
