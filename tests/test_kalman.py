@@ -477,14 +477,15 @@ def _straight_with_fixes(params: KalmanParams, slip: float, sigma: float, n_fixe
 
 def test_on_a_floor_that_does_not_slip_the_nominal_shadow_is_handed_out() -> None:
     """No slip, 10 mm fixes: the filter reads their noise as slip (its factors move off 1),
-    the shadow's odometry with kappa = 1, handed out first, explains them better (the
-    first fix alone, weighed without the margin, happens to favour the filter: it is back
-    at the second) and stays out: its pose, and kappa = 1 exactly to the controller; the
-    estimate does not jump at a fix or a hand-over (the output smoothing takes it)."""
+    the shadow's odometry with kappa = 1, handed out first, explains them better and stays
+    out: its pose, and kappa = 1 exactly to the controller; the estimate does not jump at a
+    fix. The first fix alone happens to be likelier under the filter, but it lies within the
+    shadow's gate, so the margin holds the shadow (weighed without it, the filter was handed
+    out there and the shadow came back at the second fix)."""
     params = KalmanParams(fix_sigma_xy=0.01)
     est, st, seen = _straight_with_fixes(params, 0.0, 0.01, 12)
-    assert [s for s, _, _ in seen] == [False] + [True] * 11
-    assert st.counters["model_switches"] == 2
+    assert [s for s, _, _ in seen] == [True] * 12
+    assert st.counters["model_switches"] == 0
     assert np.any(np.abs(st.x[3:7] - 1.0) > 1e-3)  # the filter learned something from noise
     kappa, k0 = estimator_kappa(est)
     np.testing.assert_array_equal(kappa[k0 : k0 + 4], np.ones(4))

@@ -22,6 +22,7 @@ from mecanum.estimation.doubt import (
     on_reject,
     on_use,
     remember,
+    undo_fits,
     undone_pose,
 )
 from mecanum.estimation.rectification import RectifiedOdometry
@@ -125,9 +126,13 @@ def test_undone_pose_by_hand() -> None:
     out = np.full(3, 7.0)
     assert not undone_pose(d, np.array([1.0, 1.5, math.pi / 2]), out)
     assert np.all(out == 7.0)  # nothing to undo before the first used fix
-    remember(d, np.array([1.0, 0.0, 0.0]), np.array([1.0, 1.0, math.pi / 2]))
+    remember(d, np.array([1.0, 0.0, 0.0]), np.array([1.0, 1.0, math.pi / 2]), 4.0)
     assert undone_pose(d, np.array([1.0, 1.5, math.pi / 2]), out)
     np.testing.assert_allclose(out, [1.5, 0.0, 0.0], atol=1e-12)
+    # only a fix that fits the undone estimate better than the undone fix fitted its own
+    assert undo_fits(d, 3.9) and not undo_fits(d, 4.0)
+    remember(d, np.zeros(3), np.zeros(3), math.inf)  # a re-anchor: any better fit undoes it
+    assert undo_fits(d, 1e6)
 
 
 # ------------------------------------------------------------------ skid detection
@@ -666,19 +671,24 @@ def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_onl
     assert on.metrics == off.metrics
 
 
-def test_at_the_first_fix_the_likelier_model_is_handed_out_without_the_margin() -> None:
-    """Constant 5 % slip, realistic fixes (camera seed 4): the first fix misses the shadow
-    by less than its gate but is likelier under the filter; with no past to weigh, the
-    filter takes over there (one switch) and the run is the filter's alone to the digit
-    (measured with the margin at the first fix too: 26.4 against 19.7 mm)."""
+def test_a_first_fix_within_the_shadows_gate_does_not_hand_out_the_filter() -> None:
+    """A floor that does not slip, realistic fixes (camera seed 205): the first fix is off
+    by its noise, within the shadow's gate, yet likelier under the filter, whose wide prior
+    reads it as a slip pattern. Weighed without the margin it handed out the filter, and
+    the run tracked to 9.4 mm where the odometry alone gives 2.2; with the margin (it is
+    waived only for a fix beyond the shadow's gate) the shadow stays out: no switch, and
+    within 10 % of the odometry. Constant 5 % slip (camera seed 4), where such a first fix
+    told the truth: the filter is handed out a few fixes later (one switch), not never."""
     from mecanum.compare import REALISTIC_VISION
 
+    free = _run(registry.KALMAN, vision={**REALISTIC_VISION, "seed": 205})
+    odo = _run(registry.ODOMETRY, vision={**REALISTIC_VISION, "seed": 205})
+    rms = "tracking_position_rms_m"
+    assert free.counters["model_switches"] == 0
+    assert free.metrics[rms] < 1.1 * odo.metrics[rms]
     slip = {"kind": "constant", "values": [0.05] * 4}
-    vis = {**REALISTIC_VISION, "seed": 4}
-    on = _run(registry.KALMAN, slip=slip, vision=vis)
-    off = _run(registry.KALMAN, slip=slip, vision=vis, kalman={"nominal_model": False})
+    on = _run(registry.KALMAN, slip=slip, vision={**REALISTIC_VISION, "seed": 4})
     assert on.counters["model_switches"] == 1
-    assert on.metrics == off.metrics
 
 
 def test_the_nominal_shadow_gives_way_at_the_first_fix_of_a_patch() -> None:

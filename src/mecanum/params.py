@@ -626,7 +626,8 @@ class KalmanParams:
     """Run a nominal shadow beside the filter (the same odometry with the factors held at
     their nominal values, 1 or a calibration's, updated by the same fixes) and hand out
     whichever explains the recent fixes better (the shadow first; at the first fix the
-    likelier one, without ``model_margin``): on a floor that does not slip as kappa
+    likelier one, without ``model_margin`` when the fix is beyond the shadow's gate): on a
+    floor that does not slip as kappa
     says, factors learned from fix noise or from transient slip are what make the estimate
     worse than the odometry. ``false``: the slip-learning filter alone."""
     nominal_travel_noise: float = 0.001

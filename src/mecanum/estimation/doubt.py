@@ -38,8 +38,9 @@ next true fix fails the gate against it, and would be refused. So each family re
 pose its last used fix moved it from and to (:func:`remember`). A fix that fails the gate
 against the estimate is tested again against the estimate *had that last fix not been used*
 (:func:`undone_pose`: the same motion since, from the pose before it); when it passes there,
-the last fix was the stray one: the estimator goes back (its learned factors too) and uses
-the new fix (counted as ``rollbacks``). Only the last used fix can be undone, and only by a
+and fits there better than the last fix fitted when it was used (:func:`undo_fits`), the
+last fix was the stray one: the estimator goes back (its learned factors too) and uses the
+new fix (counted as ``rollbacks``). Only the last used fix can be undone, and only by a
 fix that the current estimate refuses, so a consistent estimator is never moved by it.
 
 The state of the test is a (:data:`DOUBT_WIDTH`,) array per estimator
@@ -73,9 +74,10 @@ class Doubt(IntEnum):
     AFTER = 14  # and after (3,)
     REJ_FIX = 17  # the last rejected fix's pose (3,)
     REJ_EST = 20  # the estimator's pose at its capture (3,)
+    D2 = 23  # the last used fix's squared Mahalanobis distance when it was used
 
 
-DOUBT_WIDTH = 23
+DOUBT_WIDTH = 24
 
 AGREE_FRACTION = 0.25
 """The agreement test of two rejected fixes allows a quarter of the gate's drift between
@@ -219,10 +221,13 @@ def judge(doubt, nu, d2, est, fix, cfg, cnt):
 
 
 @njit
-def remember(doubt, before, after):
+def remember(doubt, before, after, d2):
     """A fix was used: the estimate at its capture time was ``before`` (3,) and became
-    ``after`` (3,) (m, m, rad): it can be undone until the next used fix."""
+    ``after`` (3,) (m, m, rad), and it lay at squared Mahalanobis distance ``d2`` from the
+    estimate it was tested against (inf for a re-anchor): it can be undone until the next
+    used fix, by a fix that fits the undone estimate better (:func:`undo_fits`)."""
     doubt[Doubt.UNDO] = 1.0
+    doubt[Doubt.D2] = d2
     for j in range(3):
         doubt[Doubt.BEFORE + j] = before[j]
         doubt[Doubt.AFTER + j] = after[j]
@@ -238,6 +243,18 @@ def undone_pose(doubt, pose, out):
     b, a = Doubt.BEFORE, Doubt.AFTER
     undo_map(doubt[b : b + 3], doubt[a : a + 3], pose, out)
     return True
+
+
+@njit
+def undo_fits(doubt, d2):
+    """Whether a fix at squared distance ``d2`` from the estimate had the last used fix not
+    been used may undo it: it must fit there better than the last fix fitted when it was
+    used. Of the two fixes one is the stray one; the one kept is the one that fits its
+    estimate better (a true fix that corrected a large drift, followed by an outlier that
+    fits the uncorrected estimate within the gate's allowance, keeps the true fix:
+    measured, the 1 h soak of ``benchmarks/soak.py``, `both (paper)`, a 484 mm outlier
+    rolled back the fix before it and the estimate went 523 mm off)."""
+    return d2 < doubt[Doubt.D2]
 
 
 @njit

@@ -60,12 +60,24 @@ prediction and likelier by the margin under the other (a floor that starts slipp
 faded scores would take another fix period to catch up), counted as ``model_switches``;
 re-anchors score nothing. The shadow is handed out first (before the first fix both are the
 same odometry, and at the first fix, which has no past to weigh, the likelier model takes
-over without the margin): the learned factors earn their use, as the rectifier's
+over without the margin when the fix is beyond the shadow's own gate, with the margin
+otherwise): the learned factors earn their use, as the rectifier's
 validation makes a learned kappa earn its own (measured with realistic fixes, seeds
 200-209: slip-free floor 2.70x -> 1.39x odometry, traction sweep 1.02x -> 0.99x on
 average, worst 1.48x -> 1.06x, OU slip 4.36x -> 4.45x the oracle; with the margin at the
 first fix too 1.03x, 0.99x and 4.52x, and an FRC-size robot on 5 % slip 20.1 -> 26.8 mm,
-which the first fix's rule keeps at 20.1). The model in the
+which the first fix's rule keeps at 20.1). Without the margin at every first fix, one
+first fix 3.5 sigma off (35 mm, camera seed 301, traction plant) handed out the filter,
+whose prior took it as a wheel-to-wheel slip pattern: 15.4 mm against odometry's 7.2 for
+the rest of the run; with the margin unless the shadow is beyond its gate (measured,
+``benchmarks/slip_learning.py``, realistic fixes): slip-free floor, seeds 200-207, 1.45x
+odometry (worst 4.31x) -> 1.04x (1.10x); an FRC-size robot and a wheelchair-size one
+(seeds 301-304) slip-free 1.68x / 2.05x (worst 3.69x / 5.15x) -> 1.01x / 1.02x, traction
+plant 1.20x / 1.32x (worst 1.81x / 2.29x) -> 1.00x / 0.99x; the price, where such a
+first fix told the truth and the filter is handed out a few fixes later: OU slip 4.23x ->
+4.38x the oracle (seeds 200-209), the benchmark's constant, uneven and varying slip 28.1 /
+28.1 / 30.3 -> 29.8 / 29.4 / 30.8 mm (camera seeds 1-12; two seeds of twelve each), the
+FRC robot on 5 % slip 22.3 -> 23.4 mm (six seeds). The model in the
 background trails by at most ``model_lead_max``, and the shadow, when a fix lands beyond
 its gate while the filter is handed out, restarts from the filter's pose: its covariance
 knows no slip, so after a wet patch its own pose would never catch up, and a score that
@@ -109,6 +121,7 @@ from .doubt import (
     judge,
     on_use,
     remember,
+    undo_fits,
     undone_pose,
 )
 from .odometry import clip_kappa
@@ -519,6 +532,7 @@ def kalman_fix(est, jp_r, rec):
     rolled = d2 > cfg.gate_chi2 and _roll_back(st, cfg, rec, nu, sinv)
     if rolled:
         cnt.rollbacks += 1
+        d2 = _mahalanobis(nu, sinv)
     else:
         verdict = judge(st.doubt, nu, d2, xc, rec[Fix.X : Fix.THETA + 1], cfg, cnt)
     if verdict == REJECTED:
@@ -583,7 +597,7 @@ def kalman_fix(est, jp_r, rec):
             st.kappa_mean[c] += cfg.kappa_mean_gain * (xc[3 + c] - st.kappa_mean[c])
     if changed or reanchor:
         _reset_factor_variances(cfg, pc)
-    remember(st.doubt, st.xb, xc)
+    remember(st.doubt, st.xb, xc, math.inf if verdict != ACCEPTED else d2)
     for r in range(3, NX):
         st.undo_factors[r - 3] = st.xb[r]
     _store(ring, k0, xc, pc)
@@ -592,8 +606,9 @@ def kalman_fix(est, jp_r, rec):
         _apply_gain(cfg, x0c, p0c, nu0, gain, ikh, st.fp)
         if not reanchor:
             lead = st.score[0] - st.score[1] if was_shadow else st.score[1] - st.score[0]
-            # at the first fix the likelier model is handed out: no past to hold it
-            margin = cfg.model_margin if cnt.fixes_used > 1 else 0.0
+            # at the first fix the likelier model is handed out when the shadow missed it
+            # beyond its gate: no past to hold it
+            margin = cfg.model_margin if cnt.fixes_used > 1 or not shadow_lost else 0.0
             if lead > margin or surprised:
                 st.shadow_out = not was_shadow
                 cnt.model_switches += 1
@@ -724,14 +739,17 @@ def _roll_back(st, cfg, rec, nu, sinv):
     """The fix ``rec`` failed the gate against the state xc at its capture (innovation
     ``nu``): when it passes against the state had the last used fix not been used, go back
     to that state (pose and factors; the covariance is kept) and make ``nu`` the innovation
-    there. Returns whether it did (:func:`~mecanum.estimation.doubt.undone_pose`)."""
+    there, when it also fits there better than the last fix did when it was used. Returns
+    whether it did (:func:`~mecanum.estimation.doubt.undone_pose`,
+    :func:`~mecanum.estimation.doubt.undo_fits`)."""
     xc, alt, nu_alt = st.xc, st.alt, st.nu_alt
     if not undone_pose(st.doubt, xc, alt):
         return False
     nu_alt[0] = rec[Fix.X] - alt[0]
     nu_alt[1] = rec[Fix.Y] - alt[1]
     nu_alt[2] = wrap_angle(rec[Fix.THETA] - alt[2])
-    if _mahalanobis(nu_alt, sinv) > cfg.gate_chi2:
+    a = _mahalanobis(nu_alt, sinv)
+    if a > cfg.gate_chi2 or not undo_fits(st.doubt, a):
         return False
     for j in range(3):
         xc[j] = alt[j]

@@ -129,6 +129,7 @@ from .doubt import (
     mahalanobis_diag,
     on_use,
     remember,
+    undo_fits,
     undo_map,
     undone_pose,
 )
@@ -699,8 +700,12 @@ def rectifier_fix(est, rec):
     for j in range(3):
         tgt[j] = row[Row.POSE + j] + held[j]
     verdict = ACCEPTED
-    if d2 > cfg.gate_chi2 and _roll_back(cfg, st, nu, v, al):
+    rolled = -1.0
+    if d2 > cfg.gate_chi2:
+        rolled = _roll_back(cfg, st, nu, v, al)
+    if rolled >= 0.0:
         cnt.rollbacks += 1
+        d2 = rolled
     else:
         # the odometry's own pose: the motion between two rejected fixes is compared in the
         # frame it was integrated in (doubt.on_reject)
@@ -738,7 +743,7 @@ def rectifier_fix(est, rec):
     on_use(st.doubt)
     for j in range(3):
         st.alt[j] = tgt[j] + nu[j]  # the target after this fix: the fix itself
-    remember(st.doubt, tgt, st.alt)
+    remember(st.doubt, tgt, st.alt, math.inf if reanchor else d2)
     if reanchor:
         # the odometry itself moves onto the fix (its heading error would otherwise keep
         # turning every later displacement); the held error restarts at 0 and the correction
@@ -884,11 +889,12 @@ def _roll_back(cfg, st, nu, v, al):
     the target ``st.tgt`` = pose + held at its capture): when it passes against the target
     had the last used fix not been used, undo that fix (the held error, the factors, the
     learner's covariance and the interval's start go back; the target becomes that one) and
-    shift ``nu`` and ``v`` to the innovation there. Returns whether it did
-    (:func:`~mecanum.estimation.doubt.undone_pose`)."""
+    shift ``nu`` and ``v`` to the innovation there. Returns the fix's squared distance
+    there when it did, -1 when not (:func:`~mecanum.estimation.doubt.undone_pose`,
+    :func:`~mecanum.estimation.doubt.undo_fits`)."""
     tgt, alt = st.tgt, st.alt
     if not undone_pose(st.doubt, tgt, alt):
-        return False
+        return -1.0
     d0 = alt[0] - tgt[0]
     d1 = alt[1] - tgt[1]
     d2h = alt[2] - tgt[2]
@@ -898,8 +904,8 @@ def _roll_back(cfg, st, nu, v, al):
         cfg.r_xy + al[1],
         cfg.r_heading + al[2],
     )
-    if a > cfg.gate_chi2:
-        return False
+    if a > cfg.gate_chi2 or not undo_fits(st.doubt, a):
+        return -1.0
     st.held[0] += d0
     st.held[1] += d1
     st.held[2] += d2h
@@ -938,7 +944,7 @@ def _roll_back(cfg, st, nu, v, al):
                 st.corr[j] -= dj
         st.undo_shifted = 0.0
     copy_vec(alt, tgt)  # = pose + the held error as shifted
-    return True
+    return a
 
 
 @njit
