@@ -6,7 +6,9 @@
 
 A recorded drive: the benchmark trajectory driven by the deployable Controller (oracle pose,
 so the path is the same for everyone) on the kinematic-slip plant under the constant,
-uneven and varying slip scenarios. Both estimators get, at every 1 ms sample, the same wheel
+uneven and varying slip scenarios, and without slip (``none``: a floor that does not slip,
+where a learner can only read the fixes' noise as slip; noisy fixes only, the odometry
+being exact). Both estimators get, at every 1 ms sample, the same wheel
 positions (R_w·theta, metres) and the same gyro (the true heading: WPILib's best case), and
 every 3 s the same fix of the true pose (ideal, or 10 mm / 0.01 rad noise, 100 ms late;
 the noisy fixes once per camera seed: one seed's luck moves the figures by 2x, so the noisy
@@ -133,7 +135,7 @@ def main() -> int:
 
     from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
 
-    slips = ["varying"] if args.quick else ["constant", "uneven", "varying"]
+    slips = ["varying"] if args.quick else ["none", "constant", "uneven", "varying"]
     sweep = SWEEP[::5] if args.quick else SWEEP
     seeds = [int(x) for x in args.seeds.split(",")][: 1 if args.quick else None]
     rows = []
@@ -145,7 +147,10 @@ def main() -> int:
             Translation2d(-rec["L"], rec["l"]),
             Translation2d(-rec["L"], -rec["l"]),
         )
-        for label, latency, sigma, runs in (("ideal", 0.0, 0.0, [0]), ("noisy", 0.1, 0.01, seeds)):
+        kinds = (("ideal", 0.0, 0.0, [0]), ("noisy", 0.1, 0.01, seeds))
+        if slip_name == "none":  # exact fixes of an exact odometry: both are exact
+            kinds = kinds[1:]
+        for label, latency, sigma, runs in kinds:
             vis = max(sigma, 0.005)
             per_seed = []
             for seed in runs:

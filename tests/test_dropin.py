@@ -131,9 +131,10 @@ def _drive_slips(est, slips, sigma: float, seed: int = 0) -> list[str]:
 
 def test_the_fixes_choose_the_model() -> None:
     """Constant slip seen through 10 mm fixes: the still model explains them best (the
-    others chase their noise). A wheel that starts slipping by 30 % mid-run, exact fixes:
-    the lively one does, from the first fix after the step on. Slip that keeps growing (1 %
-    per second): not the still one."""
+    others chase their noise). No slip, then a wheel that starts slipping by 30 % mid-run,
+    exact fixes: the nominal model (factors held at 1) while the floor does not slip, the
+    lively one from the first fix after the step on. Slip that keeps growing (1 % per
+    second): neither the nominal nor the still one."""
     est = SlipAwareMecanumDrivePoseEstimator(
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
     )
@@ -142,12 +143,12 @@ def test_the_fixes_choose_the_model() -> None:
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
     )
     models = _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
-    assert models[:10] == ["still"] * 10 and models[10:] == ["lively"] * 10
+    assert models[:10] == ["nominal"] * 10 and models[10:] == ["lively"] * 10
     est = SlipAwareMecanumDrivePoseEstimator(
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
     )
     models = _drive_slips(est, [(0.01 * k, 1.0) for k in range(30)], 0.01)
-    assert "still" not in models[-20:]
+    assert not {"nominal", "still"} & set(models[-20:])
     given = SlipAwareMecanumDrivePoseEstimator(
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), kalman=KalmanParams()
     )

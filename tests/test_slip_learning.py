@@ -649,6 +649,33 @@ def test_a_noisy_camera_on_a_slip_free_floor_costs_symptomatic_rectification_lit
     assert off > 4.0 * odo
 
 
+def test_where_the_fixes_show_no_drift_symptomatic_rectification_is_the_odometry() -> None:
+    """Traction plant (mu 0.3, twice the benchmark's speeds), realistic fixes (seed 200):
+    the odometry's error is the creep that comes and goes with the forces, and no fix lies
+    beyond the camera's noise by the drift models' margin, so the no-drift model stays
+    handed out and symptomatic rectification tracks exactly as the odometry (the averaged
+    noise made it 7.2406 against 7.2391 mm with camera seed 7, above it on 6 seeds of 10)."""
+    from mecanum.compare import REALISTIC_VISION
+
+    data = {
+        "trajectory": {
+            "kind": "benchmark",
+            "v_max": 0.8,
+            "a_max": 0.4,
+            "omega_max": 1.0,
+            "alpha_max": 1.0,
+        },
+        "position": {"speed_limit": 1.0},
+        "plant": {"kind": "traction", "friction": 0.3},
+        "vision": {**REALISTIC_VISION, "seed": 200},
+    }
+    odo = _run(registry.ODOMETRY, **data)
+    sym = _run(registry.SYMPTOMATIC, **data)
+    assert sym.counters["fixes_used"] >= 8
+    rms = "tracking_position_rms_m"
+    assert sym.metrics[rms] == pytest.approx(odo.metrics[rms], rel=1e-12)
+
+
 def test_the_kalman_filters_nominal_shadow_helps_where_slip_is_no_factor_and_only_there() -> None:
     """Slip-free floor, realistic fixes (seed 2): the filter learns kappa from the fix noise
     and tracks several times worse than odometry; with its nominal shadow (the default) the

@@ -17,10 +17,12 @@ its own timestamp* and the stored wheel increments are replayed, a fix inconsist
 predicted uncertainty is refused (counted in ``counters``), and the gyro is a heading
 measurement of standard deviation ``gyro_std`` rad (WPILib trusts it completely).
 
-Three models, chosen by the fixes: unless ``kalman`` is given, three filters run side by
-side, a *still* one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not
-change), a *steady* one (0.005: slip that drifts slowly) and a *lively* one (the project's
-default 0.04: slip that changes as the wheels go), and the estimate is the one whose
+Four models, chosen by the fixes: unless ``kalman`` is given, four filters run side by
+side, a *nominal* one (the factors held at 1: a floor that does not slip, the odometry
+WPILib's own estimator runs, with the fixes weighed by the encoders' own noise), a *still*
+one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not change), a
+*steady* one (0.005: slip that drifts slowly) and a *lively* one (the project's default
+0.04: slip that changes as the wheels go), and the estimate is the one whose
 predictions explain the recent fixes better: each fix adds its log-likelihood under each
 model (the innovation against the model's state and covariance at the fix's capture time),
 older fixes fading by :data:`FORGETTING` per fix (multiple-model adaptive estimation). All
@@ -30,8 +32,14 @@ pattern that would steer the estimate sideways. Fed the same noisy fixes (10 mm,
 100 ms late) on the benchmark drive, over camera seeds 5-9 (tuned on 0-4), the estimate
 after the first fix is 3.3x (constant slip), 3.6x (uneven) and 2.0x (varying) better than a
 best-tuned WPILib's; the former steady + lively pair gave 2.6x, 2.9x and 2.0x
-(``benchmarks/bench_dropin.py``). Switching hands the difference of the two estimates to the
-output smoothing, so the estimate does not jump.
+(``benchmarks/bench_dropin.py``). The nominal model is the one handed out first (before
+any fix every model is the same odometry): without it, on a floor that does not slip, the
+three learners read the fixes' noise as slip and the estimate after the first fix was
+9.99 mm off on average where the odometry alone is exact (the same drive, 10 mm fixes,
+camera seeds 5-9); with it 4.10 mm; what it costs where the wheels slip: after the first
+fix 10.03 / 10.15 / 13.53 mm on constant, uneven and varying slip against 10.03 / 10.12 /
+13.51 (exact fixes: 1.36 / 1.95 / 6.00 against 1.36 / 1.79 / 5.95). Switching hands the
+difference of the two estimates to the output smoothing, so the estimate does not jump.
 
 The geometry: the filter uses the kinematics' wheel positions (|x| and |y| of the front-left
 module: the usual symmetric Mecanum layout, as WPILib's default robots; an asymmetric layout
@@ -76,6 +84,17 @@ _COMMON = {
     "kappa_correlation_length": 0.0,
 }
 MODELS = {
+    # the factors held at 1 (their prior and walk at the smallest the parameters allow) and
+    # the encoders' own increment noise: the floor does not slip
+    "nominal": {
+        **_COMMON,
+        "kappa_walk": 1e-9,
+        "kappa_initial_std": 1e-9,
+        "kappa_common_std": 0.0,
+        "lateral_walk": 1e-9,
+        "lateral_initial_std": 1e-9,
+        "travel_noise": 0.001,
+    },
     "still": {
         **_COMMON,
         "kappa_walk": 0.001,
@@ -86,7 +105,12 @@ MODELS = {
     "steady": {**_COMMON, "kappa_walk": 0.005, "lateral_initial_std": 0.02},
     "lively": {**_COMMON},
 }
-"""The three filters of the estimator (overrides of :class:`~mecanum.params.KalmanParams`)."""
+"""The four filters of the estimator (overrides of :class:`~mecanum.params.KalmanParams`);
+the first is handed out until a fix says otherwise."""
+
+MARGIN = KalmanParams.model_margin
+"""Faded log-likelihood lead a model needs over the one handed out to take over: the Kalman
+filter's own ``model_margin`` (2)."""
 
 FORGETTING = KalmanParams.model_forgetting
 """Weight of a model's past log-likelihood at each new fix: the Kalman filter's own
@@ -101,7 +125,7 @@ class SlipAwareMecanumDrivePoseEstimator:
     the filter's odometry noise grows with wheel travel and is set by ``kalman``
     (:class:`~mecanum.params.KalmanParams`, ``travel_noise`` in m per sqrt(m) here);
     ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive. Without
-    ``kalman`` the three models of :data:`MODELS` run and the more likely one is handed out
+    ``kalman`` the four models of :data:`MODELS` run and the most likely one is handed out
     (:attr:`model`); with it, that one filter.
     """
 
@@ -260,7 +284,7 @@ class SlipAwareMecanumDrivePoseEstimator:
                 self._score[name] = FORGETTING * self._score[name] + ll
             kalman_fix(est, self._jp, self._fix)
         best = max(self._score, key=self._score.__getitem__)
-        if best != self._active:  # hand the difference to the new model's output smoothing
+        if best != self._active and self._score[best] > self._score[self._active] + MARGIN:  # hand the difference to the new model's output smoothing
             before = self._pose_of(self._est)
             self._active, self._est = best, self._models[best]
             self._est.state[0]["out"] += before - self._pose_of(self._est)
@@ -289,8 +313,8 @@ class SlipAwareMecanumDrivePoseEstimator:
 
     @property
     def model(self) -> str:
-        """The model handed out: ``"still"``, ``"steady"`` or ``"lively"`` (:data:`MODELS`), or
-        ``"given"`` with ``kalman=``."""
+        """The model handed out: ``"nominal"``, ``"still"``, ``"steady"`` or ``"lively"``
+        (:data:`MODELS`), or ``"given"`` with ``kalman=``."""
         return self._active
 
 

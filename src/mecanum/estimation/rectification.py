@@ -38,8 +38,13 @@ Per arriving fix captured at t_k, :func:`rectifier_fix`:
   fixes (10 mm, 0.5 degrees; ``benchmarks/slip_learning.py``, seeds 200-209): on a slip-free
   floor symptomatic was 6.7x odometry (every fix's noise became the estimate's), now 1.0x;
   on the traction plant (mu 0.2-0.4, 18 runs) 1.9x, now 1.0x; on OU slip 6.9x the oracle,
-  now 7.1x; on MuJoCo ``both`` 27.7 -> 33.3 mm (``mecanum compare --plant mujoco``). With
-  exact fixes both models take every fix whole: the paper's form;
+  now 7.1x; on MuJoCo ``both`` 27.7 -> 33.3 mm (``mecanum compare --plant mujoco``). A
+  third model, :data:`NO_DRIFT` (the odometry is right: held error 0), is handed out first,
+  so the averaged noise moves the estimate only once a fix shows a drift (traction plant,
+  realistic fixes: the rectified family was above odometry by 0.02 % on 7 runs of 18, and
+  on 4 slip-free runs of 6, now on none; OU slip ``both`` 4.86x -> 4.90x the oracle). With
+  exact fixes the first fix of a slipping floor hands out a drifting model and every model
+  takes every fix whole: the paper's form;
 - preventive, over the interval since the previous fix (the start pose counts as fix 0):
   ``paper``: one factor for all wheels, kappa = (Δp_vis·Δp_o1)/|Δp_o1|² with
   Δp_o1 = Φ·1 the κ = 1 odometry displacement (position part), skipped when |Δp_o1| is
@@ -153,9 +158,19 @@ class Row(IntEnum):
 
 ROW_WIDTH = 24
 
-N_DRIFTS = 2
-"""The averaged held errors' drift models: a quiet floor (``symptomatic_drift``) and a
-slipping one (``gate_drift``, the drift the fix test allows)."""
+N_DRIFTS = 3
+"""The averaged held errors' drift models: a quiet floor (``symptomatic_drift``), a
+slipping one (``gate_drift``, the drift the fix test allows) and :data:`NO_DRIFT`."""
+
+NO_DRIFT = 2
+"""The drift model that says the odometry is right: its held error stays 0 (the odometry
+since the start or the last re-anchor) and a fix is only the camera's noise about it. It is
+handed out first, so a fix's noise moves the estimate only once the fixes show a drift
+(on a floor whose odometry error is no drift, the traction plant's creep that comes and
+goes with the forces, the averaged noise made symptomatic rectification 1.0002x odometry:
+``benchmarks/slip_learning.py --cases traction-seeds``); one fix beyond the camera's noise
+by the margin hands out a drifting model (with exact fixes, the first fix of a slipping
+floor: the paper's form is unchanged)."""
 
 DRIFT_MARGIN = 2.0
 """The averaged held error handed out changes when another's faded log-likelihood leads by
@@ -381,7 +396,7 @@ def make_rectifier(
     s["score"] = math.nan
     s["kappa_mean"] = 1.0
     s["score_mean"] = math.nan
-    s["avg_best"] = 0 if rect.symptomatic and rect.symptomatic_drift > 0.0 else -1
+    s["avg_best"] = NO_DRIFT if rect.symptomatic and rect.symptomatic_drift > 0.0 else -1
     s["kappa_prev"] = 1.0
     s["prev_theta"] = _checks.array("initial_angles", initial_angles, (4,))
     s["P"] = np.eye(4) * rect.initial_covariance
@@ -826,7 +841,8 @@ def rectifier_fix(est, rec):
 @njit
 def _averaging_update(cfg, st, row, fx, fy, fth):
     """The averaged held errors (``symptomatic_drift`` > 0; beyond the paper, which takes
-    every fix whole): per drift model d (``avg_drift``: a quiet floor and a slipping one), a
+    every fix whole): per drift model d (``avg_drift``: a quiet floor and a slipping one;
+    the third, :data:`NO_DRIFT`, keeps its held error at 0 and is only scored), a
     Kalman filter per axis on the odometry's error, which random-walks by (d x the motion
     budget since the last used fix)² between fixes (``st.budget``), measured with the fixes'
     noise (``avg_r_*``). Each adds the fix's log-likelihood under it to a score fading by
@@ -858,6 +874,8 @@ def _averaging_update(cfg, st, row, fx, fy, fth):
         ll = -0.5 * (d2 + math.log(s0) + math.log(s1) + math.log(s2))
         st.avg_score[m] = cfg.validation_forgetting * st.avg_score[m] + ll
         st.avg_d2[m] = d2
+        if m == NO_DRIFT:  # its held error is 0 by hypothesis: nothing to learn
+            continue
         for j in range(3):
             prior = pa[j] + (q2 if j == 2 else q0)
             sj = prior + (r2 if j == 2 else r0)
@@ -868,7 +886,7 @@ def _averaging_update(cfg, st, row, fx, fy, fth):
     for m in range(N_DRIFTS):
         if m == b:
             continue
-        if st.avg_d2[m] > cfg.gate_chi2:
+        if st.avg_d2[m] > cfg.gate_chi2 and m != NO_DRIFT:
             # it missed beyond its gate while the other is handed out: it restarts from
             # the other's posterior (its hypothesis: "my drift from this fix on")
             for j in range(3):
