@@ -284,7 +284,8 @@ class SlipAwareMecanumDrivePoseEstimator:
                 self._score[name] = FORGETTING * self._score[name] + ll
             kalman_fix(est, self._jp, self._fix)
         best = max(self._score, key=self._score.__getitem__)
-        if best != self._active and self._score[best] > self._score[self._active] + MARGIN:  # hand the difference to the new model's output smoothing
+        if best != self._active and self._score[best] > self._score[self._active] + MARGIN:
+            # hand the difference to the new model's output smoothing
             before = self._pose_of(self._est)
             self._active, self._est = best, self._models[best]
             self._est.state[0]["out"] += before - self._pose_of(self._est)
