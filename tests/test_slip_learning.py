@@ -25,7 +25,7 @@ from mecanum.estimation.doubt import (
     undo_fits,
     undone_pose,
 )
-from mecanum.estimation.rectification import RectifiedOdometry
+from mecanum.estimation.rectification import NO_DRIFT, RectifiedOdometry
 from mecanum.kinematics import inverse, jacobian_pinv
 from mecanum.layout import LOG_COLUMNS
 from mecanum.params import RectificationParams, VehicleParams
@@ -565,9 +565,10 @@ def test_on_a_quiet_floor_the_fixes_noise_is_averaged_away() -> None:
     """No slip, fixes 10 mm off alternately ahead and behind (the rectifier assumes 10 mm
     fixes): the paper's held error is the last fix's error (-10 mm); each drift model is the
     scalar Kalman filter of its drift over the motion budget (sqrt(2) x the 1.2 m driven per
-    interval: the four wheels' travel, each along its roller direction), and the quiet
-    floor's (drift 1e-5: gain below 1e-4) is handed out: its likelihood (S ~ R) beats the
-    slipping floor's (S ~ R + (0.05 x 1.7 m)²)."""
+    interval: the four wheels' travel, each along its roller direction), the quiet floor's
+    (drift 1e-5: gain below 1e-4) beats the slipping floor's (S ~ R against
+    R + (0.05 x 1.7 m)²), and neither leads the no-drift model (held error 0, S = R),
+    handed out first, by the margin: it stays out, and the estimate is the odometry."""
     offsets = [0.01, -0.01] * 4
     rect = RectificationParams(symptomatic=True)
     paper, x = _straight_symptomatic(0.0, offsets, replace(rect, symptomatic_drift=0.0))
@@ -580,8 +581,11 @@ def test_on_a_quiet_floor_the_fixes_noise_is_averaged_away() -> None:
     assert abs(quiet) < 2e-5  # 10 mm fixes: 0.02 mm
     assert st["held_avg"][0, 0] == pytest.approx(quiet, abs=1e-9)
     assert st["held_avg"][1, 0] == pytest.approx(slipping, abs=1e-9)
-    assert st["avg_best"] == 0
+    assert st["avg_score"][0] > st["avg_score"][1]
+    assert st["avg_best"] == NO_DRIFT
+    np.testing.assert_array_equal(st["held_avg"][NO_DRIFT], np.zeros(3))
     assert st["pose"][0] == pytest.approx(x, abs=1e-9)  # the odometry: exact here
+    np.testing.assert_array_equal(st["corr"], np.zeros(3))  # and so is the estimate
 
 
 def test_on_a_slipping_floor_every_fix_is_taken_nearly_whole() -> None:

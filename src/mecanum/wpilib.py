@@ -25,21 +25,26 @@ one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not chan
 0.04: slip that changes as the wheels go), and the estimate is the one whose
 predictions explain the recent fixes better: each fix adds its log-likelihood under each
 model (the innovation against the model's state and covariance at the fix's capture time),
-older fixes fading by :data:`FORGETTING` per fix (multiple-model adaptive estimation). All
-three take the slip as mostly common to the four wheels (``kappa_common_std`` 0.05 on top of
-0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a wheel-to-wheel
-pattern that would steer the estimate sideways. Fed the same noisy fixes (10 mm, 0.01 rad,
-100 ms late) on the benchmark drive, over camera seeds 5-9 (tuned on 0-4), the estimate
-after the first fix is 3.3x (constant slip), 3.6x (uneven) and 2.0x (varying) better than a
-best-tuned WPILib's; the former steady + lively pair gave 2.6x, 2.9x and 2.0x
-(``benchmarks/bench_dropin.py``). The nominal model is the one handed out first (before
-any fix every model is the same odometry): without it, on a floor that does not slip, the
-three learners read the fixes' noise as slip and the estimate after the first fix was
-9.99 mm off on average where the odometry alone is exact (the same drive, 10 mm fixes,
-camera seeds 5-9); with it 4.10 mm; what it costs where the wheels slip: after the first
-fix 10.03 / 10.15 / 13.53 mm on constant, uneven and varying slip against 10.03 / 10.12 /
-13.51 (exact fixes: 1.36 / 1.95 / 6.00 against 1.36 / 1.79 / 5.95). Switching hands the
-difference of the two estimates to the output smoothing, so the estimate does not jump.
+older fixes fading by :data:`FORGETTING` per fix (multiple-model adaptive estimation). The
+three learners take the slip as mostly common to the four wheels (``kappa_common_std``
+0.05 on top of 0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a
+wheel-to-wheel pattern that would steer the estimate sideways. Fed the same noisy fixes
+(10 mm, 0.01 rad, 100 ms late) on the benchmark drive, over camera seeds 5-9 (tuned on
+0-4), the estimate after the first fix is 3.4x (constant slip), 3.6x (uneven), 1.9x
+(varying) and 1.7x (no slip) better than a best-tuned WPILib's (the three learners alone
+gave 3.3x, 3.6x and 2.0x with slip, and 9.99 mm against WPILib's 1.11 without; the former
+steady + lively pair 2.6x, 2.9x and 2.0x; ``benchmarks/bench_dropin.py``). The nominal
+model is the one handed out first (before any fix every model is the same odometry), and
+another takes over when its faded log-likelihood leads by :data:`MARGIN`: without them, on
+a floor that does not slip, the three learners read the fixes' noise as slip and the
+estimate after the first fix was 9.99 mm off on average where the odometry alone is exact
+(the same drive, 10 mm fixes, camera seeds 5-9; best-tuned WPILib 1.11 mm, by ignoring the
+fixes); with the nominal model 4.10 mm, and with the margin too 0.64 mm; what they cost
+where the wheels slip: after the
+first fix 9.75 / 9.92 / 14.56 mm on constant, uneven and varying slip against 10.03 /
+10.12 / 13.51 (exact fixes: 1.36 / 1.95 / 6.85 against 1.36 / 1.79 / 5.95). Switching
+hands the difference of the two estimates to the output smoothing, so the estimate does
+not jump.
 
 The geometry: the filter uses the kinematics' wheel positions (|x| and |y| of the front-left
 module: the usual symmetric Mecanum layout, as WPILib's default robots; an asymmetric layout
@@ -126,7 +131,7 @@ class SlipAwareMecanumDrivePoseEstimator:
     (:class:`~mecanum.params.KalmanParams`, ``travel_noise`` in m per sqrt(m) here);
     ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive. Without
     ``kalman`` the four models of :data:`MODELS` run and the most likely one is handed out
-    (:attr:`model`); with it, that one filter.
+    (:attr:`model`; by a lead of :data:`MARGIN`); with it, that one filter.
     """
 
     def __init__(
