@@ -627,9 +627,9 @@ class KalmanParams:
     their nominal values, 1 or a calibration's, updated by the same fixes) and hand out
     whichever explains the recent fixes better (the shadow first; at the first fix the
     likelier one, without ``model_margin`` when the fix is beyond the shadow's gate): on a
-    floor that does not slip as kappa
-    says, factors learned from fix noise or from transient slip are what make the estimate
-    worse than the odometry. ``false``: the slip-learning filter alone."""
+    floor that does not slip as kappa says, factors learned from fix noise or from
+    transient slip are what make the estimate worse than the odometry. ``false``: the
+    slip-learning filter alone."""
     nominal_travel_noise: float = 0.001
     """The nominal shadow's wheel-increment noise, rad per sqrt(rad) of travel (as
     ``travel_noise``): the shadow says the odometry is as exact as its encoders, where

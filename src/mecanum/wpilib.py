@@ -40,11 +40,10 @@ a floor that does not slip, the three learners read the fixes' noise as slip and
 estimate after the first fix was 9.99 mm off on average where the odometry alone is exact
 (the same drive, 10 mm fixes, camera seeds 5-9; best-tuned WPILib 1.11 mm, by ignoring the
 fixes); with the nominal model 4.10 mm, and with the margin too 0.64 mm; what they cost
-where the wheels slip: after the
-first fix 9.75 / 9.92 / 14.56 mm on constant, uneven and varying slip against 10.03 /
-10.12 / 13.51 (exact fixes: 1.36 / 1.95 / 6.85 against 1.36 / 1.79 / 5.95). Switching
-hands the difference of the two estimates to the output smoothing, so the estimate does
-not jump.
+where the wheels slip: after the first fix 9.75 / 9.92 / 14.56 mm on constant, uneven and
+varying slip against 10.03 / 10.12 / 13.51 (exact fixes: 1.36 / 1.95 / 6.85 against 1.36 /
+1.79 / 5.95). Switching hands the difference of the two estimates to the output smoothing,
+so the estimate does not jump.
 
 The geometry: the filter uses the kinematics' wheel positions (|x| and |y| of the front-left
 module: the usual symmetric Mecanum layout, as WPILib's default robots; an asymmetric layout
