@@ -200,13 +200,15 @@ class SlipAwareMecanumDrivePoseEstimator:
             raise MecanumError(
                 f"pose: expected a finite pose within {_checks.POSE_BOUND:g} m, got {p0}"
             )
-        if not _wheels_ok(self._positions(wheelPositions)):
+        wheels = self._positions(wheelPositions)
+        if not _wheels_ok(wheels):
             raise MecanumError("wheelPositions: expected finite wheel positions")
-        if not np.isfinite(_radians("gyroAngle", gyroAngle)):
+        gyro = _radians("gyroAngle", gyroAngle)
+        if not np.isfinite(gyro):
             raise MecanumError("gyroAngle: expected a finite angle")
         self._models = {}
         for name, params in self._params.items():
-            est = make_kalman(params, 1.0, 1e-3, self._history, p0, self._positions(wheelPositions))
+            est = make_kalman(params, 1.0, 1e-3, self._history, p0, wheels)
             if old is not None:  # what each model learned survives the reset
                 est.state[0]["x"][3:7] = old[name].state[0]["x"][3:7]
             self._models[name] = est
@@ -214,7 +216,7 @@ class SlipAwareMecanumDrivePoseEstimator:
             self._score = dict.fromkeys(self._params, 0.0)
             self._active = next(iter(self._params))
         self._est = self._models[self._active]
-        self._gyro0 = _radians("gyroAngle", gyroAngle) - p0[2]
+        self._gyro0 = gyro - p0[2]
         self._t: float | None = None
         self._off_clock = 0  # samples in a row off the clock (behind it, or far ahead)
 

@@ -529,11 +529,14 @@ def kalman_fix(est, jp_r, rec):
         return 1
     d2 = _mahalanobis(nu, sinv)
     verdict = ACCEPTED
-    rolled = d2 > cfg.gate_chi2 and _roll_back(st, cfg, rec, nu, sinv)
-    if rolled:
-        cnt.rollbacks += 1
-        d2 = _mahalanobis(nu, sinv)
-    else:
+    rolled = False
+    if d2 > cfg.gate_chi2:
+        a = _roll_back(st, cfg, rec, nu, sinv)
+        rolled = a >= 0.0
+        if rolled:
+            cnt.rollbacks += 1
+            d2 = a
+    if not rolled:
         verdict = judge(st.doubt, nu, d2, xc, rec[Fix.X : Fix.THETA + 1], cfg, cnt)
     if verdict == REJECTED:
         return 1
@@ -740,23 +743,24 @@ def _roll_back(st, cfg, rec, nu, sinv):
     ``nu``): when it passes against the state had the last used fix not been used, go back
     to that state (pose and factors; the covariance is kept) and make ``nu`` the innovation
     there, when it also fits there better than the last fix did when it was used. Returns
-    whether it did (:func:`~mecanum.estimation.doubt.undone_pose`,
-    :func:`~mecanum.estimation.doubt.undo_fits`)."""
+    the fix's squared distance there when it did, -1 when not
+    (:func:`~mecanum.estimation.doubt.undone_pose`,
+    :func:`~mecanum.estimation.doubt.undo_fits`; as the rectifier's ``_roll_back``)."""
     xc, alt, nu_alt = st.xc, st.alt, st.nu_alt
     if not undone_pose(st.doubt, xc, alt):
-        return False
+        return -1.0
     nu_alt[0] = rec[Fix.X] - alt[0]
     nu_alt[1] = rec[Fix.Y] - alt[1]
     nu_alt[2] = wrap_angle(rec[Fix.THETA] - alt[2])
     a = _mahalanobis(nu_alt, sinv)
     if a > cfg.gate_chi2 or not undo_fits(st.doubt, a):
-        return False
+        return -1.0
     for j in range(3):
         xc[j] = alt[j]
         nu[j] = nu_alt[j]
     for r in range(3, NX):
         xc[r] = st.undo_factors[r - 3]
-    return True
+    return a
 
 
 @njit
