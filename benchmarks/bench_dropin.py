@@ -3,6 +3,7 @@
     python benchmarks/bench_dropin.py                 # table (camera seeds 5-9)
     python benchmarks/bench_dropin.py --seeds 0,1,2   # other camera seeds
     python benchmarks/bench_dropin.py --quick         # one slip scenario, one seed, a small sweep
+    python benchmarks/bench_dropin.py --loop 0.02     # a robot loop of 20 ms (WPILib's)
 
 A recorded drive: the benchmark trajectory driven by the deployable Controller (oracle pose,
 so the path is the same for everyone) on the kinematic-slip plant under the constant,
@@ -20,6 +21,11 @@ standard deviation. Printed: estimation RMS (estimate - true, m) over the whole 
 from the first fix's arrival on (before it nobody has seen a fix: both dead-reckon the
 first 3 s, which dominates whole-run figures), the largest estimate jump (|change of
 (estimate - true)| between samples, m) and the ratios WPILib / ours.
+
+``--loop`` (s) is the period of the robot loop that calls ``updateWithTime``: the recorded
+1 kHz drive is sampled every ``loop`` s (an FRC robot: 0.02), and the camera's clock is not
+in phase with the loop: every fix is captured ``--phase`` s (default 7 ms at a loop longer
+than 1 ms) after a loop sample and arrives at the first loop sample after its latency.
 """
 
 from __future__ import annotations
@@ -58,16 +64,27 @@ def record(slip_name: str, duration: float) -> dict[str, np.ndarray]:
     }
 
 
-def fixes(rec, period: float, latency: float, sigma: float, seed: int = 0):
-    """{arrival sample: (capture time, pose)} of fixes every ``period`` s."""
+def fixes(
+    rec, period: float, latency: float, sigma: float, seed: int = 0, loop: int = 1, phase: int = 0
+):
+    """{arrival sample: (capture time, pose)} of fixes every ``period`` s, captured
+    ``phase`` 1 ms samples after a multiple of the period; with ``loop`` > 1 the arrival is
+    the index in the drive sampled every ``loop`` samples (:func:`subsample`)."""
     rng = np.random.default_rng(seed)
     out = {}
     step = round(period / 1e-3)
     lag = round(latency / 1e-3)
-    for k in range(step, rec["t"].size - lag, step):
+    for k in range(step + phase, rec["t"].size - lag, step):
         noisy = rec["poses"][k] + sigma * rng.standard_normal(3)
-        out[k + lag] = (rec["t"][k], noisy)
+        out[-(-(k + lag) // loop)] = (rec["t"][k], noisy)
     return out
+
+
+def subsample(rec, loop: int):
+    """The recorded drive at every ``loop``-th 1 ms sample (a slower robot loop)."""
+    if loop == 1:
+        return rec
+    return {k: (v[::loop] if isinstance(v, np.ndarray) else v) for k, v in rec.items()}
 
 
 def _score(est_poses, true_poses, first: int = 0):
@@ -129,7 +146,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--seeds", default="5,6,7,8,9", help="camera seeds of the noisy fixes")
+    ap.add_argument("--loop", type=float, default=1e-3, help="robot loop period, s")
+    ap.add_argument("--phase", type=float, default=None, help="fix capture after a loop, s")
     args = ap.parse_args()
+    loop = round(args.loop / 1e-3)
+    if loop < 1 or abs(loop * 1e-3 - args.loop) > 1e-9:
+        ap.error("--loop: expected a whole number of milliseconds")
+    default_phase = 0.007 if loop > 1 else 0.0
+    phase = round((default_phase if args.phase is None else args.phase) / 1e-3)
     from wpimath.geometry import Translation2d
     from wpimath.kinematics import MecanumDriveKinematics
 
@@ -140,7 +164,8 @@ def main() -> int:
     seeds = [int(x) for x in args.seeds.split(",")][: 1 if args.quick else None]
     rows = []
     for slip_name in slips:
-        rec = record(slip_name, 53.9)
+        rec1 = record(slip_name, 53.9)
+        rec = subsample(rec1, loop)
         kin = MecanumDriveKinematics(
             Translation2d(rec["L"], rec["l"]),
             Translation2d(rec["L"], -rec["l"]),
@@ -154,7 +179,7 @@ def main() -> int:
             vis = max(sigma, 0.005)
             per_seed = []
             for seed in runs:
-                fx = fixes(rec, 3.0, latency, sigma, seed)
+                fx = fixes(rec1, 3.0, latency, sigma, seed, loop, phase)
                 best = _best_wpilib(kin, rec, fx, sweep)
                 ours = run(
                     lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
@@ -184,6 +209,7 @@ def main() -> int:
             f"{np.mean(after):6.2f} ({min(after):4.2f})"
         )
     print(f"noisy rows: means over camera seeds {','.join(str(x) for x in seeds)}")
+    print(f"robot loop {1e3 * args.loop:g} ms, fixes captured {phase} ms after a loop sample")
     return 0
 
 

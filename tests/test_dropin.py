@@ -276,3 +276,37 @@ def test_a_fix_before_the_first_update_is_counted() -> None:
     est = _fresh()
     est.addVisionMeasurement(Pose2d(1.0, 0.0, Rotation2d(0)), 0.0)
     assert est.counters["bad_fixes"] == 1
+
+
+def test_a_fix_between_loop_samples_is_compared_with_the_pose_at_its_capture() -> None:
+    # a 20 ms robot loop driving straight at 2 m/s on wheels that do not slip; the camera's
+    # clock is not in phase with the loop: the exact fix is captured 7 ms after a sample,
+    # where the true x is 2·t. Read as the pose of the sample before it, it would be 14 mm of
+    # error; taken at its own time it agrees with the (exact) odometry.
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+    )
+    for i in range(1, 101):
+        t = 0.02 * i
+        est.updateWithTime(t, Rotation2d(0.0), _wp(2.0 * t))
+        if i == 60:  # arrives 53 ms after its capture at 1.147 s
+            est.addVisionMeasurement(Pose2d(2.0 * 1.147, 0.0, Rotation2d(0.0)), 1.147)
+    assert est.counters["fixes_used"] == 1
+    assert est.getEstimatedPosition().X() == pytest.approx(4.0, abs=1e-6)
+    np.testing.assert_allclose(est.kappa, 1.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.02])
+def test_the_output_smoothing_runs_on_the_clock_not_on_the_samples(dt: float) -> None:
+    # the filter hands out its estimate plus an offset that decays with time constant
+    # output_time_constant (0.1 s): after 0.2 s it is exp(-2) of what it was, at a 1 ms loop
+    # (200 samples) and at a 20 ms one (10 samples) alike
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), kalman=KalmanParams(output_time_constant=0.1)
+    )
+    est.updateWithTime(dt, Rotation2d(0.0), _wp(0.0))
+    est._est.state[0]["out"][:] = (0.1, 0.0, 0.0)  # as a fix's jump leaves it
+    n = round(0.2 / dt)
+    for i in range(2, n + 2):
+        est.updateWithTime(i * dt, Rotation2d(0.0), _wp(0.0))
+    assert est.getEstimatedPosition().X() == pytest.approx(0.1 * math.exp(-2.0), rel=1e-9)

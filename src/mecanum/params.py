@@ -611,7 +611,9 @@ class KalmanParams:
     """Change detector: a used fix whose squared Mahalanobis distance (without the allowance)
     exceeds this (3 dof; 11.34 = 99 %) inflates the kappa covariance back to its prior."""
     output_time_constant: float = 0.1
-    """Time constant of the output smoothing, s (0: hand over the raw state)."""
+    """Time constant of the output smoothing, s (0: hand over the raw state); it decays
+    over the time between encoder samples, so a 20 ms loop smooths over as long as a 1 ms
+    one."""
     kappa_min: float = 0.5
     kappa_max: float = 1.2
     skid_threshold: float = 0.2

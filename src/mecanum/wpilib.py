@@ -45,6 +45,18 @@ varying slip against 10.03 / 10.12 / 13.51 (exact fixes: 1.36 / 1.95 / 6.85 agai
 1.79 / 5.95). Switching hands the difference of the two estimates to the output smoothing,
 so the estimate does not jump.
 
+A robot loop of any period: the output smoothing decays over the time between updates
+(0.1 s at 1 ms or at WPILib's 20 ms; it was counted in samples of 1 ms, so a 20 ms loop
+smoothed over 2 s), and a fix is compared with the estimate at its own capture time,
+interpolated between the two updates around it, as WPILib's estimator does (it was compared
+with the update before: up to a loop's travel of error, 60 mm at 3 m/s and 20 ms). At a
+20 ms loop with the camera 7 ms out of phase (``benchmarks/bench_dropin.py --loop 0.02``),
+after the first fix: exact fixes 16.2x (constant slip), 13.4x (uneven), 3.0x (varying)
+better than a best-tuned WPILib's (3.3x, 3.5x, 1.9x before), 10 mm fixes 3.4x, 3.6x and 2.1x
+(2.6x, 2.7x, 1.55x before), no slip 1.7x; its largest estimate jump 5-9 mm against
+WPILib's 54-90 mm. The history keeps ``history_s`` of updates at up to 1 kHz (30 s at 50
+Hz); the skid test's block is 50 updates.
+
 The geometry: the filter uses the kinematics' wheel positions (|x| and |y| of the front-left
 module: the usual symmetric Mecanum layout, as WPILib's default robots; an asymmetric layout
 is refused) and works in wheel-surface metres (so the wheel radius is 1 inside).
@@ -64,6 +76,7 @@ from .errors import MecanumError
 from .estimation.kalman import (
     NX,
     KRow,
+    capture_offset,
     kalman_encoder,
     kalman_estimate,
     kalman_fix,
@@ -389,15 +402,18 @@ def _wheels_ok(w: np.ndarray) -> bool:
 
 def _log_likelihood(est, t: float, z: np.ndarray) -> float | None:
     """log N(z; x, P_pose + R) of the fix z (3,) at capture time t under the filter's state
-    at t (up to a constant: the filter's own, :func:`~mecanum.estimation.kalman.log_likelihood`),
-    or None when t is outside its history."""
+    at t (the history row at or before t, moved on to t; up to a constant: the filter's
+    own, :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is outside its
+    history."""
     ring = est.ring
     j = ring_at_or_before(ring, t)
     if j < 0:
         return None
     row = ring.v[ring_slot(ring, j)]
     p = row[KRow.P : KRow.P + NX * NX].reshape(NX, NX).copy()
-    nu = z - row[KRow.X : KRow.X + 3]
+    off = np.zeros(3)
+    capture_offset(ring, j, t, KRow.X, off)  # the motion from the row to t
+    nu = z - off - row[KRow.X : KRow.X + 3]
     nu[2] = wrap_angle(float(nu[2]))
     ll = log_likelihood(est.cfg[0], p, nu, np.empty((3, 3)), np.empty((3, 3)))
     return None if ll <= -1e299 else float(ll)

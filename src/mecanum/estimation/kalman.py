@@ -126,6 +126,7 @@ from .doubt import (
 )
 from .odometry import clip_kappa
 from .ring import (
+    TIME_TOLERANCE_S,
     Ring,
     new_ring,
     ring_advance,
@@ -187,6 +188,8 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("q_lateral", np.float64),  # per m of body lateral travel
         ("lateral_var0", np.float64),  # prior variance of lambda
         ("out_decay", np.float64),  # exp(-T_enc / tau) of the output smoothing
+        ("out_tau", np.float64),  # s: its time constant tau (0: none)
+        ("enc_period", np.float64),  # s: the nominal encoder period T_enc
         ("kappa_min", np.float64),
         ("kappa_max", np.float64),
         ("skid_threshold", np.float64),
@@ -242,6 +245,8 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("x0c", np.float64, (NX,)),  # the shadow at the fix's capture
         ("p0c", np.float64, (3, 3)),
         ("nu0", np.float64, (3,)),
+        ("off", np.float64, (3,)),  # the pose's motion from the history row to a capture
+        ("zc", np.float64, (3,)),  # the fix's pose taken back to that row
     ]
 )
 """State of the filter."""
@@ -266,6 +271,8 @@ SCRATCH_FIELDS = (
     "x0c",
     "p0c",
     "nu0",
+    "off",
+    "zc",
 )
 """Fields of :data:`KALMAN_STATE_DTYPE` that are work space, not state."""
 
@@ -324,6 +331,8 @@ def make_kalman(
     c["q_lateral"] = params.lateral_walk**2
     c["lateral_var0"] = params.lateral_initial_std**2
     c["out_decay"] = math.exp(-t_enc / tau) if tau > 0.0 else 0.0
+    c["out_tau"] = tau
+    c["enc_period"] = t_enc
     c["kappa_min"] = params.kappa_min
     c["kappa_max"] = params.kappa_max
     skid_configure(c, params, t_enc, encoder_counts, encoder_noise)
@@ -495,9 +504,48 @@ def kalman_encoder(est, jp_r, t, theta):
         _predict(cfg, jp_r, st.x0, st.P0, d, st.f, st.fp, st.g, st.kappa_mean)
     doubt_step(st.doubt, jp_r, d)
     out = st.out
+    decay = _out_decay(cfg, est.ring, t)
     for j in range(3):
-        out[j] *= cfg.out_decay
+        out[j] *= decay
     _push(est.ring, st, t, d, cfg.shadow)
+
+
+@njit
+def capture_offset(ring, j, t, col, off):
+    """The pose's motion (3,) from history row j (logical, the newest at or before t) to the
+    capture time t, into ``off``: the fraction (t - t_j) / (t_j+1 - t_j) of the increment to
+    the next row, the pose columns from ``col`` (``KRow.X`` the filter's, ``KRow.X0`` the
+    shadow's); zero when t is row j's time or no later row is stored. At 1 kHz a fix's
+    capture time is within a millisecond of a row; at a 20 ms loop the motion in between
+    is up to 20 ms of travel (60 mm at 3 m/s), which the fix would otherwise read as error."""
+    for i in range(3):
+        off[i] = 0.0
+    if j + 1 >= ring.idx[1]:
+        return
+    a = ring_slot(ring, j)
+    b = ring_slot(ring, j + 1)
+    ta = ring.t[a]
+    tb = ring.t[b]
+    if not (t > ta + TIME_TOLERANCE_S and tb > ta):
+        return
+    f = min(1.0, (t - ta) / (tb - ta))
+    v = ring.v
+    for i in range(3):
+        off[i] = f * (v[b, col + i] - v[a, col + i])
+
+
+@njit
+def _out_decay(cfg, ring, t):
+    """The output smoothing's factor for the time since the last sample: exp(-dt / tau)
+    of the real dt (a loop of 20 ms decays in 20 ms what one of 1 ms decays in 20 samples),
+    the precomputed factor when dt is the nominal period (the closed loop: no exp)."""
+    n = ring.idx[1]
+    if n == 0 or cfg.out_tau <= 0.0:
+        return cfg.out_decay
+    dt = t - ring.t[ring_slot(ring, n - 1)]
+    if abs(dt - cfg.enc_period) <= 1e-6 * cfg.enc_period or dt <= 0.0:
+        return cfg.out_decay
+    return math.exp(-dt / cfg.out_tau)
 
 
 @njit(inline=False)
@@ -518,9 +566,14 @@ def kalman_fix(est, jp_r, rec):
     k0 = ring_slot(ring, j)
     xc, pc, nu, s, sinv, ph, gain, ikh = st.xc, st.pc, st.nu, st.s3, st.sinv, st.ph, st.gain, st.ikh
     _load(ring, k0, xc, pc)
-    nu[0] = rec[Fix.X] - xc[0]
-    nu[1] = rec[Fix.Y] - xc[1]
-    nu[2] = wrap_angle(rec[Fix.THETA] - xc[2])
+    # the fix taken back to the row's time (by the estimate's own motion to its capture)
+    off, zc = st.off, st.zc
+    capture_offset(ring, j, rec[Fix.T], KRow.X, off)
+    for i in range(3):
+        zc[i] = rec[Fix.X + i] - off[i]
+    nu[0] = zc[0] - xc[0]
+    nu[1] = zc[1] - xc[1]
+    nu[2] = wrap_angle(zc[2] - xc[2])
     al = st.allow
     allowance(st.doubt, cfg.gate_drift, al)
     _innovation_cov(cfg, pc, al, s)
@@ -531,13 +584,13 @@ def kalman_fix(est, jp_r, rec):
     verdict = ACCEPTED
     rolled = False
     if d2 > cfg.gate_chi2:
-        a = _roll_back(st, cfg, rec, nu, sinv)
+        a = _roll_back(st, cfg, zc, nu, sinv)
         rolled = a >= 0.0
         if rolled:
             cnt.rollbacks += 1
             d2 = a
     if not rolled:
-        verdict = judge(st.doubt, nu, d2, xc, rec[Fix.X : Fix.THETA + 1], cfg, cnt)
+        verdict = judge(st.doubt, nu, d2, xc, zc, cfg, cnt)
     if verdict == REJECTED:
         return 1
     # a roll-back is handled as a re-anchor: the covariance the stray fix collapsed says
@@ -552,9 +605,10 @@ def kalman_fix(est, jp_r, rec):
         for r in range(3, NX):
             x0c[r] = st.x0[r]  # the nominal factors
         _load(ring, k0, x0c, p0c)
-        nu0[0] = rec[Fix.X] - x0c[0]
-        nu0[1] = rec[Fix.Y] - x0c[1]
-        nu0[2] = wrap_angle(rec[Fix.THETA] - x0c[2])
+        capture_offset(ring, j, rec[Fix.T], KRow.X0, off)
+        nu0[0] = rec[Fix.X] - x0c[0] - off[0]
+        nu0[1] = rec[Fix.Y] - x0c[1] - off[1]
+        nu0[2] = wrap_angle(rec[Fix.THETA] - x0c[2] - off[2])
         if not reanchor:  # a re-anchor compares nothing: the filter was lost
             surprised = _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
             shadow_lost = st.shadow_lost
@@ -738,20 +792,20 @@ def _hand_out_factors(st):
 
 
 @njit
-def _roll_back(st, cfg, rec, nu, sinv):
-    """The fix ``rec`` failed the gate against the state xc at its capture (innovation
-    ``nu``): when it passes against the state had the last used fix not been used, go back
-    to that state (pose and factors; the covariance is kept) and make ``nu`` the innovation
-    there, when it also fits there better than the last fix did when it was used. Returns
-    the fix's squared distance there when it did, -1 when not
-    (:func:`~mecanum.estimation.doubt.undone_pose`,
+def _roll_back(st, cfg, z, nu, sinv):
+    """The fix ``z`` (3,: its pose taken back to the history row) failed the gate against
+    the state xc at its capture (innovation ``nu``): when it passes against the state had
+    the last used fix not been used, go back to that state (pose and factors; the
+    covariance is kept) and make ``nu`` the innovation there, when it also fits there better
+    than the last fix did when it was used. Returns the fix's squared distance there when it
+    did, -1 when not (:func:`~mecanum.estimation.doubt.undone_pose`,
     :func:`~mecanum.estimation.doubt.undo_fits`; as the rectifier's ``_roll_back``)."""
     xc, alt, nu_alt = st.xc, st.alt, st.nu_alt
     if not undone_pose(st.doubt, xc, alt):
         return -1.0
-    nu_alt[0] = rec[Fix.X] - alt[0]
-    nu_alt[1] = rec[Fix.Y] - alt[1]
-    nu_alt[2] = wrap_angle(rec[Fix.THETA] - alt[2])
+    nu_alt[0] = z[0] - alt[0]
+    nu_alt[1] = z[1] - alt[1]
+    nu_alt[2] = wrap_angle(z[2] - alt[2])
     a = _mahalanobis(nu_alt, sinv)
     if a > cfg.gate_chi2 or not undo_fits(st.doubt, a):
         return -1.0
