@@ -4,6 +4,7 @@
     python benchmarks/bench_dropin.py --seeds 0,1,2   # other camera seeds
     python benchmarks/bench_dropin.py --quick         # one slip scenario, one seed, a small sweep
     python benchmarks/bench_dropin.py --loop 0.02     # a robot loop of 20 ms (WPILib's)
+    python benchmarks/bench_dropin.py --loop 0.02 --fix-period 0.1   # and a 10 Hz camera
 
 A recorded drive: the benchmark trajectory driven by the deployable Controller (oracle pose,
 so the path is the same for everyone) on the kinematic-slip plant under the constant,
@@ -26,6 +27,8 @@ first 3 s, which dominates whole-run figures), the largest estimate jump (|chang
 1 kHz drive is sampled every ``loop`` s (an FRC robot: 0.02), and the camera's clock is not
 in phase with the loop: every fix is captured ``--phase`` s (default 7 ms at a loop longer
 than 1 ms) after a loop sample and arrives at the first loop sample after its latency.
+``--fix-period`` (s, default 3) is the camera's period (the latency stays 100 ms, so a
+period of 0.1 s has up to one fix in flight).
 """
 
 from __future__ import annotations
@@ -148,6 +151,7 @@ def main() -> int:
     ap.add_argument("--seeds", default="5,6,7,8,9", help="camera seeds of the noisy fixes")
     ap.add_argument("--loop", type=float, default=1e-3, help="robot loop period, s")
     ap.add_argument("--phase", type=float, default=None, help="fix capture after a loop, s")
+    ap.add_argument("--fix-period", type=float, default=3.0, help="camera period, s")
     args = ap.parse_args()
     loop = round(args.loop / 1e-3)
     if loop < 1 or abs(loop * 1e-3 - args.loop) > 1e-9:
@@ -179,7 +183,7 @@ def main() -> int:
             vis = max(sigma, 0.005)
             per_seed = []
             for seed in runs:
-                fx = fixes(rec1, 3.0, latency, sigma, seed, loop, phase)
+                fx = fixes(rec1, args.fix_period, latency, sigma, seed, loop, phase)
                 best = _best_wpilib(kin, rec, fx, sweep)
                 ours = run(
                     lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
@@ -209,7 +213,10 @@ def main() -> int:
             f"{np.mean(after):6.2f} ({min(after):4.2f})"
         )
     print(f"noisy rows: means over camera seeds {','.join(str(x) for x in seeds)}")
-    print(f"robot loop {1e3 * args.loop:g} ms, fixes captured {phase} ms after a loop sample")
+    print(
+        f"robot loop {1e3 * args.loop:g} ms, a fix every {args.fix_period:g} s captured "
+        f"{phase} ms after a loop sample"
+    )
     return 0
 
 

@@ -310,3 +310,59 @@ def test_the_output_smoothing_runs_on_the_clock_not_on_the_samples(dt: float) ->
     for i in range(2, n + 2):
         est.updateWithTime(i * dt, Rotation2d(0.0), _wp(0.0))
     assert est.getEstimatedPosition().X() == pytest.approx(0.1 * math.exp(-2.0), rel=1e-9)
+
+
+def _weave(seconds: float, dt: float = 0.001):
+    """(t, true poses, wheel positions) of a weaving drive at up to ~2 m/s and 2 rad/s on
+    wheels that do not slip (the WPILib kinematics' wheel speeds, integrated)."""
+    t = np.arange(round(seconds / dt)) * dt
+    v = np.stack(
+        [
+            1.5 * np.sin(2 * np.pi * 0.11 * t) + 0.5 * np.sin(2 * np.pi * 0.37 * t + 1.0),
+            1.2 * np.sin(2 * np.pi * 0.07 * t + 2.0),
+            1.5 * np.sin(2 * np.pi * 0.19 * t + 0.5),
+        ],
+        axis=1,
+    )
+    k = 0.3 + 0.25
+    jac = np.array([[1, -1, -k], [1, 1, k], [1, 1, -k], [1, -1, k]], float)
+    pose = np.zeros((t.size, 3))
+    for i in range(1, t.size):
+        th = pose[i - 1, 2] + 0.5 * v[i - 1, 2] * dt
+        c, s = math.cos(th), math.sin(th)
+        vx, vy, w = v[i - 1]
+        pose[i] = pose[i - 1] + dt * np.array([c * vx - s * vy, s * vx + c * vy, w])
+    wheels = np.vstack([np.zeros(4), np.cumsum(dt * v[:-1] @ jac.T, axis=0)])
+    return t, pose, wheels
+
+
+def test_frequent_noisy_fixes_on_a_floor_that_does_not_slip_keep_the_odometry() -> None:
+    # a 20 ms loop, a camera at 10 Hz (30 mm, 40 ms late), exact odometry, six camera
+    # seeds: the nominal model should be the one handed out. With the models' memory
+    # counted in fixes (0.8 per fix: half a second at 10 Hz) chance leads handed a learner
+    # out, which chased the noise (this drive: 11.0 mm RMS on average, nominal handed out
+    # 60 % of the time); counted in time (~15 s) 3.7 mm and 94 %.
+    t, pose, wheels = _weave(40.0)
+    rms, nominal = [], []
+    for seed in range(3, 9):
+        rng = np.random.default_rng(seed)
+        est = SlipAwareMecanumDrivePoseEstimator(
+            KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.03, 0.03, 0.006)
+        )
+        fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]  # (arrival, capture)
+        err, models = [], []
+        for i in range(0, t.size, 20):
+            w = MecanumDriveWheelPositions()
+            w.frontLeft, w.frontRight, w.rearLeft, w.rearRight = (float(x) for x in wheels[i])
+            est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), w)
+            while fixes and fixes[0][0] <= i:
+                _, k = fixes.pop(0)
+                z = pose[k] + np.array([0.03, 0.03, 0.006]) * rng.standard_normal(3)
+                est.addVisionMeasurement(Pose2d(z[0], z[1], Rotation2d(float(z[2]))), t[k])
+            e = est.getEstimatedPosition()
+            err.append(math.hypot(e.X() - pose[i, 0], e.Y() - pose[i, 1]))
+            models.append(est.model == "nominal")
+        rms.append(math.sqrt(np.mean(np.square(err))))
+        nominal.append(np.mean(models))
+    assert np.mean(rms) < 0.005
+    assert np.mean(nominal) > 0.8

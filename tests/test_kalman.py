@@ -558,18 +558,39 @@ def test_the_model_in_the_background_trails_by_at_most_model_lead_max() -> None:
         )
         state = est.state[0]
         state["score"][:] = (10.0, 0.0)
+        state["score_t"] = 1.0  # the last scored fix's capture, 3 s before this one
         state["shadow_out"] = False
         p = np.zeros((8, 8))
         p[0, 0] = p[1, 1] = p[2, 2] = 4e-6
         p0 = p[:3, :3].copy()
         nu, nu0 = np.zeros(3), np.array([0.1, 0.0, 0.0])
         ll0 = -0.5 * math.log((8e-6) ** 3)
-        _score_models(est.cfg[0], state, p, nu, p0, nu0, np.empty((3, 3)), np.empty((3, 3)))
+        _score_models(est.cfg[0], state, p, nu, p0, nu0, np.empty((3, 3)), np.empty((3, 3)), 4.0)
         assert state["score"][0] == pytest.approx(8.0 + ll0, rel=1e-12)
         miss = ll0 - 0.5 * 0.1**2 / 8e-6
         expected = max(miss, 8.0 + ll0 - lead_max)
         assert state["score"][1] == pytest.approx(expected, rel=1e-12)
         assert bool(state["shadow_lost"])
+
+
+def test_the_scores_fade_with_time_not_with_the_number_of_fixes() -> None:
+    """model_forgetting (0.8) is per 3 s: a fix 0.3 s after the last scored one fades the
+    past scores by 0.8^0.1, one 6 s after by 0.64; one at the same capture time not at all."""
+    from mecanum.estimation.kalman import _score_models
+
+    est, _ = _filter(KalmanParams(fix_sigma_xy=0.002, fix_sigma_heading=0.002))
+    state = est.state[0]
+    p = np.zeros((8, 8))
+    p[0, 0] = p[1, 1] = p[2, 2] = 4e-6
+    ll0 = -0.5 * math.log((8e-6) ** 3)
+    state["score_t"] = 2.0
+    for t, fade in ((2.3, 0.8**0.1), (8.3, 0.64), (8.3, 1.0)):
+        state["score"][:] = (10.0, 10.0)
+        state["shadow_out"] = False
+        args = (p, np.zeros(3), p[:3, :3].copy(), np.zeros(3), np.empty((3, 3)), np.empty((3, 3)))
+        _score_models(est.cfg[0], state, *args, t)
+        np.testing.assert_allclose(state["score"], 10.0 * fade + ll0, rtol=1e-12)
+        assert state["score_t"] == t
 
 
 def test_a_calibration_is_the_shadows_nominal_factors() -> None:

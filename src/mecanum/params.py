@@ -639,7 +639,9 @@ class KalmanParams:
     filter's 0.01 instead: traction plant, realistic fixes, 7.0 mm tracking RMS against
     3.3 mm (odometry 3.2); slip-free floor 4.0x odometry against 2.7x."""
     model_forgetting: float = 0.8
-    """Weight of a model's past log-likelihood at each used fix (0.8: the last ~5 count)."""
+    """Weight of a model's past log-likelihood after 3 s (at a used fix dt s after the last
+    scored one it is multiplied by this to the power dt/3 s: 0.8, with a fix every 3 s the
+    last ~5 count, and the memory is ~15 s at any fix rate)."""
     model_margin: float = 2.0
     """Log-likelihood lead a model needs over the one handed out to take over (2: the
     fixes have been e² ≈ 7 times likelier under it), so a tie never switches."""

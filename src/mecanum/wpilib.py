@@ -25,7 +25,7 @@ one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not chan
 0.04: slip that changes as the wheels go), and the estimate is the one whose
 predictions explain the recent fixes better: each fix adds its log-likelihood under each
 model (the innovation against the model's state and covariance at the fix's capture time),
-older fixes fading by :data:`FORGETTING` per fix (multiple-model adaptive estimation). The
+older fixes fading by :data:`FORGETTING` per 3 s (multiple-model adaptive estimation). The
 three learners take the slip as mostly common to the four wheels (``kappa_common_std``
 0.05 on top of 0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a
 wheel-to-wheel pattern that would steer the estimate sideways. Fed the same noisy fixes
@@ -73,6 +73,7 @@ import numpy as np
 from . import _checks
 from ._checks import pose_in_range
 from .errors import MecanumError
+from .estimation.kalman import FORGETTING_PERIOD_S as KALMAN_FORGETTING_PERIOD_S
 from .estimation.kalman import (
     NX,
     KRow,
@@ -130,8 +131,13 @@ MARGIN = KalmanParams.model_margin
 filter's own ``model_margin`` (2)."""
 
 FORGETTING = KalmanParams.model_forgetting
-"""Weight of a model's past log-likelihood at each new fix: the Kalman filter's own
-``model_forgetting`` (0.8: the last ~5 fixes count)."""
+"""Weight of a model's past log-likelihood after :data:`FORGETTING_PERIOD_S` of time: the
+Kalman filter's own ``model_forgetting`` (0.8: with a fix every 3 s, the last ~5 count)."""
+
+FORGETTING_PERIOD_S = KALMAN_FORGETTING_PERIOD_S
+"""The time (s) over which the past log-likelihood fades by :data:`FORGETTING`: the Kalman
+filter's own (3 s, the fix period it was tuned at); a fix ``dt`` s after the last fades it
+by FORGETTING^(dt/3 s)."""
 
 
 class SlipAwareMecanumDrivePoseEstimator:
@@ -227,6 +233,7 @@ class SlipAwareMecanumDrivePoseEstimator:
             self._models[name] = est
         if old is None:
             self._score = dict.fromkeys(self._params, 0.0)
+            self._last_fix_t: float | None = None
             self._active = next(iter(self._params))
         self._est = self._models[self._active]
         self._gyro0 = gyro - p0[2]
@@ -297,10 +304,16 @@ class SlipAwareMecanumDrivePoseEstimator:
             return
         t = ts - self._t0 + 1e-3
         put_fix(self._fix, t, *z)
+        # the past fades by FORGETTING per FORGETTING_PERIOD_S of time, not per fix: at 10
+        # fixes a second a fade per fix would leave half a second of memory, and chance
+        # leads of a few fixes would hand out a learner on a floor that does not slip
+        age = max(0.0, t - self._last_fix_t) if self._last_fix_t is not None else 0.0
+        fade = FORGETTING ** (age / FORGETTING_PERIOD_S)
+        self._last_fix_t = t if self._last_fix_t is None else max(t, self._last_fix_t)
         for name, est in self._models.items():
             ll = _log_likelihood(est, t, z)
             if ll is not None:
-                self._score[name] = FORGETTING * self._score[name] + ll
+                self._score[name] = fade * self._score[name] + ll
             kalman_fix(est, self._jp, self._fix)
         best = max(self._score, key=self._score.__getitem__)
         if best != self._active and self._score[best] > self._score[self._active] + MARGIN:

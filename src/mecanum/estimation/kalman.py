@@ -222,6 +222,7 @@ KALMAN_STATE_DTYPE = record_dtype(
         ("x0", np.float64, (NX,)),  # the nominal shadow: pose, factors held at nominal
         ("P0", np.float64, (3, 3)),  # its pose covariance
         ("score", np.float64, (2,)),  # faded log-likelihoods: [filter, shadow]
+        ("score_t", np.float64),  # capture time of the last scored fix, s (-inf: none)
         ("shadow_out", np.bool_),  # the shadow is handed out
         ("shadow_lost", np.bool_),  # the last fix was beyond the shadow's gate
         ("kappa_out", np.float64, (4,)),  # the factors handed out
@@ -351,6 +352,7 @@ def make_kalman(
     s["x0"] = s["x"]
     s["kappa_out"] = 1.0
     s["kappa_mean"] = 1.0
+    s["score_t"] = -math.inf
     # the nominal model is handed out until a fix says otherwise: the learned factors earn
     # their use (before the first fix both models are the same odometry)
     s["shadow_out"] = bool(params.nominal_model)
@@ -610,7 +612,7 @@ def kalman_fix(est, jp_r, rec):
         nu0[1] = rec[Fix.Y] - x0c[1] - off[1]
         nu0[2] = wrap_angle(rec[Fix.THETA] - x0c[2] - off[2])
         if not reanchor:  # a re-anchor compares nothing: the filter was lost
-            surprised = _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv)
+            surprised = _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv, rec[Fix.T])
             shadow_lost = st.shadow_lost
     if reanchor:
         if verdict == FORCED:  # lost: the learned factors go back to the prior mean, the
@@ -703,15 +705,26 @@ def kalman_fix(est, jp_r, rec):
     return 0
 
 
+FORGETTING_PERIOD_S = 3.0
+"""The time (s) over which the models' past log-likelihoods fade by ``model_forgetting``
+(the fix period it was tuned at)."""
+
+
 @njit
-def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv):
-    """Fade both models' scores by ``model_forgetting`` and add the fix's log-likelihood
+def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv, t):
+    """Fade both models' scores by ``model_forgetting`` per :data:`FORGETTING_PERIOD_S` of
+    time since the last scored fix (captured at t s; with a fix every 3 s, once per fix: at
+    10 fixes a second a fade per fix left half a second of memory, and chance leads of a
+    few fixes handed the other model out) and add the fix's log-likelihood
     under each: the filter's innovation nu against its P + R, the shadow's nu0 against its
     P0 + R (both at the fix's capture, before this fix). Returns whether the model handed
     out is surprised: this fix is beyond ``switch_chi2`` of its own prediction and likelier by
     ``model_margin`` under the other (then the other is handed out at once, and the old
     one's score is brought down to the new one's, so it has to earn the lead again)."""
-    lam = cfg.model_forgetting
+    lam = 1.0
+    if t > st.score_t:
+        lam = cfg.model_forgetting ** ((t - st.score_t) / FORGETTING_PERIOD_S)
+        st.score_t = t
     ll_f = log_likelihood(cfg, pc, nu, s, sinv)
     d2_f = _mahalanobis(nu, sinv)
     ll_s = log_likelihood(cfg, p0c, nu0, s, sinv)
