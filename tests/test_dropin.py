@@ -366,3 +366,70 @@ def test_frequent_noisy_fixes_on_a_floor_that_does_not_slip_keep_the_odometry() 
         nominal.append(np.mean(models))
     assert np.mean(rms) < 0.005
     assert np.mean(nominal) > 0.8
+
+
+def _wheels(row) -> MecanumDriveWheelPositions:
+    w = MecanumDriveWheelPositions()
+    w.frontLeft, w.frontRight, w.rearLeft, w.rearRight = (float(x) for x in row)
+    return w
+
+
+def test_the_rest_of_wpilibs_api_agrees_with_wpilib_on_exact_odometry() -> None:
+    # resetPose / resetTranslation / resetRotation mid-drive, then sampleAt between updates:
+    # on exact wheels and gyro, without fixes, WPILib's estimator is its odometry and ours
+    # must give the same poses (its pose exponential against our midpoint rule: < 1 mm)
+    t, pose, wheels = _weave(12.0)
+    g0 = Rotation2d(0.3)  # a gyro that does not read 0 at the start
+    ours = SlipAwareMecanumDrivePoseEstimator(KIN, g0, _wp(0.0), Pose2d())
+    theirs = MecanumDrivePoseEstimator(
+        KIN, g0, _wp(0.0), Pose2d(), (0.1, 0.1, 0.1), (0.45, 0.45, 0.45)
+    )
+
+    # WPILib's C++ ResetRotation lacks a negation in this robotpy release (allwpilib pull
+    # request 8949, merged 2026-06): its reference is resetPose with the translation kept
+    def turn(e):
+        if e is ours:
+            e.resetRotation(Rotation2d(-2.0))
+        else:
+            e.resetPose(Pose2d(e.getEstimatedPosition().translation(), Rotation2d(-2.0)))
+
+    resets = {
+        150: lambda e: e.resetPose(Pose2d(1.0, -2.0, Rotation2d(0.5))),
+        300: lambda e: e.resetTranslation(Translation2d(-3.0, 0.25)),
+        450: turn,
+    }
+    for i in range(0, t.size, 20):
+        gyro = Rotation2d(float(pose[i, 2]) + 0.3)
+        for e in (ours, theirs):
+            e.updateWithTime(float(t[i]), gyro, _wheels(wheels[i]))
+            if i // 20 in resets:
+                resets[i // 20](e)
+        a, b = ours.getEstimatedPosition(), theirs.getEstimatedPosition()
+        assert a.X() == pytest.approx(b.X(), abs=1e-3)
+        assert a.Y() == pytest.approx(b.Y(), abs=1e-3)
+        assert math.remainder(a.rotation().radians() - b.rotation().radians(), math.tau) == (
+            pytest.approx(0.0, abs=1e-6)
+        )
+    assert b.rotation().radians() != pytest.approx(pose[-1, 2] + 0.3)  # the resets counted
+    for ts in (10.6, 11.013, 11.377, 11.99, 20.0):  # between updates (WPILib keeps 1.5 s)
+        a, b = ours.sampleAt(ts), theirs.sampleAt(ts)
+        assert a.X() == pytest.approx(b.X(), abs=1e-3)
+        assert a.Y() == pytest.approx(b.Y(), abs=1e-3)
+
+
+def test_vision_std_devs_are_kept_from_now_on_and_across_resets() -> None:
+    est = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0.0), _wp(0.0), Pose2d())
+    assert est.sampleAt(1.0) is None  # no update yet
+    est.setVisionMeasurementStdDevs((0.3, 0.5, 0.2))
+    est.resetPosition(Rotation2d(0.0), _wp(0.0), Pose2d())
+    for model in est._models.values():
+        assert model.cfg[0]["r_xy"] == pytest.approx(0.16)  # ((0.3 + 0.5) / 2)²
+        assert model.cfg[0]["r_heading"] == pytest.approx(0.04)
+    est.updateWithTime(0.02, Rotation2d(0.0), _wp(0.0))
+    est.addVisionMeasurement(Pose2d(), 0.02, (0.01, 0.01, 0.01))  # WPILib's: from now on
+    est.resetPose(Pose2d())
+    assert est._est.cfg[0]["r_xy"] == pytest.approx(1e-4)
+    with pytest.raises(MecanumError, match="visionMeasurementStdDevs"):
+        est.setVisionMeasurementStdDevs((0.1, -1.0, 0.1))
+    with pytest.raises(MecanumError, match="translation"):
+        est.resetTranslation((1.0, 2.0))

@@ -9,8 +9,14 @@ project's Kalman filter with per-wheel slip states.
     est.addVisionMeasurement(camera_pose, capture_timestamp)   # when a fix arrives
     est.getEstimatedPosition()
 
-The same method names, argument types (``MecanumDriveKinematics``, ``Rotation2d``,
-``MecanumDriveWheelPositions``, ``Pose2d``) and units (metres, seconds) as WPILib's. What
+The same method names (all of robotpy-wpimath 2026's: also ``setVisionMeasurementStdDevs``,
+``sampleAt``, ``resetPose``, ``resetTranslation``, ``resetRotation``), argument types
+(``MecanumDriveKinematics``, ``Rotation2d``, ``MecanumDriveWheelPositions``, ``Pose2d``,
+``Translation2d``) and units (metres, seconds) as WPILib's. ``resetRotation`` keeps the
+position and turns the heading, with the gyro reading what it reads: WPILib's corrected
+form (its C++ ``ResetRotation`` lacked a negation until allwpilib pull request 8949, and
+robotpy-wpimath 2026.2.2 still turns to the wrong heading). ``sampleAt`` reaches back as
+far as the history keeps (``history_s`` at 1 kHz; WPILib's keeps 1.5 s). What
 differs inside: the filter learns each wheel's effective-radius factor kappa (so a slipping
 wheel stops corrupting the odometry after a few fixes), a fix is compared with the state *at
 its own timestamp* and the stored wheel increments are replayed, a fix inconsistent with the
@@ -88,7 +94,7 @@ from .estimation.kalman import (
     log_likelihood,
     make_kalman,
 )
-from .estimation.ring import ring_at_or_before, ring_slot
+from .estimation.ring import ring_at_or_before, ring_interpolate, ring_slot
 from .estimation.wpilib import wpimath_modules
 from .geometry import wrap_angle
 from .kinematics import jacobian_pinv
@@ -216,18 +222,40 @@ class SlipAwareMecanumDrivePoseEstimator:
         """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept).
         Non-finite or out-of-range values are a MecanumError naming the argument (a reset
         is the program's, not a sensor's)."""
-        old = getattr(self, "_models", None)
-        p0 = _pose_tuple("pose", pose)
-        if not pose_in_range(np.array(p0)):
-            raise MecanumError(
-                f"pose: expected a finite pose within {_checks.POSE_BOUND:g} m, got {p0}"
-            )
+        p0 = _checked_pose(_pose_tuple("pose", pose))
         wheels = self._positions(wheelPositions)
         if not _wheels_ok(wheels):
             raise MecanumError("wheelPositions: expected finite wheel positions")
         gyro = _radians("gyroAngle", gyroAngle)
         if not np.isfinite(gyro):
             raise MecanumError("gyroAngle: expected a finite angle")
+        self._reset(gyro, wheels, p0)
+
+    def resetPose(self, pose) -> None:
+        """Start again at ``pose``, the gyro and wheels reading what they read now (the last
+        update's readings; the constructor's or the last reset's before any), as WPILib's."""
+        self._reset(*self._raw, _checked_pose(_pose_tuple("pose", pose)))
+
+    def resetTranslation(self, translation) -> None:
+        """Move the estimate to ``translation`` (a ``Translation2d``, m), heading kept."""
+        try:
+            x, y = float(translation.X()), float(translation.Y())  # type: ignore[attr-defined]
+        except (AttributeError, TypeError):
+            raise MecanumError(
+                f"translation: expected a Translation2d, got {_checks.show(translation)}"
+            ) from None
+        self._reset(*self._raw, _checked_pose((x, y, float(self._pose_of(self._est)[2]))))
+
+    def resetRotation(self, rotation) -> None:
+        """Turn the estimate to ``rotation`` (a ``Rotation2d``), position kept."""
+        r = _radians("rotation", rotation)
+        p = self._pose_of(self._est)
+        self._reset(*self._raw, _checked_pose((float(p[0]), float(p[1]), r)))
+
+    def _reset(self, gyro: float, wheels: np.ndarray, p0: tuple[float, float, float]) -> None:
+        """Every model restarts at p0 with these raw gyro (rad) and wheel (m) readings."""
+        old = getattr(self, "_models", None)
+        self._raw = (gyro, wheels.copy())
         self._models = {}
         for name, params in self._params.items():
             est = make_kalman(params, 1.0, 1e-3, self._history, p0, wheels)
@@ -236,8 +264,8 @@ class SlipAwareMecanumDrivePoseEstimator:
             self._models[name] = est
         if old is None:
             self._score = dict.fromkeys(self._params, 0.0)
-            self._last_fix_t: float | None = None
             self._active = next(iter(self._params))
+        self._last_fix_t: float | None = None  # the filter's clock restarts
         self._est = self._models[self._active]
         self._gyro0 = gyro - p0[2]
         self._t: float | None = None
@@ -271,6 +299,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         gyro_ok = bool(np.isfinite(heading) and abs(heading) <= _checks.HEADING_BOUND)
         if not gyro_ok:  # the wheels still count; the heading measurement is missing
             self._bad["bad_samples"] += 1
+        self._raw = (heading + self._gyro0 if gyro_ok else self._raw[0], wheels)
         for est in self._models.values():
             kalman_encoder(est, self._jp, t - self._t0 + 1e-3, wheels)
             if gyro_ok:
@@ -297,11 +326,8 @@ class SlipAwareMecanumDrivePoseEstimator:
         ):
             self._bad["bad_fixes"] += 1
             return
-        if s is not None:
-            for est in self._models.values():
-                cfg = est.cfg[0]
-                cfg["r_xy"] = (0.5 * (s[0] + s[1])) ** 2
-                cfg["r_heading"] = s[2] ** 2
+        if s is not None:  # WPILib's: they stay the vision standard deviations from now on
+            self._set_std_devs(s)
         if self._t is None:  # before the first update: no time base yet
             self._bad["bad_fixes"] += 1
             return
@@ -324,6 +350,36 @@ class SlipAwareMecanumDrivePoseEstimator:
             before = self._pose_of(self._est)
             self._active, self._est = best, self._models[best]
             self._est.state[0]["out"] += before - self._pose_of(self._est)
+
+    def setVisionMeasurementStdDevs(self, visionMeasurementStdDevs) -> None:
+        """The fixes' standard deviations from now on (x m, y m, heading rad; x and y
+        averaged), as WPILib's; kept across resets."""
+        self._set_std_devs(_std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs))
+
+    def _set_std_devs(self, s: list[float]) -> None:
+        sig = {"fix_sigma_xy": 0.5 * (s[0] + s[1]), "fix_sigma_heading": s[2]}
+        self._params = {name: replace(p, **sig) for name, p in self._params.items()}
+        for est in self._models.values():
+            cfg = est.cfg[0]
+            cfg["r_xy"] = sig["fix_sigma_xy"] ** 2
+            cfg["r_heading"] = sig["fix_sigma_heading"] ** 2
+
+    def sampleAt(self, timestamp: float):
+        """The estimated ``Pose2d`` at ``timestamp`` s (the updates' clock), as WPILib's:
+        the filter's state there (every fix captured up to then applied), interpolated
+        between the updates around it and clamped to the history kept; at or after the last
+        update, :meth:`getEstimatedPosition`. None before the first update since a reset."""
+        ts = _time("timestamp", timestamp)
+        if self._t is None or not np.isfinite(ts):
+            return None
+        if ts >= self._t:
+            return self.getEstimatedPosition()
+        ring = self._est.ring
+        row = np.empty(ring.v.shape[1])
+        ring_interpolate(ring, ts - self._t0 + 1e-3, row)
+        x, y, h = (float(v) for v in row[KRow.X : KRow.X + 3])
+        g = self._geo
+        return g.Pose2d(x, y, g.Rotation2d(h))
 
     def _pose_of(self, est) -> np.ndarray:
         kalman_estimate(est, self._out)
@@ -368,6 +424,14 @@ NOMINAL_STEP_S = 0.02
 
 STD_BOUND = 1e6
 """Largest standard deviation (m, rad) a fix may give; beyond it the fix is dropped."""
+
+
+def _checked_pose(p0: tuple[float, float, float]) -> tuple[float, float, float]:
+    """A reset's pose, or a MecanumError when it is not finite and within range."""
+    if not pose_in_range(np.array(p0)):
+        bound = _checks.POSE_BOUND
+        raise MecanumError(f"pose: expected a finite pose within {bound:g} m, got {p0}")
+    return p0
 
 
 def _time(name: str, value: object) -> float:
