@@ -133,8 +133,10 @@ def test_the_fixes_choose_the_model() -> None:
     """Constant slip seen through 10 mm fixes: the still model explains them best (the
     others chase their noise). No slip, then a wheel that starts slipping by 30 % mid-run,
     exact fixes: the nominal model (factors held at 1) while the floor does not slip, the
-    lively one from the first fix after the step on. Slip that keeps growing (1 % per
-    second): neither the nominal nor the still one."""
+    lively one from the second fix after the step on (the first, refused by the model
+    handed out, scores only up to the gate: it could be an outlier; the second agrees with
+    it and counts whole). Slip that keeps growing (1 % per second): neither the nominal
+    nor the still one."""
     est = SlipAwareMecanumDrivePoseEstimator(
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
     )
@@ -143,7 +145,7 @@ def test_the_fixes_choose_the_model() -> None:
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
     )
     models = _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
-    assert models[:10] == ["nominal"] * 10 and models[10:] == ["lively"] * 10
+    assert models[:11] == ["nominal"] * 11 and models[11:] == ["lively"] * 9
     est = SlipAwareMecanumDrivePoseEstimator(
         KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
     )
@@ -433,3 +435,39 @@ def test_vision_std_devs_are_kept_from_now_on_and_across_resets() -> None:
         est.setVisionMeasurementStdDevs((0.1, -1.0, 0.1))
     with pytest.raises(MecanumError, match="translation"):
         est.resetTranslation((1.0, 2.0))
+
+
+def test_outliers_the_gate_refuses_do_not_hand_out_a_vaguer_model() -> None:
+    # the weaving drive on wheels that do not slip, a 10 Hz camera (30 mm) of which 5 % of
+    # the fixes are 1 m off: every model refuses them, they must not vote for the model whose
+    # covariance is widest, and a few in a row must not re-anchor it. Scored at their full
+    # distance, each outlier gave the lively model tens of nats (this drive: 37.4 mm RMS,
+    # nominal handed out 11 % of the time); counted up to the gate, 27.9 mm and 97 %: three
+    # outliers in a row, 0.2 s, forced a re-anchor onto the third (one run 78 mm); with
+    # the doubt test's time spans (doubt.AGREE_MIN_S, FORCE_MIN_S) 3.4 mm and 97 %.
+    t, pose, wheels = _weave(40.0)
+    rms, nominal = [], []
+    for seed in (3, 4, 5):
+        rng = np.random.default_rng(seed)
+        est = SlipAwareMecanumDrivePoseEstimator(
+            KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.03, 0.03, 0.006)
+        )
+        fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]
+        err, models = [], []
+        for i in range(0, t.size, 20):
+            est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), _wheels(wheels[i]))
+            while fixes and fixes[0][0] <= i:
+                _, k = fixes.pop(0)
+                z = pose[k] + np.array([0.03, 0.03, 0.006]) * rng.standard_normal(3)
+                if rng.uniform() < 0.05:
+                    a = rng.uniform(0.0, 2 * np.pi)
+                    z = z + np.array([math.cos(a), math.sin(a), 0.3])
+                est.addVisionMeasurement(Pose2d(z[0], z[1], Rotation2d(float(z[2]))), t[k])
+            e = est.getEstimatedPosition()
+            err.append(math.hypot(e.X() - pose[i, 0], e.Y() - pose[i, 1]))
+            models.append(est.model == "nominal")
+        assert est.counters["fixes_rejected"] >= 15  # the outliers (about 20 a run)
+        rms.append(math.sqrt(np.mean(np.square(err))))
+        nominal.append(np.mean(models))
+    assert np.mean(rms) < 0.006
+    assert np.mean(nominal) > 0.8

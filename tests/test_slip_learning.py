@@ -62,12 +62,14 @@ def test_budgets_by_hand() -> None:
     assert np.all(al == 0.0)  # the allowance restarts at every used fix
 
 
-def _reject(d, nu, est=(0.0, 0.0, 0.0)):
+def _reject(d, nu, est=(0.0, 0.0, 0.0), t=None):
     """on_reject of a fix est + nu (R = (10 mm)², (10 mrad)², drift 0.05, 99.9 % gate, at
-    most 3 rejections in a row)."""
+    most 3 rejections in a row) captured at t s (default: 3 s after the last rejected)."""
     est = np.asarray(est, dtype=float)
     nu = np.asarray(nu, dtype=float)
-    return on_reject(d, nu, est, est + nu, 0.01**2, 0.01**2, 0.05, 16.27, 3)
+    if t is None:
+        t = d[Doubt.REJ_T] + 3.0
+    return on_reject(d, nu, est, est + nu, t, 0.01**2, 0.01**2, 0.05, 16.27, 3)
 
 
 def test_two_rejections_agree_only_when_they_say_the_same() -> None:
@@ -95,6 +97,22 @@ def test_two_rejections_agree_only_when_they_say_the_same() -> None:
     assert _reject(d, [5.0, 5.0, 0.0]) == FORCED
 
 
+def test_rejections_close_together_neither_agree_nor_force_a_re_anchor() -> None:
+    # a camera at 10 Hz: two outliers 0.1 s apart that say the same are not tested for
+    # agreement (AGREE_MIN_S 0.5 s), and three more in a row within 0.4 s do not force
+    # a re-anchor (FORCE_MIN_S 1 s); the same fixes 0.5 s and 1 s on do
+    d = np.zeros(DOUBT_WIDTH)
+    assert _reject(d, [0.5, 0.0, 0.0], t=10.0) == KEEP
+    assert _reject(d, [0.52, 0.0, 0.0], t=10.1) == KEEP  # would agree, seconds apart
+    assert _reject(d, [0.52, 0.0, 0.0], t=10.5) == AGREED  # the kept one is still 10.0's
+    d = np.zeros(DOUBT_WIDTH)
+    for k, t in enumerate((10.0, 10.1, 10.2, 10.3, 10.4)):
+        assert _reject(d, [(-1) ** k * 1.0, 0.0, 0.0], t=t) == KEEP
+    assert d[Doubt.REJECTED] == 5
+    assert _reject(d, [5.0, 5.0, 0.0], t=10.9) == KEEP  # 5 in a row, but 0.9 s
+    assert _reject(d, [5.0, -5.0, 0.0], t=11.0) == FORCED
+
+
 def test_a_heading_error_does_not_stop_two_true_fixes_agreeing() -> None:
     """The estimator is at (1, 0) heading 0.3 rad, the vehicle at (1.2, 0.1) heading 0; it
     drives 1 m straight ahead: the fixes move 1 m along world x, the estimator 1 m along its
@@ -107,15 +125,15 @@ def test_a_heading_error_does_not_stop_two_true_fixes_agreeing() -> None:
     est2 = est1 + np.array([math.cos(0.3), math.sin(0.3), 0.0])
     fix2 = fix1 + np.array([1.0, 0.0, 0.0])
     args = (0.01**2, 0.01**2, 0.05, 16.27, 3)
-    assert on_reject(d, fix1 - est1, est1, fix1, *args) == KEEP
+    assert on_reject(d, fix1 - est1, est1, fix1, 3.0, *args) == KEEP
     d[Doubt.BP] += math.sqrt(2) * 1.0  # the budget of 1 m straight ahead
     nu1, nu2 = fix1 - est1, fix2 - est2
     assert math.hypot(*(nu2 - nu1)[:2]) == pytest.approx(2 * math.sin(0.15), abs=1e-9)
     saved = d.copy()
-    assert on_reject(d, nu2, est2, fix2, *args) == AGREED
+    assert on_reject(d, nu2, est2, fix2, 6.0, *args) == AGREED
     d = saved
     stray = fix2 - np.array([0.0, 0.3, 0.0])
-    assert on_reject(d, stray - est2, est2, stray, *args) == KEEP
+    assert on_reject(d, stray - est2, est2, stray, 6.0, *args) == KEEP
 
 
 def test_undone_pose_by_hand() -> None:

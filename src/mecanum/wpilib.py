@@ -31,7 +31,9 @@ one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not chan
 0.04: slip that changes as the wheels go), and the estimate is the one whose
 predictions explain the recent fixes better: each fix adds its log-likelihood under each
 model (the innovation against the model's state and covariance at the fix's capture time),
-older fixes fading by :data:`FORGETTING` per 3 s (multiple-model adaptive estimation). The
+older fixes fading by :data:`FORGETTING` per 3 s (multiple-model adaptive estimation; a
+fix beyond a model's gate scores as the gate's edge, so outliers that every model refuses
+do not vote for the model whose covariance is widest). The
 three learners take the slip as mostly common to the four wheels (``kappa_common_std``
 0.05 on top of 0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a
 wheel-to-wheel pattern that would steer the estimate sideways. Fed the same noisy fixes
@@ -339,11 +341,15 @@ class SlipAwareMecanumDrivePoseEstimator:
         age = max(0.0, t - self._last_fix_t) if self._last_fix_t is not None else 0.0
         fade = FORGETTING ** (age / FORGETTING_PERIOD_S)
         self._last_fix_t = t if self._last_fix_t is None else max(t, self._last_fix_t)
-        for name, est in self._models.items():
-            ll = _log_likelihood(est, t, z)
+        scored = {name: _log_likelihood(est, t, z) for name, est in self._models.items()}
+        verdict = {name: kalman_fix(est, self._jp, self._fix) for name, est in self._models.items()}
+        # a fix the model handed out refused (an outlier, until fixes agree it is not)
+        # scores each model with its distance counted up to the gate only: it votes by the
+        # models' spread, not for the widest; one it used counts whole
+        refused = verdict[self._active] == 1
+        for name, ll in scored.items():
             if ll is not None:
-                self._score[name] = fade * self._score[name] + ll
-            kalman_fix(est, self._jp, self._fix)
+                self._score[name] = fade * self._score[name] + ll[1 if refused else 0]
         best = max(self._score, key=self._score.__getitem__)
         if best != self._active and self._score[best] > self._score[self._active] + MARGIN:
             # hand the difference to the new model's output smoothing
@@ -480,10 +486,11 @@ def _wheels_ok(w: np.ndarray) -> bool:
     return bool(np.isfinite(w).all() and (np.abs(w) <= WHEEL_BOUND).all())
 
 
-def _log_likelihood(est, t: float, z: np.ndarray) -> float | None:
-    """log N(z; x, P_pose + R) of the fix z (3,) at capture time t under the filter's state
-    at t (the history row at or before t, moved on to t; up to a constant: the filter's
-    own, :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is outside its
+def _log_likelihood(est, t: float, z: np.ndarray) -> tuple[float, float] | None:
+    """(log N(z; x, P_pose + R), the same with the squared distance counted only up to the
+    filter's gate) of the fix z (3,) at capture time t under the filter's state at t (the
+    history row at or before t, moved on to t; up to a constant: the filter's own,
+    :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is outside its
     history."""
     ring = est.ring
     j = ring_at_or_before(ring, t)
@@ -495,8 +502,15 @@ def _log_likelihood(est, t: float, z: np.ndarray) -> float | None:
     capture_offset(ring, j, t, KRow.X, off)  # the motion from the row to t
     nu = z - off - row[KRow.X : KRow.X + 3]
     nu[2] = wrap_angle(float(nu[2]))
-    ll = log_likelihood(est.cfg[0], p, nu, np.empty((3, 3)), np.empty((3, 3)))
-    return None if ll <= -1e299 else float(ll)
+    sinv = np.empty((3, 3))
+    ll = log_likelihood(est.cfg[0], p, nu, np.empty((3, 3)), sinv)
+    if ll <= -1e299:
+        return None
+    # counted up to the gate, a fix beyond it scores as the gate's edge: an outlier every
+    # model misses scores the models by their spread alone, and one that only the vaguer
+    # models explain still gives them the lead
+    d2 = float(nu @ sinv @ nu)
+    return float(ll), float(ll) + 0.5 * max(0.0, d2 - float(est.cfg[0]["gate_chi2"]))
 
 
 __all__ = ["SlipAwareMecanumDrivePoseEstimator"]

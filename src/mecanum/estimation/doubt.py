@@ -75,9 +75,11 @@ class Doubt(IntEnum):
     REJ_FIX = 17  # the last rejected fix's pose (3,)
     REJ_EST = 20  # the estimator's pose at its capture (3,)
     D2 = 23  # the last used fix's squared Mahalanobis distance when it was used
+    REJ_T = 24  # capture time of the last rejected fix kept for the agreement test, s
+    RUN_T = 25  # capture time of the first rejection of the run, s
 
 
-DOUBT_WIDTH = 24
+DOUBT_WIDTH = 26
 
 AGREE_FRACTION = 0.25
 """The agreement test of two rejected fixes allows a quarter of the gate's drift between
@@ -134,12 +136,25 @@ FORCED = 2
 """on_reject: ``max_rejections`` in a row: re-anchor on it and forget the learned factors."""
 
 
+AGREE_MIN_S = 0.5
+"""Two rejected fixes are tested for agreement only when captured at least this far apart
+(s); a rejected fix closer after the one kept for the test is counted but does not replace
+it. A camera at 10 Hz gives consecutive outliers tenths of a second apart, which the
+agreement test was not made for (tuned on fixes seconds apart, where this changes nothing):
+5 % outliers of 1 m re-anchored the drop-in onto an outlier twice a minute."""
+
+FORCE_MIN_S = 1.0
+"""A forced re-anchor needs ``max_rejections`` rejections in a row spanning at least this
+long (s): three outliers in a row at 10 Hz are 0.2 s, not an estimator lost for good."""
+
+
 @njit
-def on_reject(doubt, nu, est, fix, r_xy, r_heading, drift, gate_chi2, max_rejections):
-    """A fix ``fix`` (3,) failed the gate with innovation nu (3,) against the estimator's
-    pose ``est`` (3,) at its capture (m, m, rad): :data:`KEEP` (it is recorded as the last
-    rejected one), :data:`AGREED` or :data:`FORCED` (``max_rejections`` > 0 rejections in a
-    row before it).
+def on_reject(doubt, nu, est, fix, t, r_xy, r_heading, drift, gate_chi2, max_rejections):
+    """A fix ``fix`` (3,) captured at t s failed the gate with innovation nu (3,) against
+    the estimator's pose ``est`` (3,) at its capture (m, m, rad): :data:`KEEP` (it is
+    recorded as the last rejected one, unless it came within :data:`AGREE_MIN_S` of that),
+    :data:`AGREED` or :data:`FORCED` (``max_rejections`` > 0 rejections in a row before it,
+    spanning :data:`FORCE_MIN_S`).
 
     Two rejected fixes agree when the motion between them is the motion the estimator made
     between their captures, each seen from its own start pose (the body frame of the first
@@ -147,10 +162,17 @@ def on_reject(doubt, nu, est, fix, r_xy, r_heading, drift, gate_chi2, max_reject
     not about how it moved since, and a heading error it picked up (a skid while turning)
     turns its world-frame error with every metre but leaves this relative motion right;
     two independent outliers differ by their offsets."""
-    if max_rejections > 0 and doubt[Doubt.REJECTED] >= max_rejections:
+    run = doubt[Doubt.REJECTED]
+    if run == 0.0:
+        doubt[Doubt.RUN_T] = t
+    elif max_rejections > 0 and run >= max_rejections and t - doubt[Doubt.RUN_T] >= FORCE_MIN_S:
         return FORCED
     agree = False
-    if doubt[Doubt.REJECTED] >= 1.0:
+    soon = run >= 1.0 and t - doubt[Doubt.REJ_T] < AGREE_MIN_S
+    if soon:  # too close after the kept one to tell an outlier from a lost estimator
+        doubt[Doubt.REJECTED] += 1.0
+        return KEEP
+    if run >= 1.0:
         mp = AGREE_FRACTION * drift * (doubt[Doubt.BP] - doubt[Doubt.REJ_BP])
         mth = AGREE_FRACTION * drift * (doubt[Doubt.BTH] - doubt[Doubt.REJ_BTH])
         f, e = Doubt.REJ_FIX, Doubt.REJ_EST
@@ -177,6 +199,7 @@ def on_reject(doubt, nu, est, fix, r_xy, r_heading, drift, gate_chi2, max_reject
     if agree:
         return AGREED
     doubt[Doubt.REJECTED] += 1.0
+    doubt[Doubt.REJ_T] = t
     for j in range(3):
         doubt[Doubt.NU + j] = nu[j]
         doubt[Doubt.REJ_FIX + j] = fix[j]
@@ -193,9 +216,9 @@ REJECTED = KEEP
 
 
 @njit
-def judge(doubt, nu, d2, est, fix, cfg, cnt):
-    """The verdict on a fix ``fix`` (3,) with innovation nu (3,) against the estimator's
-    pose ``est`` (3,) at its capture and squared Mahalanobis distance d2 against the
+def judge(doubt, nu, d2, est, fix, t, cfg, cnt):
+    """The verdict on a fix ``fix`` (3,) captured at t s with innovation nu (3,) against the
+    estimator's pose ``est`` (3,) at its capture and squared Mahalanobis distance d2 against the
     estimator's gate covariance: :data:`ACCEPTED`, :data:`REJECTED` (counted as
     ``fixes_rejected``), or a re-anchor, :data:`AGREED` or :data:`FORCED` (counted as
     ``reanchors``). ``cfg`` is the estimator's config record (``r_xy``, ``r_heading``,
@@ -207,6 +230,7 @@ def judge(doubt, nu, d2, est, fix, cfg, cnt):
         nu,
         est,
         fix,
+        t,
         cfg.r_xy,
         cfg.r_heading,
         cfg.gate_drift,

@@ -592,7 +592,7 @@ def kalman_fix(est, jp_r, rec):
             cnt.rollbacks += 1
             d2 = a
     if not rolled:
-        verdict = judge(st.doubt, nu, d2, xc, zc, cfg, cnt)
+        verdict = judge(st.doubt, nu, d2, xc, zc, rec[Fix.T], cfg, cnt)
     if verdict == REJECTED:
         return 1
     # a roll-back is handled as a re-anchor: the covariance the stray fix collapsed says

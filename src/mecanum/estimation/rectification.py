@@ -725,7 +725,14 @@ def rectifier_fix(est, rec):
         # the odometry's own pose: the motion between two rejected fixes is compared in the
         # frame it was integrated in (doubt.on_reject)
         verdict = judge(
-            st.doubt, v, d2, row[Row.POSE : Row.POSE + 3], rec[Fix.X : Fix.THETA + 1], cfg, cnt
+            st.doubt,
+            v,
+            d2,
+            row[Row.POSE : Row.POSE + 3],
+            rec[Fix.X : Fix.THETA + 1],
+            rec[Fix.T],
+            cfg,
+            cnt,
         )
     if verdict == REJECTED:
         return 1
