@@ -471,3 +471,20 @@ def test_outliers_the_gate_refuses_do_not_hand_out_a_vaguer_model() -> None:
         nominal.append(np.mean(models))
     assert np.mean(rms) < 0.006
     assert np.mean(nominal) > 0.8
+
+
+def test_a_floor_that_starts_slipping_hard_is_learned_not_re_anchored_for_good() -> None:
+    # straight ahead at 0.5 m/s, exact fixes every 1 s (told 5 mm), every wheel slipping
+    # 30 % from 10 s on: the first fix after the step is refused (150 mm, beyond the 5 %
+    # allowance), the second agrees with it (the error grew in one direction) and
+    # re-anchors. A re-anchor teaches the factors nothing and left them their prior
+    # variance, so every later fix was refused and re-anchored in turn (kappa 1.0 for good,
+    # the estimate 150-300 mm off at every fix); the growth between the two agreeing fixes
+    # now widens the factors' variance to cover it, and the next fix teaches kappa = 0.7.
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+    )
+    _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
+    np.testing.assert_allclose(est.kappa, 0.7, atol=0.01)
+    assert est.counters["reanchors"] == 1
+    assert est.getEstimatedPosition().X() == pytest.approx(5.0 + 0.7 * 5.0, abs=0.005)

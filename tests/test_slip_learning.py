@@ -19,6 +19,7 @@ from mecanum.estimation.doubt import (
     Doubt,
     allowance,
     doubt_step,
+    growth_rate,
     on_reject,
     on_use,
     remember,
@@ -850,3 +851,14 @@ def test_calibration_keys_are_refused_for_estimators_that_learn_nothing(tmp_path
                 "output": {"calibration": "../x.json"},
             }
         )
+
+
+def test_the_growth_rate_of_two_rejected_fixes() -> None:
+    # the last rejected innovation (0.1, 0) m at a budget of 1.0 m, this one (0.2, 0.05)
+    # at 1.5 m: |(0.1, 0.05)| / 0.5 m; no budget spent in between: 0
+    d = np.zeros(DOUBT_WIDTH)
+    d[Doubt.NU : Doubt.NU + 3] = (0.1, 0.0, 0.0)
+    d[Doubt.REJ_BP], d[Doubt.BP] = 1.0, 1.5
+    assert growth_rate(d, np.array([0.2, 0.05, 0.3])) == pytest.approx(math.hypot(0.1, 0.05) / 0.5)
+    d[Doubt.BP] = 1.0
+    assert growth_rate(d, np.array([0.2, 0.05, 0.3])) == 0.0

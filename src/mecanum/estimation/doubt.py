@@ -245,6 +245,17 @@ def judge(doubt, nu, d2, est, fix, t, cfg, cnt):
 
 
 @njit
+def growth_rate(doubt, nu):
+    """How fast the error grew between the last rejected fix and this one (innovation nu
+    (3,)): |Δν_xy| over the position budget between them (a fraction of the error every
+    wheel's factor off by 1 would have made; 0 when no budget was spent)."""
+    db = doubt[Doubt.BP] - doubt[Doubt.REJ_BP]
+    if not db > 0.0:
+        return 0.0
+    return math.hypot(nu[0] - doubt[Doubt.NU], nu[1] - doubt[Doubt.NU + 1]) / db
+
+
+@njit
 def remember(doubt, before, after, d2):
     """A fix was used: the estimate at its capture time was ``before`` (3,) and became
     ``after`` (3,) (m, m, rad), and it lay at squared Mahalanobis distance ``d2`` from the

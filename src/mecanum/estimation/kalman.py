@@ -113,11 +113,13 @@ from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
 from ..params import KALMAN_FIX_SIGMA_MIN, KalmanParams
 from .doubt import (
     ACCEPTED,
+    AGREED,
     DOUBT_WIDTH,
     FORCED,
     REJECTED,
     allowance,
     doubt_step,
+    growth_rate,
     judge,
     on_use,
     remember,
@@ -656,6 +658,15 @@ def kalman_fix(est, jp_r, rec):
             st.kappa_mean[c] += cfg.kappa_mean_gain * (xc[3 + c] - st.kappa_mean[c])
     if changed or reanchor:
         _reset_factor_variances(cfg, pc)
+    if verdict == AGREED:
+        # the error grew between the two agreeing fixes at this rate of the budget: the
+        # factors are off by about that much (twice it: the budget exceeds the motion; at
+        # most 0.5, the factors' range), so their variance covers it and the next fix
+        # teaches them; with the prior's variance every later fix was refused and
+        # re-anchored in turn (30 % slip from one fix to the next: kappa 1.0 for good)
+        g = min(2.0 * growth_rate(st.doubt, nu), 0.5)
+        for r in range(3, 7):
+            pc[r, r] = max(pc[r, r], g * g)
     remember(st.doubt, st.xb, xc, math.inf if verdict != ACCEPTED else d2)
     for r in range(3, NX):
         st.undo_factors[r - 3] = st.xb[r]
