@@ -28,7 +28,8 @@ first 3 s, which dominates whole-run figures), the largest estimate jump (|chang
 in phase with the loop: every fix is captured ``--phase`` s (default 7 ms at a loop longer
 than 1 ms) after a loop sample and arrives at the first loop sample after its latency.
 ``--fix-period`` (s, default 3) is the camera's period (the latency stays 100 ms, so a
-period of 0.1 s has up to one fix in flight).
+period of 0.1 s has up to one fix in flight); ``--outliers`` the fraction of fixes that
+are 1 m off in a random direction (and 0.3 rad), on top of the noise.
 """
 
 from __future__ import annotations
@@ -68,17 +69,28 @@ def record(slip_name: str, duration: float) -> dict[str, np.ndarray]:
 
 
 def fixes(
-    rec, period: float, latency: float, sigma: float, seed: int = 0, loop: int = 1, phase: int = 0
+    rec,
+    period: float,
+    latency: float,
+    sigma: float,
+    seed: int = 0,
+    loop: int = 1,
+    phase: int = 0,
+    outliers: float = 0.0,
 ):
     """{arrival sample: (capture time, pose)} of fixes every ``period`` s, captured
     ``phase`` 1 ms samples after a multiple of the period; with ``loop`` > 1 the arrival is
-    the index in the drive sampled every ``loop`` samples (:func:`subsample`)."""
+    the index in the drive sampled every ``loop`` samples (:func:`subsample`). A fraction
+    ``outliers`` of them is 1 m off in a random direction and 0.3 rad off in heading."""
     rng = np.random.default_rng(seed)
     out = {}
     step = round(period / 1e-3)
     lag = round(latency / 1e-3)
     for k in range(step + phase, rec["t"].size - lag, step):
         noisy = rec["poses"][k] + sigma * rng.standard_normal(3)
+        if outliers > 0.0 and rng.uniform() < outliers:
+            a = rng.uniform(0.0, 2.0 * np.pi)
+            noisy = noisy + np.array([np.cos(a), np.sin(a), 0.3])
         out[-(-(k + lag) // loop)] = (rec["t"][k], noisy)
     return out
 
@@ -152,6 +164,7 @@ def main() -> int:
     ap.add_argument("--loop", type=float, default=1e-3, help="robot loop period, s")
     ap.add_argument("--phase", type=float, default=None, help="fix capture after a loop, s")
     ap.add_argument("--fix-period", type=float, default=3.0, help="camera period, s")
+    ap.add_argument("--outliers", type=float, default=0.0, help="fraction of 1 m outliers")
     args = ap.parse_args()
     loop = round(args.loop / 1e-3)
     if loop < 1 or abs(loop * 1e-3 - args.loop) > 1e-9:
@@ -183,7 +196,7 @@ def main() -> int:
             vis = max(sigma, 0.005)
             per_seed = []
             for seed in runs:
-                fx = fixes(rec1, args.fix_period, latency, sigma, seed, loop, phase)
+                fx = fixes(rec1, args.fix_period, latency, sigma, seed, loop, phase, args.outliers)
                 best = _best_wpilib(kin, rec, fx, sweep)
                 ours = run(
                     lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
@@ -215,7 +228,7 @@ def main() -> int:
     print(f"noisy rows: means over camera seeds {','.join(str(x) for x in seeds)}")
     print(
         f"robot loop {1e3 * args.loop:g} ms, a fix every {args.fix_period:g} s captured "
-        f"{phase} ms after a loop sample"
+        f"{phase} ms after a loop sample, outliers {100 * args.outliers:g} %"
     )
     return 0
 
