@@ -48,3 +48,27 @@ def test_bench_sim_quick_json():
         assert math.isfinite(data[key]) and data[key] > 0.0, (key, data[key])
     # the linear closed loop and the simulator agree (an exactness check, not a timing)
     assert data["max_diff_vs_forced_response_m"] < 1e-6
+
+
+@pytest.mark.slow
+def test_bench_dropin_quick_at_a_robot_loop_with_outliers():
+    """The drop-in benchmark runs at a 20 ms loop with a 2 Hz camera and 5 % outliers, and
+    prints its rows: the drop-in ahead of best-tuned WPILib on both (a smoke test with a
+    floor: each ratio above 1)."""
+    pytest.importorskip("wpimath")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    script = str(ROOT / "benchmarks" / "bench_dropin.py")
+    args = ["--quick", "--loop", "0.02", "--fix-period", "0.5", "--outliers", "0.05"]
+    out = subprocess.run(
+        [sys.executable, script, *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+        check=True,
+    ).stdout
+    rows = [line.split() for line in out.splitlines() if line.startswith("varying-")]
+    assert [r[0] for r in rows] == ["varying-ideal", "varying-noisy"]
+    for r in rows:
+        assert float(r[-2]) > 1.0  # WPILib / ours after the first fix
+    assert "robot loop 20 ms, a fix every 0.5 s" in out and "outliers 5 %" in out
