@@ -488,3 +488,24 @@ def test_a_floor_that_starts_slipping_hard_is_learned_not_re_anchored_for_good()
     np.testing.assert_allclose(est.kappa, 0.7, atol=0.01)
     assert est.counters["reanchors"] == 1
     assert est.getEstimatedPosition().X() == pytest.approx(5.0 + 0.7 * 5.0, abs=0.005)
+
+
+def test_a_huge_standard_deviation_ignores_that_component_instead_of_the_fix() -> None:
+    # robot code's idiom for "do not trust the camera's heading": (0.7, 0.7, 9999999). The
+    # fix is used for its position (it was dropped as bad: every fix, for such a program),
+    # its heading ignored; the same given to the constructor or to setVisionMeasurementStdDevs
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.7, 0.7, 9999999)
+    )
+    est.setVisionMeasurementStdDevs((0.05, 0.05, 9999999))
+    est.updateWithTime(0.02, Rotation2d(0.0), _wp(0.0))
+    for i in range(2, 40):
+        est.updateWithTime(0.02 * i, Rotation2d(0.0), _wp(0.0))
+        if i % 5 == 0:
+            est.addVisionMeasurement(
+                Pose2d(0.02, 0.0, Rotation2d(0.5)), 0.02 * i, (0.05, 0.05, 9999999)
+            )
+    assert est.counters["bad_fixes"] == 0 and est.counters["fixes_used"] == 7
+    assert abs(est.getEstimatedPosition().rotation().radians()) < 1e-3  # 0.5 rad ignored
+    for model in est._models.values():
+        assert model.cfg[0]["r_heading"] == pytest.approx(100.0)  # SIGMA_HEADING_MAX²

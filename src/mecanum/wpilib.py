@@ -196,7 +196,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         self._jp = jacobian_pinv(self._vehicle)  # R_w = 1: wheel positions are metres
         _std_devs("stateStdDevs", stateStdDevs)  # not used (see above), but checked
         sv = _std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs)
-        sigmas = {"fix_sigma_xy": 0.5 * (sv[0] + sv[1]), "fix_sigma_heading": sv[2]}
+        sigmas = _sigmas(sv)
         if kalman is not None and not isinstance(kalman, KalmanParams):
             raise MecanumError(f"kalman: expected a KalmanParams, got {_checks.show(kalman)}")
         if kalman is not None:
@@ -317,14 +317,16 @@ class SlipAwareMecanumDrivePoseEstimator:
         """A fix of the pose taken at ``timestamp`` s (same clock as the updates). A fix
         with a non-finite or out-of-range pose or timestamp, or standard deviations that are
         not finite and positive, is dropped and counted (``bad_fixes``): one such fix made
-        the estimate NaN for good."""
+        the estimate NaN for good. Standard deviations beyond the filter's range
+        (:data:`SIGMA_XY_MAX`, :data:`SIGMA_HEADING_MAX`) are taken as its top: robot code
+        that gives the heading 9999999 to ignore the camera's heading is followed."""
         z = np.array(_pose_tuple("visionRobotPose", visionRobotPose))
         ts = _time("timestamp", timestamp)
         s = None if stdDevs is None else _std_devs("stdDevs", stdDevs, strict=False)
         if not (
             pose_in_range(z)
             and np.isfinite(ts)
-            and (s is None or all(np.isfinite(v) and 0 < v <= STD_BOUND for v in s))
+            and (s is None or all(np.isfinite(v) and 0 < v for v in s))
         ):
             self._bad["bad_fixes"] += 1
             return
@@ -363,7 +365,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         self._set_std_devs(_std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs))
 
     def _set_std_devs(self, s: list[float]) -> None:
-        sig = {"fix_sigma_xy": 0.5 * (s[0] + s[1]), "fix_sigma_heading": s[2]}
+        sig = _sigmas(s)
         self._params = {name: replace(p, **sig) for name, p in self._params.items()}
         for est in self._models.values():
             cfg = est.cfg[0]
@@ -428,8 +430,21 @@ REBASE_SAMPLES = 10
 NOMINAL_STEP_S = 0.02
 """The step (s) the filter's time advances by at a clock reset (WPILib's 20 ms loop)."""
 
-STD_BOUND = 1e6
-"""Largest standard deviation (m, rad) a fix may give; beyond it the fix is dropped."""
+SIGMA_XY_MAX = 1e3
+"""Largest fix standard deviation in x and y the filter takes (m, the top of
+``kalman.fix_sigma_xy``); a larger one is taken as this (the fix's position is ignored)."""
+
+SIGMA_HEADING_MAX = 10.0
+"""Largest fix heading standard deviation the filter takes (rad, the top of
+``kalman.fix_sigma_heading``); a larger one, as robot code's 9999999 for "ignore the
+camera's heading", is taken as this (it was a dropped fix: every fix, for such a program)."""
+
+
+def _sigmas(s: list[float]) -> dict[str, float]:
+    """The filter's fix_sigma_xy and fix_sigma_heading for standard deviations s (x m, y m,
+    heading rad; x and y averaged), each clamped into the filter's range."""
+    xy = min(max(0.5 * (s[0] + s[1]), 1e-9), SIGMA_XY_MAX)
+    return {"fix_sigma_xy": xy, "fix_sigma_heading": min(max(s[2], 1e-9), SIGMA_HEADING_MAX)}
 
 
 def _checked_pose(p0: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -475,10 +490,8 @@ def _std_devs(name: str, value: object, strict: bool = True) -> list[float]:
         raise MecanumError(f"{name}: expected 3 numbers, got {_checks.show(value)}") from None
     if len(s) != 3:
         raise MecanumError(f"{name}: expected 3 numbers (x, y, heading), got {len(s)}")
-    if strict and not all(math.isfinite(v) and 0.0 < v <= STD_BOUND for v in s):
-        raise MecanumError(
-            f"{name}: expected 3 finite positive numbers up to {STD_BOUND:g}, got {s}"
-        )
+    if strict and not all(math.isfinite(v) and 0.0 < v for v in s):
+        raise MecanumError(f"{name}: expected 3 finite positive numbers, got {s}")
     return s
 
 
