@@ -32,8 +32,8 @@ one (each kappa random-walks 0.001 per sqrt(m): a floor whose slip does not chan
 predictions explain the recent fixes better: each fix adds its log-likelihood under each
 model (the innovation against the model's state and covariance at the fix's capture time),
 older fixes fading by :data:`FORGETTING` per 3 s (multiple-model adaptive estimation; a
-fix beyond a model's gate scores as the gate's edge, so outliers that every model refuses
-do not vote for the model whose covariance is widest). The
+fix the model handed out refuses scores each model with its distance counted up to the
+gate, so outliers do not vote for the model whose covariance is widest). The
 three learners take the slip as mostly common to the four wheels (``kappa_common_std``
 0.05 on top of 0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a
 wheel-to-wheel pattern that would steer the estimate sideways. Fed the same noisy fixes
