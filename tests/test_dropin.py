@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -509,3 +510,27 @@ def test_a_huge_standard_deviation_ignores_that_component_instead_of_the_fix() -
     assert abs(est.getEstimatedPosition().rotation().radians()) < 1e-3  # 0.5 rad ignored
     for model in est._models.values():
         assert model.cfg[0]["r_heading"] == pytest.approx(100.0)  # SIGMA_HEADING_MAX²
+
+
+def test_update_reads_the_robots_clock_when_wpilib_is_there(monkeypatch) -> None:
+    # robotpy's wpilib present (a stand-in here): update() stamps with its FPGA clock, the
+    # clock the cameras' capture timestamps use, so a fix stamped on it is used; without
+    # wpilib, time.monotonic()
+    import sys
+    import types
+
+    fpga = {"t": 100.0}
+    fake = types.ModuleType("wpilib")
+    fake.Timer = types.SimpleNamespace(getFPGATimestamp=lambda: fpga["t"])
+    monkeypatch.setitem(sys.modules, "wpilib", fake)
+    est = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0.0), _wp(0.0), Pose2d())
+    for i in range(1, 51):
+        fpga["t"] = 100.0 + 0.02 * i
+        est.update(Rotation2d(0.0), _wp(0.01 * i))
+    est.addVisionMeasurement(Pose2d(0.3, 0.0, Rotation2d(0.0)), 100.6)  # on the FPGA clock
+    assert est.counters["fixes_used"] == 1
+    assert est.counters["future_fixes"] == 0 and est.counters["late_fixes"] == 0
+    monkeypatch.setitem(sys.modules, "wpilib", None)  # import wpilib: ImportError
+    from mecanum.wpilib import _robot_clock
+
+    assert _robot_clock() is time.monotonic

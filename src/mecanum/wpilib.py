@@ -309,9 +309,13 @@ class SlipAwareMecanumDrivePoseEstimator:
         return self.getEstimatedPosition()
 
     def update(self, gyroAngle, wheelPositions):
-        """:meth:`updateWithTime` at ``time.monotonic()`` (give your robot's clock to
-        :meth:`updateWithTime` and :meth:`addVisionMeasurement` instead when you can)."""
-        return self.updateWithTime(time.monotonic(), gyroAngle, wheelPositions)
+        """:meth:`updateWithTime` now, on the robot's clock: robotpy's
+        ``wpilib.Timer.getFPGATimestamp()`` when ``wpilib`` is installed (WPILib's own
+        ``update`` and the vision libraries' capture timestamps use that clock, so a fix
+        stamped by PhotonVision or a Limelight lands where it was captured), else
+        ``time.monotonic()`` (then stamp the fixes with that clock, or give both
+        :meth:`updateWithTime` and :meth:`addVisionMeasurement` your own)."""
+        return self.updateWithTime(_robot_clock()(), gyroAngle, wheelPositions)
 
     def addVisionMeasurement(self, visionRobotPose, timestamp: float, stdDevs=None) -> None:
         """A fix of the pose taken at ``timestamp`` s (same clock as the updates). A fix
@@ -445,6 +449,18 @@ def _sigmas(s: list[float]) -> dict[str, float]:
     heading rad; x and y averaged), each clamped into the filter's range."""
     xy = min(max(0.5 * (s[0] + s[1]), 1e-9), SIGMA_XY_MAX)
     return {"fix_sigma_xy": xy, "fix_sigma_heading": min(max(s[2], 1e-9), SIGMA_HEADING_MAX)}
+
+
+def _robot_clock():
+    """The clock :meth:`SlipAwareMecanumDrivePoseEstimator.update` reads (s): robotpy's FPGA
+    timestamp when ``wpilib`` imports (on a robot and in robotpy's simulation), else
+    ``time.monotonic`` (a monotonic clock had WPILib's estimator and the cameras' timestamps
+    on different clocks: every fix late or from the future)."""
+    try:
+        import wpilib  # robotpy-wpilib: not a dependency of this package
+    except ImportError:
+        return time.monotonic
+    return wpilib.Timer.getFPGATimestamp
 
 
 def _checked_pose(p0: tuple[float, float, float]) -> tuple[float, float, float]:
