@@ -355,9 +355,7 @@ def test_frequent_noisy_fixes_on_a_floor_that_does_not_slip_keep_the_odometry() 
         fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]  # (arrival, capture)
         err, models = [], []
         for i in range(0, t.size, 20):
-            w = MecanumDriveWheelPositions()
-            w.frontLeft, w.frontRight, w.rearLeft, w.rearRight = (float(x) for x in wheels[i])
-            est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), w)
+            est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), _wheels(wheels[i]))
             while fixes and fixes[0][0] <= i:
                 _, k = fixes.pop(0)
                 z = pose[k] + np.array([0.03, 0.03, 0.006]) * rng.standard_normal(3)

@@ -84,7 +84,6 @@ import numpy as np
 from . import _checks
 from ._checks import pose_in_range
 from .errors import MecanumError
-from .estimation.kalman import FORGETTING_PERIOD_S as KALMAN_FORGETTING_PERIOD_S
 from .estimation.kalman import (
     NX,
     KRow,
@@ -95,6 +94,7 @@ from .estimation.kalman import (
     kalman_heading,
     log_likelihood,
     make_kalman,
+    score_fade,
 )
 from .estimation.ring import ring_at_or_before, ring_interpolate, ring_slot
 from .estimation.wpilib import wpimath_modules
@@ -142,13 +142,9 @@ MARGIN = KalmanParams.model_margin
 filter's own ``model_margin`` (2)."""
 
 FORGETTING = KalmanParams.model_forgetting
-"""Weight of a model's past log-likelihood after :data:`FORGETTING_PERIOD_S` of time: the
-Kalman filter's own ``model_forgetting`` (0.8: with a fix every 3 s, the last ~5 count)."""
-
-FORGETTING_PERIOD_S = KALMAN_FORGETTING_PERIOD_S
-"""The time (s) over which the past log-likelihood fades by :data:`FORGETTING`: the Kalman
-filter's own (3 s, the fix period it was tuned at); a fix ``dt`` s after the last fades it
-by FORGETTING^(dt/3 s)."""
+"""Weight of a model's past log-likelihood after 3 s of time: the Kalman filter's own
+``model_forgetting`` and ``FORGETTING_PERIOD_S`` (0.8: with a fix every 3 s, the last ~5
+count; :func:`~mecanum.estimation.kalman.score_fade`)."""
 
 
 class SlipAwareMecanumDrivePoseEstimator:
@@ -267,7 +263,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         if old is None:
             self._score = dict.fromkeys(self._params, 0.0)
             self._active = next(iter(self._params))
-        self._last_fix_t: float | None = None  # the filter's clock restarts
+        self._last_fix_t = -math.inf  # the filter's clock restarts
         self._est = self._models[self._active]
         self._gyro0 = gyro - p0[2]
         self._t: float | None = None
@@ -341,12 +337,11 @@ class SlipAwareMecanumDrivePoseEstimator:
             return
         t = ts - self._t0 + 1e-3
         put_fix(self._fix, t, *z)
-        # the past fades by FORGETTING per FORGETTING_PERIOD_S of time, not per fix: at 10
+        # the past fades by FORGETTING per 3 s of time, not per fix: at 10
         # fixes a second a fade per fix would leave half a second of memory, and chance
         # leads of a few fixes would hand out a learner on a floor that does not slip
-        age = max(0.0, t - self._last_fix_t) if self._last_fix_t is not None else 0.0
-        fade = FORGETTING ** (age / FORGETTING_PERIOD_S)
-        self._last_fix_t = t if self._last_fix_t is None else max(t, self._last_fix_t)
+        fade = score_fade(FORGETTING, t - self._last_fix_t)
+        self._last_fix_t = max(t, self._last_fix_t)
         scored = {name: _log_likelihood(est, t, z) for name, est in self._models.items()}
         verdict = {name: kalman_fix(est, self._jp, self._fix) for name, est in self._models.items()}
         # a fix the model handed out refused (an outlier, until fixes agree it is not)

@@ -722,6 +722,15 @@ FORGETTING_PERIOD_S = 3.0
 
 
 @njit
+def score_fade(forgetting, age):
+    """The weight of the models' past scores at a fix ``age`` s after the last scored one:
+    ``forgetting`` per :data:`FORGETTING_PERIOD_S` (1 at an age of 0 or less)."""
+    if not age > 0.0:
+        return 1.0
+    return forgetting ** (age / FORGETTING_PERIOD_S)
+
+
+@njit
 def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv, t):
     """Fade both models' scores by ``model_forgetting`` per :data:`FORGETTING_PERIOD_S` of
     time since the last scored fix (captured at t s; with a fix every 3 s, once per fix: at
@@ -732,10 +741,8 @@ def _score_models(cfg, st, pc, nu, p0c, nu0, s, sinv, t):
     out is surprised: this fix is beyond ``switch_chi2`` of its own prediction and likelier by
     ``model_margin`` under the other (then the other is handed out at once, and the old
     one's score is brought down to the new one's, so it has to earn the lead again)."""
-    lam = 1.0
-    if t > st.score_t:
-        lam = cfg.model_forgetting ** ((t - st.score_t) / FORGETTING_PERIOD_S)
-        st.score_t = t
+    lam = score_fade(cfg.model_forgetting, t - st.score_t)
+    st.score_t = max(st.score_t, t)
     ll_f = log_likelihood(cfg, pc, nu, s, sinv)
     d2_f = _mahalanobis(nu, sinv)
     ll_s = log_likelihood(cfg, p0c, nu0, s, sinv)
