@@ -610,17 +610,18 @@ class KalmanParams:
     change_chi2: float = 11.34
     """Change detector: a used fix whose squared Mahalanobis distance (without the allowance)
     exceeds this (3 dof; 11.34 = 99 %) inflates the kappa covariance back to its prior."""
-    output_time_constant: float = 0.03
+    output_time_constant: float = 0.05
     """Time constant of the output smoothing, s (0: hand over the raw state); it decays
     over the time between encoder samples, so a 20 ms loop smooths over as long as a 1 ms
-    one. 0.03 s, the symptomatic rectification's tuned T_f: the smoothing delays the
-    correction a fix brings, and every closed-loop case tracks better the shorter it is
-    (``benchmarks/slip_learning.py``, 0.1 -> 0.03 -> 0 s: OU slip 1.70x -> 1.66x -> 1.65x
-    the oracle, realistic fixes 4.12x -> 4.08x -> 4.06x, direction-dependent slip 1.36x ->
-    1.33x -> 1.32x, the wet patch at six places 0.97x -> 0.95x -> 0.95x WPILib's, a
-    spatial patch 1.05x -> 1.04x -> 1.03x); what it buys is a step no larger than a few
-    servo periods' share of the jump (the drop-in at a 20 ms loop: largest jumps 14-25 mm
-    against 5-9 at 0.1 s and WPILib's 54-90)."""
+    one. The smoothing delays the correction a fix brings, and on the kinematic plant
+    every case tracks better the shorter it is (``benchmarks/slip_learning.py``, 0.1 ->
+    0.05 -> 0.03 s: OU slip 1.70x -> 1.67x -> 1.66x the oracle, realistic fixes 4.12x ->
+    4.09x -> 4.08x, direction-dependent slip 1.36x -> 1.34x -> 1.33x, the wet patch at six
+    places 0.97x -> 0.96x -> 0.95x WPILib's); on a physical plant a faster correction is a
+    torque step the rollers slip under: MuJoCo, μ 0.3, realistic fixes, camera seeds 1-6,
+    31.9 / 32.4 / 38.2 mm tracking RMS (every seed worse at 0.03 s than at 0.1), exact fixes 23.3 /
+    19.1 / 20.1 mm (WPILib 21.9). The drop-in at a 20 ms loop: largest jumps 14-25 mm at
+    0.03 s against 5-9 at 0.1 s and WPILib's 54-90."""
     kappa_min: float = 0.5
     kappa_max: float = 1.2
     skid_threshold: float = 0.2

@@ -54,7 +54,7 @@ varying slip against 10.03 / 10.12 / 13.51 (exact fixes: 1.36 / 1.95 / 6.85 agai
 so the estimate does not jump.
 
 A robot loop of any period: the output smoothing decays over the time between updates
-(0.03 s at 1 ms or at WPILib's 20 ms; it was counted in samples of 1 ms, so a 20 ms loop
+(0.05 s at 1 ms or at WPILib's 20 ms; it was counted in samples of 1 ms, so a 20 ms loop
 smoothed over 2 s), and a fix is compared with the estimate at its own capture time,
 interpolated between the two updates around it, as WPILib's estimator does (it was compared
 with the update before: up to a loop's travel of error, 60 mm at 3 m/s and 20 ms). At a
