@@ -14,8 +14,9 @@ an estimator that learns slip from fixes cannot:
   over the interval since the previous fix*, and dead-reckons with those factors until the
   next fix. A fix tells at most that much: it measures the interval's displacement, three
   numbers, where the four wheels' average factors are four (so a real learner needs several
-  intervals, and by then the slip has moved on). With realistic fixes it still takes the
-  true pose, so it is the limit of a camera without noise;
+  intervals, and by then the slip has moved on). With realistic fixes it takes the true
+  pose when a fix arrives (dropped fixes never do), so it is the limit of a camera without
+  noise, latency or outliers;
 - ``fix-limit-instant``: the same, but with every wheel's true slip *at the fix* (what no
   fix shows: the slip of the coming interval's first instant): the limit of any estimator
   that holds its factors between fixes.
