@@ -59,11 +59,12 @@ smoothed over 2 s), and a fix is compared with the estimate at its own capture t
 interpolated between the two updates around it, as WPILib's estimator does (it was compared
 with the update before: up to a loop's travel of error, 60 mm at 3 m/s and 20 ms). At a
 20 ms loop with the camera 7 ms out of phase (``benchmarks/bench_dropin.py --loop 0.02``),
-after the first fix: exact fixes 16.2x (constant slip), 13.4x (uneven), 3.0x (varying)
+after the first fix: exact fixes 20.8x (constant slip), 15.6x (uneven), 3.0x (varying)
 better than a best-tuned WPILib's (3.3x, 3.5x, 1.9x before), 10 mm fixes 3.4x, 3.6x and 2.1x
-(2.6x, 2.7x, 1.55x before), no slip 1.7x; its largest estimate jump 5-9 mm against
-WPILib's 54-90 mm. With a 10 Hz camera as well (``--fix-period 0.1``) little slip is left
-to learn between fixes: 10 mm fixes 2.3x, 2.4x, 1.7x, no slip 1.4x, exact fixes (told 5 mm)
+(2.6x, 2.7x, 1.55x before), no slip 1.7x; its largest estimate jump 10-17 mm against
+WPILib's 54-90 mm (16.2x, 13.4x, 3.0x and jumps of 5-9 mm with the smoothing at 0.1 s).
+With a 10 Hz camera as well (``--fix-period 0.1``) little slip is left to learn between
+fixes: 10 mm fixes 2.3x, 2.4x, 1.7x, no slip 1.4x, exact fixes (told 5 mm)
 1.3x, 1.5x and 0.40x on varying slip (WPILib snaps to each exact fix). The history keeps
 ``history_s`` of updates at up to 1 kHz (30 s at 50 Hz); the skid test's block is 50
 updates.
