@@ -63,9 +63,10 @@ after the first fix: exact fixes 20.8x (constant slip), 15.6x (uneven), 3.0x (va
 better than a best-tuned WPILib's (3.3x, 3.5x, 1.9x before), 10 mm fixes 3.4x, 3.6x and 2.1x
 (2.6x, 2.7x, 1.55x before), no slip 1.7x; its largest estimate jump 10-17 mm against
 WPILib's 54-90 mm (16.2x, 13.4x, 3.0x and jumps of 5-9 mm with the smoothing at 0.1 s).
-With a 10 Hz camera as well (``--fix-period 0.1``) little slip is left to learn between
-fixes: 10 mm fixes 2.3x, 2.4x, 1.7x, no slip 1.4x, exact fixes (told 5 mm)
-1.3x, 1.5x and 0.40x on varying slip (WPILib snaps to each exact fix). The history keeps
+With a 10 Hz camera as well (``--fix-period 0.1``; measured with the smoothing at 0.1 s)
+little slip is left to learn between fixes: 10 mm fixes 2.3x, 2.4x, 1.7x, no slip 1.4x,
+exact fixes (told 5 mm) 1.3x, 1.5x and 0.40x on varying slip (WPILib snaps to each exact
+fix). The history keeps
 ``history_s`` of updates at up to 1 kHz (30 s at 50 Hz); the skid test's block is 50
 updates.
 
