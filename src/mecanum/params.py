@@ -619,9 +619,9 @@ class KalmanParams:
     4.09x -> 4.08x, direction-dependent slip 1.36x -> 1.34x -> 1.33x, the wet patch at six
     places 0.97x -> 0.96x -> 0.95x WPILib's); on a physical plant a faster correction is a
     torque step the rollers slip under: MuJoCo, μ 0.3, realistic fixes, camera seeds 1-6,
-    31.9 / 32.4 / 38.2 mm tracking RMS (every seed worse at 0.03 s than at 0.1), exact fixes 23.3 /
-    19.1 / 20.1 mm (WPILib 21.9). The drop-in at a 20 ms loop: largest jumps 14-25 mm at
-    0.03 s against 5-9 at 0.1 s and WPILib's 54-90."""
+    31.9 / 32.4 / 38.2 mm tracking RMS (every seed worse at 0.03 s than at 0.1 s), exact
+    fixes 23.3 / 19.1 / 20.1 mm (WPILib 21.9). The drop-in at a 20 ms loop: largest jumps
+    5-9 / 10-17 / 14-25 mm, WPILib's 54-90."""
     kappa_min: float = 0.5
     kappa_max: float = 1.2
     skid_threshold: float = 0.2
