@@ -339,32 +339,44 @@ def _weave(seconds: float, dt: float = 0.001):
     return t, pose, wheels
 
 
+def _weave_with_camera(t, pose, wheels, seed: int, outliers: float = 0.0):
+    """The weaving drive fed to the drop-in at a 20 ms loop with a 10 Hz camera (30 mm,
+    0.006 rad, 40 ms late) from 0.5 s on; ``outliers`` of the fixes 1 m off in a random
+    direction and 0.3 rad. Returns (position RMS m, fraction of samples with the nominal
+    model handed out, the estimator)."""
+    rng = np.random.default_rng(seed)
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.03, 0.03, 0.006)
+    )
+    fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]  # (arrival, capture)
+    err, models = [], []
+    for i in range(0, t.size, 20):
+        est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), _wheels(wheels[i]))
+        while fixes and fixes[0][0] <= i:
+            _, k = fixes.pop(0)
+            z = pose[k] + np.array([0.03, 0.03, 0.006]) * rng.standard_normal(3)
+            if outliers and rng.uniform() < outliers:
+                a = rng.uniform(0.0, 2 * np.pi)
+                z = z + np.array([math.cos(a), math.sin(a), 0.3])
+            est.addVisionMeasurement(Pose2d(z[0], z[1], Rotation2d(float(z[2]))), t[k])
+        e = est.getEstimatedPosition()
+        err.append(math.hypot(e.X() - pose[i, 0], e.Y() - pose[i, 1]))
+        models.append(est.model == "nominal")
+    return math.sqrt(np.mean(np.square(err))), float(np.mean(models)), est
+
+
 def test_frequent_noisy_fixes_on_a_floor_that_does_not_slip_keep_the_odometry() -> None:
     # a 20 ms loop, a camera at 10 Hz (30 mm, 40 ms late), exact odometry, six camera
     # seeds: the nominal model should be the one handed out. With the models' memory
     # counted in fixes (0.8 per fix: half a second at 10 Hz) chance leads handed a learner
     # out, which chased the noise (this drive: 11.0 mm RMS on average, nominal handed out
     # 60 % of the time); counted in time (~15 s) 3.7 mm and 94 %.
-    t, pose, wheels = _weave(40.0)
+    drive = _weave(40.0)
     rms, nominal = [], []
     for seed in range(3, 9):
-        rng = np.random.default_rng(seed)
-        est = SlipAwareMecanumDrivePoseEstimator(
-            KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.03, 0.03, 0.006)
-        )
-        fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]  # (arrival, capture)
-        err, models = [], []
-        for i in range(0, t.size, 20):
-            est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), _wheels(wheels[i]))
-            while fixes and fixes[0][0] <= i:
-                _, k = fixes.pop(0)
-                z = pose[k] + np.array([0.03, 0.03, 0.006]) * rng.standard_normal(3)
-                est.addVisionMeasurement(Pose2d(z[0], z[1], Rotation2d(float(z[2]))), t[k])
-            e = est.getEstimatedPosition()
-            err.append(math.hypot(e.X() - pose[i, 0], e.Y() - pose[i, 1]))
-            models.append(est.model == "nominal")
-        rms.append(math.sqrt(np.mean(np.square(err))))
-        nominal.append(np.mean(models))
+        r, n, _ = _weave_with_camera(*drive, seed)
+        rms.append(r)
+        nominal.append(n)
     assert np.mean(rms) < 0.005
     assert np.mean(nominal) > 0.8
 
@@ -444,30 +456,13 @@ def test_outliers_the_gate_refuses_do_not_hand_out_a_vaguer_model() -> None:
     # nominal handed out 11 % of the time); counted up to the gate, 27.9 mm and 97 %: three
     # outliers in a row, 0.2 s, forced a re-anchor onto the third (one run 78 mm); with
     # the doubt test's time spans (doubt.AGREE_MIN_S, FORCE_MIN_S) 3.4 mm and 97 %.
-    t, pose, wheels = _weave(40.0)
+    drive = _weave(40.0)
     rms, nominal = [], []
     for seed in (3, 4, 5):
-        rng = np.random.default_rng(seed)
-        est = SlipAwareMecanumDrivePoseEstimator(
-            KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.03, 0.03, 0.006)
-        )
-        fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]
-        err, models = [], []
-        for i in range(0, t.size, 20):
-            est.updateWithTime(t[i], Rotation2d(float(pose[i, 2])), _wheels(wheels[i]))
-            while fixes and fixes[0][0] <= i:
-                _, k = fixes.pop(0)
-                z = pose[k] + np.array([0.03, 0.03, 0.006]) * rng.standard_normal(3)
-                if rng.uniform() < 0.05:
-                    a = rng.uniform(0.0, 2 * np.pi)
-                    z = z + np.array([math.cos(a), math.sin(a), 0.3])
-                est.addVisionMeasurement(Pose2d(z[0], z[1], Rotation2d(float(z[2]))), t[k])
-            e = est.getEstimatedPosition()
-            err.append(math.hypot(e.X() - pose[i, 0], e.Y() - pose[i, 1]))
-            models.append(est.model == "nominal")
+        r, n, est = _weave_with_camera(*drive, seed, outliers=0.05)
         assert est.counters["fixes_rejected"] >= 15  # the outliers (about 20 a run)
-        rms.append(math.sqrt(np.mean(np.square(err))))
-        nominal.append(np.mean(models))
+        rms.append(r)
+        nominal.append(n)
     assert np.mean(rms) < 0.006
     assert np.mean(nominal) > 0.8
 
