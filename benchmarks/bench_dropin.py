@@ -23,6 +23,13 @@ from the first fix's arrival on (before it nobody has seen a fix: both dead-reck
 first 3 s, which dominates whole-run figures), the largest estimate jump (|change of
 (estimate - true)| between samples, m) and the ratios WPILib / ours.
 
+A second table measures how much of WPILib's error any estimator that learns slip from
+the fixes could remove: two fix-limit comparators (:func:`fix_limit`) told the plant's
+true slip, averaged over each fix interval (what a learner reading each interval's slip
+exactly from the fixes would know) or at each fix's capture (what no fix can tell), fusing
+the same fixes with a best-tuned position filter. Where even the first falls short of a
+ratio, no slip learner fed these fixes reaches it by learning better.
+
 ``--loop`` (s) is the period of the robot loop that calls ``updateWithTime``: the recorded
 1 kHz drive is sampled every ``loop`` s (an FRC robot: 0.02), and the camera's clock is not
 in phase with the loop: every fix is captured ``--phase`` s (default 7 ms at a loop longer
@@ -53,16 +60,18 @@ def record(slip_name: str, duration: float) -> dict[str, np.ndarray]:
     traj = trajectory.benchmark()
     n = round(duration / 1e-3)
     r, rd = traj.sample(np.arange(n) * 1e-3)
-    wheels, poses = np.empty((n, 4)), np.empty((n, 3))
+    wheels, poses, slips = np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 4))
     for i in range(n):
         wheels[i] = v.wheel_radius * plant.wheel_angles
         poses[i] = plant.pose
         tau = ctl.tick(plant.wheel_angles, plant.wheel_rates, r[i], rd[i], pose=plant.pose)
         plant.step(tau, 1e-3)
+        slips[i] = plant.slip  # the slip of the step from sample i to i + 1
     return {
         "t": np.arange(n) * 1e-3,
         "wheels": wheels,
         "poses": poses,
+        "slips": slips,
         "L": v.half_wheelbase,
         "l": v.half_track,
     }
@@ -137,6 +146,61 @@ def run(estimator_factory, rec, fx) -> tuple[float, float, float]:
     return _score(out, poses, min(fx) if fx else 0)
 
 
+LIMIT_SWEEP = (1e-9, 1e-8, 1e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3)
+"""Process noise (m^2 per m of travel) of the fix-limit comparators' position filter."""
+
+
+def fix_limit(rec1, fx, sigma: float, loop: int = 1, told: str = "interval"):
+    """Estimation RMS (m, from the first fix's arrival on, at the loop's samples) of a
+    comparator told the truth no estimator is told: the TRUE slip of each wheel (the
+    plant's), averaged over the interval between the last two fixes' captures
+    (``told="interval"``: what a learner that read each interval's slip exactly from the
+    fixes would know) or at the last fix's capture (``"capture"``: what no fix can tell),
+    from each fix's arrival on (kappa = 1 before the first); the odometry with those
+    factors and the true heading (the gyro), fused with the fixes by a position Kalman
+    filter (the first fix taken whole; the variance growing by q per metre of travel,
+    best-tuned over :data:`LIMIT_SWEEP`; a fix's correction made at its capture time and
+    carried on, as a replay does). The lowest RMS over q is returned.
+
+    Computed on the 1 kHz record ``rec1`` (:func:`record`): the odometry's error against
+    the truth advances by R(theta) J+ ((kappa - (1 - s)) * dw) per sample.
+    """
+    from mecanum.kinematics import jacobian_pinv
+    from mecanum.params import VehicleParams
+
+    jp = jacobian_pinv(VehicleParams(half_wheelbase=rec1["L"], half_track=rec1["l"]))
+    poses, slips = rec1["poses"], rec1["slips"]
+    n = poses.shape[0]
+    dw = np.diff(rec1["wheels"], axis=0)
+    c, s = np.cos(poses[:-1, 2]), np.sin(poses[:-1, 2])
+    travel = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))))
+    arrivals = sorted(fx)
+    captures = [round(fx[a][0] / 1e-3) for a in arrivals]
+    at = [a * loop for a in arrivals]  # arrival, 1 kHz sample
+    kappa = np.ones((n, 4))
+    prev = 0
+    for a, k in zip(at, captures, strict=True):
+        kappa[a:] = 1.0 - (slips[prev:k].mean(axis=0) if told == "interval" else slips[k])
+        prev = k
+    b = ((kappa[:-1] - (1.0 - slips[:-1])) * dw) @ jp.T  # body-frame error increments
+    drift = np.zeros((n, 2))
+    drift[1:] = np.cumsum(np.stack((c * b[:, 0] - s * b[:, 1], s * b[:, 0] + c * b[:, 1]), 1), 0)
+    noise = [fx[a][1][:2] - poses[k, :2] for a, k in zip(arrivals, captures, strict=True)]
+    best = np.inf
+    for q in LIMIT_SWEEP if sigma > 0.0 else (0.0,):
+        err = drift.copy()
+        var, last = 1.0, 0
+        for a, k, nz in zip(at, captures, noise, strict=True):
+            var += q * (travel[k] - travel[last])
+            last = k
+            gain = var / (var + sigma**2) if sigma > 0.0 else 1.0
+            err[a:] += gain * (nz - err[k])
+            var *= 1.0 - gain
+        sub = err[::loop][min(fx) :]
+        best = min(best, float(np.sqrt(np.mean(np.sum(sub**2, axis=1)))))
+    return best
+
+
 def _best_wpilib(kin, rec, fx, sweep):
     """(scores, state std, vision std) of the WPILib setting with the lowest whole-run RMS."""
     from wpimath.estimator import MecanumDrivePoseEstimator
@@ -205,7 +269,10 @@ def main() -> int:
                     rec,
                     fx,
                 )
-                per_seed.append((best, ours))
+                limits = tuple(
+                    fix_limit(rec1, fx, sigma, loop, told) for told in ("interval", "capture")
+                )
+                per_seed.append((best, ours, limits))
             rows.append((f"{slip_name}-{label}", per_seed))
     print(
         f"{'scenario':<16} {'WPILib rms':>11} {'jump':>8} {'after fix 1':>11} "
@@ -213,17 +280,40 @@ def main() -> int:
         f"{'ratio (worst)':>14} {'after (worst)':>14}"
     )
     for name, per_seed in rows:
-        w = np.mean([b[0] for b, _ in per_seed], axis=0)
-        o = np.mean([ours for _, ours in per_seed], axis=0)
-        whole = [b[0][0] / ours[0] for b, ours in per_seed]
-        after = [b[0][2] / ours[2] for b, ours in per_seed]
-        tuned = {(b[1], b[2]) for b, _ in per_seed}
+        w = np.mean([b[0] for b, _, _ in per_seed], axis=0)
+        o = np.mean([ours for _, ours, _ in per_seed], axis=0)
+        whole = [b[0][0] / ours[0] for b, ours, _ in per_seed]
+        after = [b[0][2] / ours[2] for b, ours, _ in per_seed]
+        tuned = {(b[1], b[2]) for b, _, _ in per_seed}
         s, v = tuned.pop() if len(tuned) == 1 else ("mixed", "")
         print(
             f"{name:<16} {1e3 * w[0]:9.2f}mm {1e3 * w[1]:6.2f}mm {1e3 * w[2]:9.2f}mm "
             f"{f'({s:g}, {v:g})' if v != '' else s:>16} {1e3 * o[0]:7.2f}mm {1e3 * o[1]:6.2f}mm "
             f"{1e3 * o[2]:9.2f}mm {np.mean(whole):6.2f} ({min(whole):4.2f}) "
             f"{np.mean(after):6.2f} ({min(after):4.2f})"
+        )
+    print(
+        "\nfix-limit comparators, after fix 1 (told the true slip: averaged over the last "
+        "fix interval / at the last capture; WPILib's and ours as above)"
+    )
+    print(
+        f"{'scenario':<16} {'interval':>9} {'WPILib/it':>10} {'capture':>9} "
+        f"{'WPILib/cap':>10} {'ours/interval':>14}"
+    )
+    for name, per_seed in rows:
+        lim = np.mean([x for _, _, x in per_seed], axis=0)
+
+        def ratio(num, den):  # mean over seeds; "exact" where the comparator is
+            if min(den) < 1e-6:
+                return "exact"
+            return f"{np.mean([a / b for a, b in zip(num, den, strict=True)]):.2f}"
+
+        wp = [b[0][2] for b, _, _ in per_seed]
+        it = [x[0] for _, _, x in per_seed]
+        print(
+            f"{name:<16} {1e3 * lim[0]:7.2f}mm {ratio(wp, it):>10} {1e3 * lim[1]:7.2f}mm "
+            f"{ratio(wp, [x[1] for _, _, x in per_seed]):>10} "
+            f"{ratio([o[2] for _, o, _ in per_seed], it):>14}"
         )
     print(f"noisy rows: means over camera seeds {','.join(str(x) for x in seeds)}")
     print(
