@@ -160,7 +160,8 @@ def fix_limit(rec1, fx, sigma: float, loop: int = 1, told: str = "interval"):
     factors and the true heading (the gyro), fused with the fixes by a position Kalman
     filter (the first fix taken whole; the variance growing by q per metre of travel,
     best-tuned over :data:`LIMIT_SWEEP`; a fix's correction made at its capture time and
-    carried on, as a replay does). The lowest RMS over q is returned.
+    carried on, as a replay does; an outlier, 0.5 m or more off, not used: a perfect
+    rejector). The lowest RMS over q is returned.
 
     Computed on the 1 kHz record ``rec1`` (:func:`record`): the odometry's error against
     the truth advances by R(theta) J+ ((kappa - (1 - s)) * dw) per sample.
@@ -186,11 +187,15 @@ def fix_limit(rec1, fx, sigma: float, loop: int = 1, told: str = "interval"):
     drift = np.zeros((n, 2))
     drift[1:] = np.cumsum(np.stack((c * b[:, 0] - s * b[:, 1], s * b[:, 0] + c * b[:, 1]), 1), 0)
     noise = [fx[a][1][:2] - poses[k, :2] for a, k in zip(arrivals, captures, strict=True)]
+    # told the truth, it is told the outliers too: a fix 0.5 m or more off is not used
+    used = [bool(np.hypot(*nz) < 0.5) for nz in noise]
     best = np.inf
     for q in LIMIT_SWEEP if sigma > 0.0 else (0.0,):
         err = drift.copy()
         var, last = 1.0, 0
-        for a, k, nz in zip(at, captures, noise, strict=True):
+        for a, k, nz, ok in zip(at, captures, noise, used, strict=True):
+            if not ok:
+                continue
             var += q * (travel[k] - travel[last])
             last = k
             gain = var / (var + sigma**2) if sigma > 0.0 else 1.0

@@ -67,8 +67,14 @@ def test_bench_dropin_quick_at_a_robot_loop_with_outliers():
         timeout=900,
         check=True,
     ).stdout
-    rows = [line.split() for line in out.splitlines() if line.startswith("varying-")]
+    table, _, limits = out.partition("fix-limit comparators")
+    rows = [line.split() for line in table.splitlines() if line.startswith("varying-")]
     assert [r[0] for r in rows] == ["varying-ideal", "varying-noisy"]
     for r in rows:
         assert float(r[-2]) > 1.0  # WPILib / ours after the first fix
+    # the comparators told the true slip: a row per kind of fix, every figure a number
+    rows = [line.split() for line in limits.splitlines() if line.startswith("varying-")]
+    assert [r[0] for r in rows] == ["varying-ideal", "varying-noisy"]
+    for r in rows:
+        assert all(math.isfinite(float(x.removesuffix("mm"))) for x in r[1:] if x != "exact")
     assert "robot loop 20 ms, a fix every 0.5 s" in out and "outliers 5 %" in out
