@@ -43,7 +43,8 @@ wheel-to-wheel pattern that would steer the estimate sideways. Fed the same nois
 gave 3.3x, 3.6x and 2.0x with slip, and 9.99 mm against WPILib's 1.11 without; the former
 steady + lively pair 2.6x, 2.9x and 2.0x; ``benchmarks/bench_dropin.py``). The nominal
 model is the one handed out first (before any fix every model is the same odometry), and
-another takes over when its faded log-likelihood leads by :data:`MARGIN`: without them, on
+another takes over when its faded log-likelihood leads by :data:`MARGIN` (at the first
+fix without it, when the nominal model predicted that fix poorly: :data:`FIRST_FIX_CHI2`): without them, on
 a floor that does not slip, the three learners read the fixes' noise as slip and the
 estimate after the first fix was 9.99 mm off on average where the odometry alone is exact
 (the same drive, 10 mm fixes, camera seeds 5-9; best-tuned WPILib 1.11 mm, by ignoring the
@@ -142,6 +143,17 @@ the first is handed out until a fix says otherwise."""
 MARGIN = KalmanParams.model_margin
 """Faded log-likelihood lead a model needs over the one handed out to take over: the Kalman
 filter's own ``model_margin`` (2)."""
+
+FIRST_FIX_CHI2 = 9.0
+"""At the first fix, which has no past to weigh, the likelier model is handed out without
+the :data:`MARGIN` when this fix lies beyond this squared Mahalanobis distance (3 dof;
+a consistent fix does so 3 % of the time) of the handed-out nominal model's prediction: the
+Kalman filter's first-fix rule, at a lower bar (its gate, 16.27, left the nominal model
+handed out for a whole fix interval after a first fix 31 mm off on varying slip, the
+odometry's own drift, with 10 mm fixes). Measured (``benchmarks/bench_dropin.py``'s drive
+and fixes, after the first fix, mean of camera seeds 0-19 / 20-39): varying slip 15.18 /
+16.58 mm -> 14.60 / 16.28; no slip 1.62 / 1.12 mm unchanged, constant slip unchanged on
+seeds 0-4, 10-14 and 20-39 (at a bar of 6: varying 14.38, no slip 2.08 on seeds 0-19)."""
 
 FORGETTING = KalmanParams.model_forgetting
 """Weight of a model's past log-likelihood after 3 s of time: the Kalman filter's own
@@ -264,6 +276,7 @@ class SlipAwareMecanumDrivePoseEstimator:
             self._models[name] = est
         if old is None:
             self._score = dict.fromkeys(self._params, 0.0)
+            self._scored = False  # no fix scored yet (kept across resets, as the scores)
             self._active = next(iter(self._params))
         self._last_fix_t = -math.inf  # the filter's clock restarts
         self._est = self._models[self._active]
@@ -354,7 +367,14 @@ class SlipAwareMecanumDrivePoseEstimator:
             if ll is not None:
                 self._score[name] = fade * self._score[name] + ll[1 if refused else 0]
         best = max(self._score, key=self._score.__getitem__)
-        if best != self._active and self._score[best] > self._score[self._active] + MARGIN:
+        margin = MARGIN
+        if not self._scored and scored[self._active] is not None:
+            self._scored = True
+            # the first fix has no past to weigh: one the model handed out (the nominal)
+            # predicted poorly hands out the likelier model without the margin
+            if scored[self._active][2] > FIRST_FIX_CHI2:
+                margin = 0.0
+        if best != self._active and self._score[best] > self._score[self._active] + margin:
             # hand the difference to the new model's output smoothing
             before = self._pose_of(self._est)
             self._active, self._est = best, self._models[best]
@@ -512,9 +532,10 @@ def _wheels_ok(w: np.ndarray) -> bool:
     return bool(np.isfinite(w).all() and (np.abs(w) <= WHEEL_BOUND).all())
 
 
-def _log_likelihood(est, t: float, z: np.ndarray) -> tuple[float, float] | None:
+def _log_likelihood(est, t: float, z: np.ndarray) -> tuple[float, float, float] | None:
     """(log N(z; x, P_pose + R), the same with the squared distance counted only up to the
-    filter's gate) of the fix z (3,) at capture time t under the filter's state at t (the
+    filter's gate, the squared distance) of the fix z (3,) at capture time t under the
+    filter's state at t (the
     history row at or before t, moved on to t; up to a constant: the filter's own,
     :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is outside its
     history."""
@@ -536,7 +557,7 @@ def _log_likelihood(est, t: float, z: np.ndarray) -> tuple[float, float] | None:
     # model misses scores the models by their spread alone, and one that only the vaguer
     # models explain still gives them the lead
     d2 = float(nu @ sinv @ nu)
-    return float(ll), float(ll) + 0.5 * max(0.0, d2 - float(est.cfg[0]["gate_chi2"]))
+    return float(ll), float(ll) + 0.5 * max(0.0, d2 - float(est.cfg[0]["gate_chi2"])), d2
 
 
 __all__ = ["SlipAwareMecanumDrivePoseEstimator"]
