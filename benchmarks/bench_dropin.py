@@ -149,6 +149,10 @@ def run(estimator_factory, rec, fx) -> tuple[float, float, float]:
 LIMIT_SWEEP = (1e-9, 1e-8, 1e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3)
 """Process noise (m^2 per m of travel) of the fix-limit comparators' position filter."""
 
+LIMIT_INITIAL = (1.0, 1e-4, 1e-6)
+"""Its variance (m^2) before the first fix: the first fix taken whole, or weighed against
+odometry of 10 mm or 1 mm (a floor that does not slip)."""
+
 
 def fix_limit(rec1, fx, sigma: float, loop: int = 1, told: str = "interval"):
     """Estimation RMS (m, from the first fix's arrival on, at the loop's samples) of a
@@ -158,10 +162,10 @@ def fix_limit(rec1, fx, sigma: float, loop: int = 1, told: str = "interval"):
     fixes would know) or at the last fix's capture (``"capture"``: what no fix can tell),
     from each fix's arrival on (kappa = 1 before the first); the odometry with those
     factors and the true heading (the gyro), fused with the fixes by a position Kalman
-    filter (the first fix taken whole; the variance growing by q per metre of travel,
-    best-tuned over :data:`LIMIT_SWEEP`; a fix's correction made at its capture time and
-    carried on, as a replay does; an outlier, 0.5 m or more off, not used: a perfect
-    rejector). The lowest RMS over q is returned.
+    filter (its variance before the first fix, :data:`LIMIT_INITIAL`, and its growth per
+    metre of travel, :data:`LIMIT_SWEEP`, both best-tuned; a fix's correction made at its
+    capture time and carried on, as a replay does; an outlier, 0.5 m or more off, not
+    used: a perfect rejector). The lowest RMS over the tunings is returned.
 
     Computed on the 1 kHz record ``rec1`` (:func:`record`): the odometry's error against
     the truth advances by R(theta) J+ ((kappa - (1 - s)) * dw) per sample.
@@ -190,9 +194,10 @@ def fix_limit(rec1, fx, sigma: float, loop: int = 1, told: str = "interval"):
     # told the truth, it is told the outliers too: a fix 0.5 m or more off is not used
     used = [bool(np.hypot(*nz) < 0.5) for nz in noise]
     best = np.inf
-    for q in LIMIT_SWEEP if sigma > 0.0 else (0.0,):
+    tunings = [(v0, q) for v0 in LIMIT_INITIAL for q in LIMIT_SWEEP] if sigma > 0.0 else [(1, 0)]
+    for v0, q in tunings:
         err = drift.copy()
-        var, last = 1.0, 0
+        var, last = v0, 0
         for a, k, nz, ok in zip(at, captures, noise, used, strict=True):
             if not ok:
                 continue
