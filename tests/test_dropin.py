@@ -158,6 +158,32 @@ def test_the_fixes_choose_the_model() -> None:
     assert set(_drive_slips(given, [(0.3, 3.0)], 0.0)) == {"given"}
 
 
+def _first_fix_model(dx: float, dy: float) -> str:
+    """The model handed out after one fix, told 10 mm, that lies (dx, dy) m off the
+    odometry's pose after 3 s straight ahead at 0.5 m/s (no fix before)."""
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+    )
+    for k in range(1, 301):
+        est.updateWithTime(k * 0.01, Rotation2d(0.0), _wp(0.005 * k))
+    est.addVisionMeasurement(Pose2d(1.5 + dx, dy, Rotation2d(0.0)), 3.0)
+    return est.model
+
+
+def test_a_first_fix_the_nominal_model_did_not_expect_hands_out_a_learner(monkeypatch) -> None:
+    """The first fix has no past to weigh: one 33.5 mm off the odometry (d^2 = 11.25 > 9
+    against the nominal model's own prediction, 10 mm fixes), which a learner explains
+    better by less than the margin, hands that learner out at once; held to the margin,
+    the nominal model stayed (a whole fix interval of drift on a slipping floor). One 25 mm
+    off (d^2 6.25, within the bar) keeps the nominal model."""
+    import mecanum.wpilib as dropin
+
+    assert _first_fix_model(-0.015, 0.03) != "nominal"
+    assert _first_fix_model(-0.015, 0.02) == "nominal"
+    monkeypatch.setattr(dropin, "FIRST_FIX_CHI2", math.inf)
+    assert _first_fix_model(-0.015, 0.03) == "nominal"
+
+
 @pytest.mark.parametrize("what", ["wheel", "gyro", "fix", "fix_std0", "fix_stdnan", "fix_far"])
 def test_one_bad_reading_or_fix_never_poisons_it(what: str) -> None:
     """One NaN wheel position or gyro angle, one NaN or 1e200 m fix, or zero / NaN standard

@@ -38,13 +38,20 @@ three learners take the slip as mostly common to the four wheels (``kappa_common
 0.05 on top of 0.02 wheel by wheel): one noisy fix then teaches the floor's slip, not a
 wheel-to-wheel pattern that would steer the estimate sideways. Fed the same noisy fixes
 (10 mm, 0.01 rad, 100 ms late) on the benchmark drive, over camera seeds 5-9 (tuned on
-0-4), the estimate after the first fix is 3.4x (constant slip), 3.6x (uneven), 1.9x
-(varying) and 1.7x (no slip) better than a best-tuned WPILib's (the three learners alone
+0-4), the estimate after the first fix is 3.4x (constant slip), 3.6x (uneven), 2.0x
+(varying; 1.9x before the first-fix rule of :data:`FIRST_FIX_CHI2`) and 1.7x (no slip)
+better than a best-tuned WPILib's (the three learners alone
 gave 3.3x, 3.6x and 2.0x with slip, and 9.99 mm against WPILib's 1.11 without; the former
-steady + lively pair 2.6x, 2.9x and 2.0x; ``benchmarks/bench_dropin.py``). The nominal
+steady + lively pair 2.6x, 2.9x and 2.0x; ``benchmarks/bench_dropin.py``). How much better
+any slip learner fed these fixes could be, the benchmark's fix-limit comparators say: told
+each wheel's true slip averaged over every fix interval (the most a fix interval can teach)
+and fusing the same fixes with a best-tuned position filter, 5.7x, 6.3x and 2.8x better
+than WPILib (told the true slip at every capture, which no fix tells: 3.4x on varying
+slip), and this estimator's error 1.66x, 1.72x and 1.39x the first comparator's. The nominal
 model is the one handed out first (before any fix every model is the same odometry), and
 another takes over when its faded log-likelihood leads by :data:`MARGIN` (at the first
-fix without it, when the nominal model predicted that fix poorly: :data:`FIRST_FIX_CHI2`): without them, on
+fix without it, when the nominal model predicted that fix poorly: :data:`FIRST_FIX_CHI2`):
+without them, on
 a floor that does not slip, the three learners read the fixes' noise as slip and the
 estimate after the first fix was 9.99 mm off on average where the odometry alone is exact
 (the same drive, 10 mm fixes, camera seeds 5-9; best-tuned WPILib 1.11 mm, by ignoring the
@@ -61,9 +68,10 @@ interpolated between the two updates around it, as WPILib's estimator does (it w
 with the update before: up to a loop's travel of error, 60 mm at 3 m/s and 20 ms). At a
 20 ms loop with the camera 7 ms out of phase (``benchmarks/bench_dropin.py --loop 0.02``),
 after the first fix: exact fixes 20.8x (constant slip), 15.6x (uneven), 3.0x (varying)
-better than a best-tuned WPILib's (3.3x, 3.5x, 1.9x before), 10 mm fixes 3.4x, 3.6x and 2.1x
-(2.6x, 2.7x, 1.55x before), no slip 1.7x; its largest estimate jump 10-17 mm against
-WPILib's 54-90 mm (16.2x, 13.4x, 3.0x and jumps of 5-9 mm with the smoothing at 0.1 s).
+better than a best-tuned WPILib's (3.3x, 3.5x, 1.9x before), 10 mm fixes 3.4x, 3.6x and 2.2x
+(2.6x, 2.7x, 1.55x before; 2.1x on varying slip before the first-fix rule), no slip 1.7x;
+its largest estimate jump 10-17 mm against WPILib's 54-90 mm (16.2x, 13.4x, 3.0x and
+jumps of 5-9 mm with the smoothing at 0.1 s).
 With a 10 Hz camera as well (``--fix-period 0.1``; measured with the smoothing at 0.1 s)
 little slip is left to learn between fixes: 10 mm fixes 2.3x, 2.4x, 1.7x, no slip 1.4x,
 exact fixes (told 5 mm) 1.3x, 1.5x and 0.40x on varying slip (WPILib snaps to each exact
@@ -127,12 +135,19 @@ MODELS = {
         "lateral_initial_std": 1e-9,
         "travel_noise": 0.001,
     },
+    # its hypothesis is a slip that does not change, so it runs no change detector (the
+    # steady and lively models follow a change): at 1 % false alarms per fix, a 10 Hz
+    # camera reset its factors a few times a run (bench_dropin.py --loop 0.02
+    # --fix-period 0.1, 10 mm fixes, camera seeds 10-19: constant slip 3.92 -> 3.05 mm,
+    # uneven 3.89 -> 3.05, varying 4.63 -> 4.51, no slip 1.05 unchanged; a fix every 3 s,
+    # seeds 0-9: constant 9.76 unchanged, uneven 10.15 -> 10.03, varying 14.79 -> 14.88)
     "still": {
         **_COMMON,
         "kappa_walk": 0.001,
         "travel_noise": 0.001,
         "lateral_walk": 0.001,
         "lateral_initial_std": 0.02,
+        "change_chi2": 1e12,
     },
     "steady": {**_COMMON, "kappa_walk": 0.005, "lateral_initial_std": 0.02},
     "lively": {**_COMMON},
