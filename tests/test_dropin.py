@@ -184,6 +184,50 @@ def test_a_first_fix_the_nominal_model_did_not_expect_hands_out_a_learner(monkey
     assert _first_fix_model(-0.015, 0.03) == "nominal"
 
 
+def _chi2_sf_3(x: float) -> float:
+    """P(chi^2 with 3 dof > x), in closed form."""
+    return math.erfc(math.sqrt(x / 2.0)) + math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
+
+
+def test_the_change_detector_false_alarms_per_time_not_per_fix() -> None:
+    """The bar for a fix 0.1 s after the last is crossed 30 times less often by chance
+    than the filter's own (11.34: 1 % of fixes) at a fix every 3 s or more."""
+    from mecanum.wpilib import change_threshold
+
+    assert change_threshold(11.34, 3.0) == pytest.approx(11.34, abs=1e-9)
+    assert change_threshold(11.34, math.inf) == pytest.approx(11.34, abs=1e-9)
+    assert _chi2_sf_3(11.34) == pytest.approx(0.01, rel=3e-3)
+    for age in (0.1, 0.02, 1.0):
+        p = _chi2_sf_3(change_threshold(11.34, age))
+        assert p == pytest.approx(0.01 * age / 3.0, rel=1e-6)
+
+
+def _kappa_resets_at_10_hz(seed: int = 3) -> int:
+    """Straight ahead at 0.5 m/s on wheels slipping 5 %, 30 s, a 10 mm fix at 10 Hz: the
+    factor resets of the model handed out."""
+    rng = np.random.default_rng(seed)
+    est = SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+    )
+    for k in range(1, 1501):
+        t = 0.02 * k
+        est.updateWithTime(t, Rotation2d(0.0), _wp(0.5 * t))
+        if k % 5 == 0:
+            x, y = 0.95 * 0.5 * t + 0.01 * rng.standard_normal(), 0.01 * rng.standard_normal()
+            est.addVisionMeasurement(Pose2d(x, y, Rotation2d(0.01 * rng.standard_normal())), t)
+    return est.counters["kappa_resets"]
+
+
+def test_a_10_hz_camera_does_not_reset_the_learned_slip_by_chance(monkeypatch) -> None:
+    """300 consistent fixes in 30 s: at 1 % false alarms per fix the change detector reset
+    the learned factors a few times a run; at 1 % per 3 s, about once in ten runs."""
+    import mecanum.wpilib as dropin
+
+    assert _kappa_resets_at_10_hz() == 0
+    monkeypatch.setattr(dropin, "change_threshold", lambda base, age: base)
+    assert _kappa_resets_at_10_hz() >= 2
+
+
 @pytest.mark.parametrize("what", ["wheel", "gyro", "fix", "fix_std0", "fix_stdnan", "fix_far"])
 def test_one_bad_reading_or_fix_never_poisons_it(what: str) -> None:
     """One NaN wheel position or gyro angle, one NaN or 1e200 m fix, or zero / NaN standard

@@ -91,11 +91,13 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from scipy.stats import chi2
 
 from . import _checks
 from ._checks import pose_in_range
 from .errors import MecanumError
 from .estimation.kalman import (
+    FORGETTING_PERIOD_S,
     NX,
     KRow,
     capture_offset,
@@ -135,19 +137,12 @@ MODELS = {
         "lateral_initial_std": 1e-9,
         "travel_noise": 0.001,
     },
-    # its hypothesis is a slip that does not change, so it runs no change detector (the
-    # steady and lively models follow a change): at 1 % false alarms per fix, a 10 Hz
-    # camera reset its factors a few times a run (bench_dropin.py --loop 0.02
-    # --fix-period 0.1, 10 mm fixes, camera seeds 10-19: constant slip 3.92 -> 3.05 mm,
-    # uneven 3.89 -> 3.05, varying 4.63 -> 4.51, no slip 1.05 unchanged; a fix every 3 s,
-    # seeds 0-9: constant 9.76 unchanged, uneven 10.15 -> 10.03, varying 14.79 -> 14.88)
     "still": {
         **_COMMON,
         "kappa_walk": 0.001,
         "travel_noise": 0.001,
         "lateral_walk": 0.001,
         "lateral_initial_std": 0.02,
-        "change_chi2": 1e12,
     },
     "steady": {**_COMMON, "kappa_walk": 0.005, "lateral_initial_std": 0.02},
     "lively": {**_COMMON},
@@ -370,9 +365,12 @@ class SlipAwareMecanumDrivePoseEstimator:
         # the past fades by FORGETTING per 3 s of time, not per fix: at 10
         # fixes a second a fade per fix would leave half a second of memory, and chance
         # leads of a few fixes would hand out a learner on a floor that does not slip
-        fade = score_fade(FORGETTING, t - self._last_fix_t)
+        age = t - self._last_fix_t
+        fade = score_fade(FORGETTING, age)
         self._last_fix_t = max(t, self._last_fix_t)
         scored = {name: _log_likelihood(est, t, z) for name, est in self._models.items()}
+        for name, est in self._models.items():
+            est.cfg[0]["change_chi2"] = change_threshold(self._params[name].change_chi2, age)
         verdict = {name: kalman_fix(est, self._jp, self._fix) for name, est in self._models.items()}
         # a fix the model handed out refused (an outlier, until fixes agree it is not)
         # scores each model with its distance counted up to the gate only: it votes by the
@@ -474,6 +472,18 @@ SIGMA_HEADING_MAX = 10.0
 """Largest fix heading standard deviation the filter takes (rad, the top of
 ``kalman.fix_sigma_heading``); a larger one, as robot code's 9999999 for "ignore the
 camera's heading", is taken as this (it was a dropped fix: every fix, for such a program)."""
+
+
+def change_threshold(base: float, age: float) -> float:
+    """The change detector's squared-distance bar (3 dof) for a fix ``age`` s after the
+    last one: the false alarms of ``base`` (the filter's ``change_chi2``, 11.34: 1 % of
+    consistent fixes) per :data:`~mecanum.estimation.kalman.FORGETTING_PERIOD_S` of fixes,
+    not per fix (at ``age`` >= 3 s, ``base`` itself). At 1 % per fix a 10 Hz camera reset
+    the learners' factors a few times a run (``benchmarks/bench_dropin.py --loop 0.02
+    --fix-period 0.1``, 10 mm fixes, camera seeds 10-19: constant slip 3.92 -> 3.04 mm,
+    varying 4.63 -> 4.38 mm after the first fix; at a fix every 3 s nothing changes)."""
+    rate = min(1.0, max(age, 1e-3) / FORGETTING_PERIOD_S)
+    return float(chi2.isf(chi2.sf(base, 3) * rate, 3))
 
 
 def _sigmas(s: list[float]) -> dict[str, float]:
