@@ -45,9 +45,9 @@ gave 3.3x, 3.6x and 2.0x with slip, and 9.99 mm against WPILib's 1.11 without; t
 steady + lively pair 2.6x, 2.9x and 2.0x; ``benchmarks/bench_dropin.py``). How much better
 any slip learner fed these fixes could be, the benchmark's fix-limit comparators say: told
 each wheel's true slip averaged over every fix interval (the most a fix interval can teach)
-and fusing the same fixes with a best-tuned position filter, 5.7x, 6.3x and 2.8x better
-than WPILib (told the true slip at every capture, which no fix tells: 3.4x on varying
-slip), and this estimator's error 1.66x, 1.72x and 1.39x the first comparator's. The nominal
+and fusing the same fixes with a best-tuned position filter, 5.8x, 6.4x and 2.8x better
+than WPILib (told the true slip at every capture, which no fix tells: 3.5x on varying
+slip), and this estimator's error 1.71x, 1.74x and 1.42x the first comparator's. The nominal
 model is the one handed out first (before any fix every model is the same odometry), and
 another takes over when its faded log-likelihood leads by :data:`MARGIN` (at the first
 fix without it, when the nominal model predicted that fix poorly: :data:`FIRST_FIX_CHI2`):
@@ -72,10 +72,11 @@ better than a best-tuned WPILib's (3.3x, 3.5x, 1.9x before), 10 mm fixes 3.4x, 3
 (2.6x, 2.7x, 1.55x before; 2.1x on varying slip before the first-fix rule), no slip 1.7x;
 its largest estimate jump 10-17 mm against WPILib's 54-90 mm (16.2x, 13.4x, 3.0x and
 jumps of 5-9 mm with the smoothing at 0.1 s).
-With a 10 Hz camera as well (``--fix-period 0.1``; measured with the smoothing at 0.1 s)
-little slip is left to learn between fixes: 10 mm fixes 2.3x, 2.4x, 1.7x, no slip 1.4x,
-exact fixes (told 5 mm) 1.3x, 1.5x and 0.40x on varying slip (WPILib snaps to each exact
-fix). The history keeps
+With a 10 Hz camera as well (``--fix-period 0.1``) little slip is left to learn between
+fixes: 10 mm fixes 2.8x, 2.9x, 1.8x (2.3x, 2.4x, 1.7x with the change detector's false
+alarms counted per fix, :func:`change_threshold`), no slip 1.3x, exact fixes (told 5 mm)
+1.3x, 1.6x and 0.42x on varying slip (WPILib snaps to each exact fix; the fix-limit
+comparators, told the slip from the first fix on, say nothing there). The history keeps
 ``history_s`` of updates at up to 1 kHz (30 s at 50 Hz); the skid test's block is 50
 updates.
 
