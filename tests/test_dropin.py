@@ -199,7 +199,7 @@ def test_the_change_detector_false_alarms_per_time_not_per_fix() -> None:
     assert _chi2_sf_3(11.34) == pytest.approx(0.01, rel=3e-3)
     for age in (0.1, 0.02, 1.0):
         p = _chi2_sf_3(change_threshold(11.34, age))
-        assert p == pytest.approx(0.01 * age / 3.0, rel=1e-6)
+        assert p == pytest.approx(_chi2_sf_3(11.34) * age / 3.0, rel=1e-6)
 
 
 def _kappa_resets_at_10_hz(seed: int = 3) -> int:
