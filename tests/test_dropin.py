@@ -192,7 +192,7 @@ def _chi2_sf_3(x: float) -> float:
 def test_the_change_detector_false_alarms_per_time_not_per_fix() -> None:
     """The bar for a fix 0.1 s after the last is crossed 30 times less often by chance
     than the filter's own (11.34: 1 % of fixes) at a fix every 3 s or more."""
-    from mecanum.wpilib import change_threshold
+    from mecanum.estimation.kalman import change_threshold
 
     assert change_threshold(11.34, 3.0) == pytest.approx(11.34, abs=1e-9)
     assert change_threshold(11.34, math.inf) == pytest.approx(11.34, abs=1e-9)

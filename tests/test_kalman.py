@@ -626,3 +626,19 @@ def test_a_forced_re_anchor_returns_the_factors_to_the_calibration() -> None:
         codes.append(_fix(est, t, (_estimate(est)[0], (-1.0) ** i, 0.0)))
     assert codes == [1, 1, 1, 0] and st.counters["reanchors"] == 1
     np.testing.assert_array_equal(st.x[3:7], cal)
+
+
+def test_a_fast_camera_raises_the_change_detectors_bar_to_the_same_false_alarms_per_time():
+    """Built for a camera every 0.1 s, the change detector's bar is crossed by a consistent
+    fix 30 times less often than ``change_chi2`` (1 % of fixes), so the factors are not
+    reset a few times a run by chance; at 3 s or more, or without a period, the bar is
+    ``change_chi2`` itself (the closed-form tail of chi2 with 3 dof, not scipy's)."""
+
+    def tail(x: float) -> float:
+        return math.erfc(math.sqrt(x / 2)) + math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
+
+    base = KalmanParams().change_chi2
+    for period, rate in ((None, 1.0), (3.0, 1.0), (10.0, 1.0), (0.1, 1 / 30), (1.0, 1 / 3)):
+        est = make_kalman(KalmanParams(), 0.1, 1e-3, 1.5, fix_period=period)
+        bar = float(est.cfg[0]["change_chi2"])
+        assert tail(bar) == pytest.approx(tail(base) * rate, rel=1e-6)

@@ -609,7 +609,9 @@ class KalmanParams:
     and the factors return to the nominal ones, 1 or a calibration's (0: never)."""
     change_chi2: float = 11.34
     """Change detector: a used fix whose squared Mahalanobis distance (without the allowance)
-    exceeds this (3 dof; 11.34 = 99 %) inflates the kappa covariance back to its prior."""
+    exceeds this (3 dof; 11.34 = 99 %) inflates the kappa covariance back to its prior. The
+    false alarms are this one's per 3 s of fixes: with a camera faster than every 3 s the
+    bar rises (18.6 at 0.1 s; :func:`~mecanum.estimation.kalman.change_threshold`)."""
     output_time_constant: float = 0.05
     """Time constant of the output smoothing, s (0: hand over the raw state); it decays
     over the time between encoder samples, so a 20 ms loop smooths over as long as a 1 ms

@@ -74,7 +74,8 @@ its largest estimate jump 10-17 mm against WPILib's 54-90 mm (16.2x, 13.4x, 3.0x
 jumps of 5-9 mm with the smoothing at 0.1 s).
 With a 10 Hz camera as well (``--fix-period 0.1``) little slip is left to learn between
 fixes: 10 mm fixes 2.8x, 2.9x, 1.8x (2.3x, 2.4x, 1.7x with the change detector's false
-alarms counted per fix, :func:`change_threshold`), no slip 1.3x, exact fixes (told 5 mm)
+alarms counted per fix,
+:func:`~mecanum.estimation.kalman.change_threshold`), no slip 1.3x, exact fixes (told 5 mm)
 1.3x, 1.6x and 0.42x on varying slip (WPILib snaps to each exact fix; the fix-limit
 comparators, told the slip from the first fix on, say nothing there). The history keeps
 ``history_s`` of updates at up to 1 kHz (30 s at 50 Hz); the skid test's block is 50
@@ -92,16 +93,15 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from scipy.stats import chi2
 
 from . import _checks
 from ._checks import pose_in_range
 from .errors import MecanumError
 from .estimation.kalman import (
-    FORGETTING_PERIOD_S,
     NX,
     KRow,
     capture_offset,
+    change_threshold,
     kalman_encoder,
     kalman_estimate,
     kalman_fix,
@@ -473,18 +473,6 @@ SIGMA_HEADING_MAX = 10.0
 """Largest fix heading standard deviation the filter takes (rad, the top of
 ``kalman.fix_sigma_heading``); a larger one, as robot code's 9999999 for "ignore the
 camera's heading", is taken as this (it was a dropped fix: every fix, for such a program)."""
-
-
-def change_threshold(base: float, age: float) -> float:
-    """The change detector's squared-distance bar (3 dof) for a fix ``age`` s after the
-    last one: the false alarms of ``base`` (the filter's ``change_chi2``, 11.34: 1 % of
-    consistent fixes) per :data:`~mecanum.estimation.kalman.FORGETTING_PERIOD_S` of fixes,
-    not per fix (at ``age`` >= 3 s, ``base`` itself). At 1 % per fix a 10 Hz camera reset
-    the learners' factors a few times a run (``benchmarks/bench_dropin.py --loop 0.02
-    --fix-period 0.1``, 10 mm fixes, camera seeds 10-19: constant slip 3.92 -> 3.04 mm,
-    varying 4.63 -> 4.38 mm after the first fix; at a fix every 3 s nothing changes)."""
-    rate = min(1.0, max(age, 1e-3) / FORGETTING_PERIOD_S)
-    return float(chi2.isf(chi2.sf(base, 3) * rate, 3))
 
 
 def _sigmas(s: list[float]) -> dict[str, float]:

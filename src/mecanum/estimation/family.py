@@ -108,6 +108,7 @@ def make_estimator(
             initial_angles,
             encoder_counts,
             encoder_noise,
+            vision_period,
         )
     raise MecanumError(f"estimator.kind: family {fam} has no compiled record")  # pragma: no cover
 

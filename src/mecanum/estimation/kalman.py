@@ -303,6 +303,24 @@ def kappa_length(params: KalmanParams) -> float:
     return max(ell, 2.0 * var0 / params.kappa_walk**2)
 
 
+def change_threshold(base: float, age: float) -> float:
+    """The change detector's squared-distance bar (3 dof) for a fix ``age`` s after the
+    last one: the false alarms of ``base`` (``change_chi2``, 11.34: 1 % of consistent
+    fixes) per :data:`FORGETTING_PERIOD_S` of fixes, not per fix (at ``age`` >= 3 s,
+    ``base`` itself). At 1 % per fix a 10 Hz camera reset the learned factors a few times
+    a run (the robotpy drop-in, ``benchmarks/bench_dropin.py --loop 0.02 --fix-period
+    0.1``, 10 mm fixes, camera seeds 10-19: constant slip 3.92 -> 3.04 mm, varying 4.63 ->
+    4.38 mm after the first fix; at a fix every 3 s nothing changes). The filter built for
+    a scenario takes it at the camera's period (:func:`make_kalman`), the drop-in at each
+    fix's age."""
+    from scipy.special import chdtrc, chdtri  # the chi2 tail and its inverse
+
+    rate = max(age, 1e-3) / FORGETTING_PERIOD_S
+    if not rate < 1.0:
+        return float(base)
+    return float(chdtri(3, chdtrc(3, base) * rate))
+
+
 def make_kalman(
     params: KalmanParams,
     wheel_radius: float,
@@ -312,9 +330,12 @@ def make_kalman(
     initial_angles: object = (0.0, 0.0, 0.0, 0.0),
     encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
     encoder_noise: float = 0.0,
+    fix_period: float | None = None,
 ) -> Kalman:
     """A fresh filter: kappa = 1 with its prior, the pose known exactly. ``encoder_counts``
-    (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the skid test's bound."""
+    (counts/rev per wheel, 0 ideal) and ``encoder_noise`` (rad) set the skid test's bound;
+    ``fix_period`` (s, the camera's) sets the change detector's bar
+    (:func:`change_threshold`; None: ``change_chi2`` itself)."""
     t_enc = _checks.positive("encoder_period_s", encoder_period_s)
     tau = params.output_time_constant
     cfg = new_record(KALMAN_CONFIG_DTYPE)
@@ -328,7 +349,8 @@ def make_kalman(
     c["gate_chi2"] = params.gate_chi2
     c["gate_drift"] = params.gate_drift
     c["max_rejections"] = params.max_rejections
-    c["change_chi2"] = params.change_chi2
+    change = params.change_chi2
+    c["change_chi2"] = change if fix_period is None else change_threshold(change, fix_period)
     c["kappa_var0"] = params.kappa_initial_std**2
     c["kappa_common_var0"] = params.kappa_common_std**2
     c["q_lateral"] = params.lateral_walk**2
