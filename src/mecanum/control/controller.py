@@ -273,7 +273,9 @@ class Controller:
     (default: ideal encoders; give it, or quantisation reads as skids). ``vision_period``
     (s, default 3): the nominal period of your fixes; with ``lowpass_time_constant`` unset
     in ``rectification``, T_f is the estimator's tuned law at that period
-    (:func:`mecanum.estimation.registry.default_lowpass`). ``history_s`` (s, 1e-3 to 3600,
+    (:func:`mecanum.estimation.registry.default_lowpass`), and the Kalman filter's change
+    detector keeps its false alarms per 3 s of fixes at it
+    (:func:`mecanum.estimation.kalman.change_threshold`). ``history_s`` (s, 1e-3 to 3600,
     default 2): the span of encoder samples kept so that a late fix is applied at its
     capture time; a fix older than that is late (counted, not used).
     """
