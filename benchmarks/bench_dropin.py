@@ -28,7 +28,8 @@ the fixes could remove: two fix-limit comparators (:func:`fix_limit`) told the p
 true slip, averaged over each fix interval (what a learner reading each interval's slip
 exactly from the fixes would know) or at each fix's capture (what no fix can tell), fusing
 the same fixes with a best-tuned position filter. Where even the first falls short of a
-ratio, no slip learner fed these fixes reaches it by learning better.
+ratio, a slip learner fed these fixes would have to know more than each interval's exact
+slip (predict its change within the interval) to reach it.
 
 ``--loop`` (s) is the period of the robot loop that calls ``updateWithTime``: the recorded
 1 kHz drive is sampled every ``loop`` s (an FRC robot: 0.02), and the camera's clock is not
