@@ -184,24 +184,6 @@ def test_a_first_fix_the_nominal_model_did_not_expect_hands_out_a_learner(monkey
     assert _first_fix_model(-0.015, 0.03) == "nominal"
 
 
-def _chi2_sf_3(x: float) -> float:
-    """P(chi^2 with 3 dof > x), in closed form."""
-    return math.erfc(math.sqrt(x / 2.0)) + math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
-
-
-def test_the_change_detector_false_alarms_per_time_not_per_fix() -> None:
-    """The bar for a fix 0.1 s after the last is crossed 30 times less often by chance
-    than the filter's own (11.34: 1 % of fixes) at a fix every 3 s or more."""
-    from mecanum.estimation.kalman import change_threshold
-
-    assert change_threshold(11.34, 3.0) == pytest.approx(11.34, abs=1e-9)
-    assert change_threshold(11.34, math.inf) == pytest.approx(11.34, abs=1e-9)
-    assert _chi2_sf_3(11.34) == pytest.approx(0.01, rel=3e-3)
-    for age in (0.1, 0.02, 1.0):
-        p = _chi2_sf_3(change_threshold(11.34, age))
-        assert p == pytest.approx(_chi2_sf_3(11.34) * age / 3.0, rel=1e-6)
-
-
 def _kappa_resets_at_10_hz(seed: int = 3) -> int:
     """Straight ahead at 0.5 m/s on wheels slipping 5 %, 30 s, a 10 mm fix at 10 Hz: the
     factor resets of the model handed out."""

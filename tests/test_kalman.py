@@ -20,6 +20,7 @@ from mecanum.estimation.kalman import (
     SCRATCH_FIELDS,
     Kalman,
     KalmanParams,
+    change_threshold,
     kalman_encoder,
     kalman_estimate,
     kalman_fix,
@@ -628,17 +629,29 @@ def test_a_forced_re_anchor_returns_the_factors_to_the_calibration() -> None:
     np.testing.assert_array_equal(st.x[3:7], cal)
 
 
+def _chi2_sf_3(x: float) -> float:
+    """P(chi^2 with 3 dof > x), in closed form."""
+    return math.erfc(math.sqrt(x / 2.0)) + math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
+
+
+def test_the_change_detector_false_alarms_per_time_not_per_fix() -> None:
+    """The bar for a fix 0.1 s after the last is crossed 30 times less often by chance
+    than the filter's own (11.34: 1 % of fixes) at a fix every 3 s or more."""
+    assert change_threshold(11.34, 3.0) == pytest.approx(11.34, abs=1e-9)
+    assert change_threshold(11.34, math.inf) == pytest.approx(11.34, abs=1e-9)
+    assert _chi2_sf_3(11.34) == pytest.approx(0.01, rel=3e-3)
+    for age in (0.1, 0.02, 1.0):
+        p = _chi2_sf_3(change_threshold(11.34, age))
+        assert p == pytest.approx(_chi2_sf_3(11.34) * age / 3.0, rel=1e-6)
+
+
 def test_a_fast_camera_raises_the_change_detectors_bar_to_the_same_false_alarms_per_time():
     """Built for a camera every 0.1 s, the change detector's bar is crossed by a consistent
     fix 30 times less often than ``change_chi2`` (1 % of fixes), so the factors are not
     reset a few times a run by chance; at 3 s or more, or without a period, the bar is
     ``change_chi2`` itself (the closed-form tail of chi2 with 3 dof, not scipy's)."""
-
-    def tail(x: float) -> float:
-        return math.erfc(math.sqrt(x / 2)) + math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
-
     base = KalmanParams().change_chi2
     for period, rate in ((None, 1.0), (3.0, 1.0), (10.0, 1.0), (0.1, 1 / 30), (1.0, 1 / 3)):
         est = make_kalman(KalmanParams(), 0.1, 1e-3, 1.5, fix_period=period)
         bar = float(est.cfg[0]["change_chi2"])
-        assert tail(bar) == pytest.approx(tail(base) * rate, rel=1e-6)
+        assert _chi2_sf_3(bar) == pytest.approx(_chi2_sf_3(base) * rate, rel=1e-6)
