@@ -311,14 +311,14 @@ def main() -> int:
         f"{'scenario':<16} {'interval':>9} {'WPILib/it':>10} {'capture':>9} "
         f"{'WPILib/cap':>10} {'ours/interval':>14}"
     )
+
+    def ratio(num, den):  # mean over seeds; "exact" where the comparator is
+        if min(den) < 1e-6:
+            return "exact"
+        return f"{np.mean([a / b for a, b in zip(num, den, strict=True)]):.2f}"
+
     for name, per_seed in rows:
         lim = np.mean([x for _, _, x in per_seed], axis=0)
-
-        def ratio(num, den):  # mean over seeds; "exact" where the comparator is
-            if min(den) < 1e-6:
-                return "exact"
-            return f"{np.mean([a / b for a, b in zip(num, den, strict=True)]):.2f}"
-
         wp = [b[0][2] for b, _, _ in per_seed]
         it = [x[0] for _, _, x in per_seed]
         print(

@@ -549,10 +549,9 @@ def _wheels_ok(w: np.ndarray) -> bool:
 def _log_likelihood(est, t: float, z: np.ndarray) -> tuple[float, float, float] | None:
     """(log N(z; x, P_pose + R), the same with the squared distance counted only up to the
     filter's gate, the squared distance) of the fix z (3,) at capture time t under the
-    filter's state at t (the
-    history row at or before t, moved on to t; up to a constant: the filter's own,
-    :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is outside its
-    history."""
+    filter's state at t (the history row at or before t, moved on to t; up to a constant:
+    the filter's own, :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is
+    outside its history."""
     ring = est.ring
     j = ring_at_or_before(ring, t)
     if j < 0:
