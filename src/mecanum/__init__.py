@@ -19,6 +19,17 @@ from .params import (
 
 __version__ = "0.1.0"
 
+
+def backend() -> str:
+    """Which path runs the kernels: ``"numba"`` (compiled) or ``"python"`` (plain Python +
+    NumPy: numba not installed, not importable, ``NUMBA_DISABLE_JIT=1`` or
+    ``MECANUM_BACKEND=python``). Decided once per process, at the first import of the
+    kernels."""
+    from ._jit import backend as _backend
+
+    return _backend()
+
+
 __all__ = [
     "EncoderParams",
     "MecanumError",
@@ -29,4 +40,5 @@ __all__ = [
     "VehicleParams",
     "VisionParams",
     "__version__",
+    "backend",
 ]

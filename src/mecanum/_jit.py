@@ -1,13 +1,22 @@
-"""The compiler of the simulation core: numba's ``njit`` with an on-disk cache.
+"""The compiler of the kernels: numba's ``njit`` with an on-disk cache where numba runs, the
+same functions as plain Python + NumPy everywhere else (one source).
+
+The backend is decided once, when this module is imported (:func:`backend`):
+
+- ``"numba"``: numba imports and its JIT is on. Kernels are compiled, on first use or ahead
+  of time (:func:`mecanum.precompile.precompile`), into an on-disk cache;
+- ``"python"``: numba is not installed (no wheels: 32-bit ARM such as the roboRIO, a Python
+  newer than numba supports), fails to import, ``NUMBA_DISABLE_JIT=1``, or
+  ``MECANUM_BACKEND=python``. The decorators below then return the function unchanged and
+  the kernels run as Python on NumPy arrays: the same arithmetic in the same order.
 
 numba keys a cached function on its own source file only, so a kernel that inlines a kernel
 from another module would keep stale machine code after that module changes. The cache
 therefore lives in a directory named after a hash of the *kernel modules* (under
 ``$XDG_CACHE_HOME/mecanum`` or ``~/.cache/mecanum``; see :func:`kernel_sources`): a change
-to any of them compiles afresh, a change elsewhere (a figure, the CLI) keeps the cache, and
-an unchanged package loads in well under a second. Set ``NUMBA_CACHE_DIR``
-to choose the place yourself (then you own its invalidation); ``NUMBA_DISABLE_JIT=1`` runs
-the kernels as plain Python (slow, for debugging).
+to any of them compiles afresh, a change elsewhere (a figure, the CLI) keeps the cache.
+Set ``NUMBA_CACHE_DIR`` to choose the place yourself (then you own its invalidation);
+``MECANUM_BACKEND=numba`` makes a missing numba an error instead of a fall-back.
 """
 
 from __future__ import annotations
@@ -17,13 +26,54 @@ import os
 import re
 from pathlib import Path
 
-import numba
+from .errors import MecanumError
 
 _KERNEL_MARK = re.compile(
     rb"^\s*(from\s+\.+\s+import\s+_jit|from\s+\.+_jit\s+import|from\s+numba|import\s+numba)", re.M
 )
 _COMPILE_TIME_MODULES = ("layout.py",)
 """Modules without kernels whose values the kernels read at compile time (named layouts)."""
+
+BACKENDS = ("numba", "python")
+
+
+def _load_numba():
+    """(numba module or None, why not as a short phrase)."""
+    want = os.environ.get("MECANUM_BACKEND", "").strip().lower()
+    if want and want not in BACKENDS:
+        raise MecanumError(f"MECANUM_BACKEND: expected 'numba' or 'python', got {want!r}")
+    if want == "python":
+        return None, "MECANUM_BACKEND=python"
+    try:
+        import numba
+        import numba.extending
+    except Exception as exc:  # ImportError, or a numba built for another numpy
+        if want == "numba":
+            raise MecanumError(
+                f"MECANUM_BACKEND: numba was asked for but does not import ({exc})"
+            ) from exc
+        return None, "numba not installed" if isinstance(exc, ImportError) else "numba failed"
+    if numba.config.DISABLE_JIT:
+        return None, "NUMBA_DISABLE_JIT=1"
+    return numba, ""
+
+
+_numba, _WHY_PYTHON = _load_numba()
+
+COMPILED = _numba is not None
+"""True when the kernels are compiled by numba, False when they run as Python."""
+
+
+def backend() -> str:
+    """``"numba"`` (compiled kernels) or ``"python"`` (the same kernels as Python + NumPy)."""
+    return "numba" if COMPILED else "python"
+
+
+def backend_description() -> str:
+    """One line: the backend, numba's version or why it is not used."""
+    if COMPILED:
+        return f"numba {_numba.__version__}"
+    return f"python ({_WHY_PYTHON})"
 
 
 def kernel_sources(root: Path | None = None) -> list[Path]:
@@ -40,25 +90,33 @@ def kernel_sources(root: Path | None = None) -> list[Path]:
 def source_hash(root: Path | None = None) -> str:
     """Hash of numba's version and the kernel sources under ``root`` (the package)."""
     root = Path(__file__).resolve().parent if root is None else Path(root)
-    h = hashlib.sha256(numba.__version__.encode())
+    h = hashlib.sha256((_numba.__version__ if COMPILED else "python").encode())
     for p in kernel_sources(root):
         h.update(p.relative_to(root).as_posix().encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
 
+def cache_dir() -> Path | None:
+    """Where the compiled kernels are cached (None on the Python backend)."""
+    if not COMPILED:
+        return None
+    return Path(_numba.config.CACHE_DIR)
+
+
 def _configure_cache() -> None:
-    if os.environ.get("NUMBA_CACHE_DIR"):
+    if not COMPILED or os.environ.get("NUMBA_CACHE_DIR"):
         return
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mecanum"
-    numba.config.CACHE_DIR = str(base / f"numba-{source_hash()}")
+    _numba.config.CACHE_DIR = str(base / f"numba-{source_hash()}")
 
 
 _configure_cache()
 
 
 def njit(func=None, *, inline: bool = True, nogil: bool = False, nrt: bool = True):
-    """Compile ``func`` in nopython mode with the on-disk cache.
+    """Compile ``func`` in nopython mode with the on-disk cache (on the Python backend:
+    ``func`` itself).
 
     Kernels are inlined into their compiled callers at numba IR level by default, so the whole
     tick becomes one function; ``inline=False`` for the rare, large ones (a fix update, the
@@ -68,6 +126,8 @@ def njit(func=None, *, inline: bool = True, nogil: bool = False, nrt: bool = Tru
     this removes the atomic reference-count traffic on every state array access, which
     otherwise costs more than the arithmetic of a tick (the simulation loop).
     """
+    if not COMPILED:
+        return (lambda f: f) if func is None else func
     opts = {"cache": True, "error_model": "numpy"}
     if inline:
         opts["inline"] = "always"
@@ -76,16 +136,35 @@ def njit(func=None, *, inline: bool = True, nogil: bool = False, nrt: bool = Tru
     if not nrt:
         opts["_nrt"] = False
     if func is None:
-        return numba.njit(**opts)
-    return numba.njit(**opts)(func)
+        return _numba.njit(**opts)
+    return _numba.njit(**opts)(func)
+
+
+def overload(target):
+    """numba's ``overload`` of the Python function ``target`` (which dispatches by the
+    record's type in Python): on the Python backend a decorator that registers nothing,
+    since ``target`` itself runs."""
+    if COMPILED:
+        return _numba.extending.overload(target)
+    return lambda impl: impl
+
+
+def is_array_type(t) -> bool:
+    """Whether the numba type ``t`` (seen by an overload) is an array."""
+    return COMPILED and isinstance(t, _numba.types.Array)
+
+
+def typeof(value):
+    """numba's type of ``value`` (for ahead-of-time compilation)."""
+    return _numba.typeof(value)
 
 
 def cache_is_warm() -> bool:
-    """Whether the kernels of this installation are already compiled and cached (or the JIT
-    is off): False means the next simulation compiles them first (~15-25 s, once)."""
-    if numba.config.DISABLE_JIT:
+    """Whether the kernels of this installation are already compiled and cached (or run
+    as Python): False means the next simulation compiles them first (~15-25 s, once)."""
+    if not COMPILED:
         return True
-    cache = Path(numba.config.CACHE_DIR or "")
-    if not str(numba.config.CACHE_DIR or "") or not cache.is_dir():
+    cache = Path(_numba.config.CACHE_DIR or "")
+    if not str(_numba.config.CACHE_DIR or "") or not cache.is_dir():
         return False
     return any(cache.rglob("*.nbi"))

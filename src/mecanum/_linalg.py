@@ -2,12 +2,17 @@
 
 numba's ``@`` calls BLAS, whose per-call overhead dwarfs a 4x4 or 7x7 product and whose
 OpenBLAS worker threads spin after each call, taking a core from the simulation. These
-loops are what the estimators use instead. Shapes are checked by the callers.
+loops are what the estimators use instead. On the Python backend (:func:`mecanum._jit.backend`)
+the products, copies and scalings are NumPy's whole-array operations instead (a Python loop
+over an 8 x 8 product costs a tenth of a millisecond): the same sums, possibly added in
+another order. Shapes are checked by the callers.
 """
 
 from __future__ import annotations
 
-from ._jit import njit
+import numpy as np
+
+from ._jit import COMPILED, njit
 
 
 @njit
@@ -91,3 +96,32 @@ def copy_mat(src, dst):
     for i in range(dst.shape[0]):
         for j in range(dst.shape[1]):
             dst[i, j] = src[i, j]
+
+
+if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same operations
+
+    def matmul(a, b, out):
+        """out = a @ b (out must not alias a or b)."""
+        n, k = a.shape
+        np.matmul(a, b[:k], out=out[:n, : b.shape[1]])
+
+    def matmul_bt(a, b, out):
+        """out = a @ b.T (out must not alias a or b)."""
+        n, k = a.shape
+        np.matmul(a, b[:, :k].T, out=out[:n, : b.shape[0]])
+
+    def symmetrize(p):
+        """p = (p + p.T) / 2 in place."""
+        p[...] = 0.5 * (p + p.T)
+
+    def scale(a, factor):
+        """a *= factor in place (2-D)."""
+        a *= factor
+
+    def copy_vec(src, dst):
+        """dst[:] = src (1-D, same length)."""
+        dst[:] = src[: dst.shape[0]]
+
+    def copy_mat(src, dst):
+        """dst[:, :] = src (2-D, same shape)."""
+        dst[...] = src[: dst.shape[0], : dst.shape[1]]

@@ -17,8 +17,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from enum import IntEnum
 
-import numba
 import numpy as np
+
+from ._jit import COMPILED
 
 FieldSpec = tuple[str, object] | tuple[str, object, tuple[int, ...]]
 
@@ -30,12 +31,141 @@ def record_dtype(fields: Sequence[FieldSpec]) -> np.dtype:
 
 def new_record(dtype: np.dtype) -> np.ndarray:
     """A zeroed record: a structured array of shape (1,); compiled code reads ``rec[0].field``,
-    Python code ``rec[0]["field"]``. Without the compiler (``NUMBA_DISABLE_JIT=1``) it is a
-    :class:`numpy.recarray`, whose elements have their fields as attributes, so the same
-    kernels run as plain Python (a recarray is not made otherwise: numba's dispatcher types
-    a plain array several times faster)."""
+    Python code ``rec[0]["field"]``. On the Python backend (:func:`mecanum._jit.backend`) it
+    is a :class:`PyRecord`, whose elements have their fields as attributes, so the same
+    kernels run as plain Python (numba's dispatcher types a plain array faster)."""
     rec = np.zeros(1, dtype=dtype)
-    return rec.view(np.recarray) if numba.config.DISABLE_JIT else rec
+    return rec if COMPILED else rec.view(PyRecord)
+
+
+class PyRecord(np.ndarray):
+    """A record array for the kernels on the Python backend: ``rec.field`` and
+    ``rec["field"]`` are the field's array (a :class:`PyRecord` again where the field is a
+    record), and ``rec[i]`` is an :class:`_Element` whose attributes read and write the
+    fields of element i in place. Each is made once and kept (in the array's own
+    ``__dict__``): :class:`numpy.recarray` and :class:`numpy.record` build a new view, in
+    Python, on every attribute access, which dominated a Python tick."""
+
+    def __getitem__(self, index):
+        kind = type(index)
+        if kind is int or kind is str:
+            cache = self.__dict__.get("_parts")
+            if cache is None:
+                cache = self.__dict__["_parts"] = {}
+            part = cache.get(index)
+            if part is None:
+                part = cache[index] = self._part(index)
+            return part
+        return super().__getitem__(index)
+
+    def _part(self, index):
+        if type(index) is str:
+            field = super().__getitem__(index)
+            return field if field.dtype.names else field.view(np.ndarray)
+        if self.ndim != 1:
+            return super().__getitem__(index)
+        n = self.shape[0]
+        if not -n <= index < n:
+            raise IndexError(f"index {index} is out of bounds for a record of {n}")
+        return _element_class(self.dtype)(self, index % n)
+
+    def __getattr__(self, name: str):
+        names = None if name.startswith("__") else self.dtype.names
+        if names and name in names:
+            return self[name]
+        raise AttributeError(name)
+
+    def __setitem__(self, index, value) -> None:
+        if isinstance(value, _Element):
+            value = value.void()
+        super().__setitem__(index, value)
+
+
+class _Element:
+    """Element ``i`` of a :class:`PyRecord`: fields as attributes and by name, in place."""
+
+    __slots__ = ("_base", "_i", "_views")
+
+    def __init__(self, base: np.ndarray, i: int) -> None:
+        plain = base.view(np.ndarray)
+        self._base = plain
+        self._i = i
+        self._views = {}
+        for name in base.dtype.names:
+            field = plain[name]
+            kind = _field_kind(base.dtype, name)
+            if kind == "array":
+                view = field[i]  # the field's array, in place
+                self._views[name] = view.view(PyRecord) if view.dtype.names else view
+            elif kind == "record":
+                self._views[name] = field[i : i + 1].view(PyRecord)[0]  # a nested record
+            else:
+                self._views[name] = field[i : i + 1]  # a (1,) window on the scalar
+
+    def void(self) -> np.void:
+        """The element as a :class:`numpy.void` (for whole-record assignment)."""
+        return self._base[self._i]
+
+    @property
+    def dtype(self) -> np.dtype:
+        return self._base.dtype
+
+    def __getitem__(self, name: str):
+        kind = _field_kind(self._base.dtype, name)
+        v = self._views[name]
+        return v[0] if kind == "scalar" else v
+
+    def __setitem__(self, name: str, value) -> None:
+        kind = _field_kind(self._base.dtype, name)
+        v = self._views[name]
+        if kind == "scalar":
+            v[0] = value
+        elif kind == "record":
+            v._base[v._i] = value.void() if isinstance(value, _Element) else value
+        else:
+            v[...] = value
+
+
+def _field_kind(dtype: np.dtype, name: str) -> str:
+    """``"array"`` (a field with a shape), ``"record"`` (a nested record) or ``"scalar"``."""
+    sub = dtype.fields[name][0]
+    if sub.shape:
+        return "array"
+    return "record" if sub.names else "scalar"
+
+
+_ELEMENT_CLASSES: dict[np.dtype, type] = {}
+
+
+def _element_class(dtype: np.dtype) -> type:
+    """The :class:`_Element` subclass of ``dtype``, with one property per field."""
+    cls = _ELEMENT_CLASSES.get(dtype)
+    if cls is not None:
+        return cls
+    props = {}
+    for name in dtype.names:
+        kind = _field_kind(dtype, name)
+        if kind == "scalar":
+
+            def get_scalar(self, _n=name):
+                return self._views[_n][0]
+
+            def set_scalar(self, value, _n=name):
+                self._views[_n][0] = value
+
+            props[name] = property(get_scalar, set_scalar)
+        else:
+
+            def get_view(self, _n=name):
+                return self._views[_n]
+
+            def set_view(self, value, _n=name):
+                self[_n] = value
+
+            props[name] = property(get_view, set_view)
+    cls = type("Element", (_Element,), {"__slots__": (), **props})
+    _ELEMENT_CLASSES[dtype] = cls
+    return cls
 
 
 def record_dict(rec: np.ndarray) -> dict[str, object]:

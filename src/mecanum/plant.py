@@ -16,10 +16,9 @@ from __future__ import annotations
 from typing import NamedTuple, Protocol
 
 import numpy as np
-from numba.extending import overload
 
 from . import _checks
-from ._jit import njit
+from ._jit import njit, overload
 from .dynamics import discretize
 from .errors import MecanumError
 from .kinematics import advance, body_increment, jacobian_pinv, wheel_positions

@@ -22,10 +22,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from numba.extending import overload
 
 from . import _checks, calibration
-from ._jit import njit
+from ._jit import njit, overload
 from .calibration import Calibration
 from .control.controller import ControllerRecord, controller_tick, make_controller
 from .control.servo import ServoGains

@@ -11,7 +11,8 @@ The controller's tick calls four generic kernels on the estimator record it hold
 
 numba resolves each call by the record's Python type (:func:`numba.extending.overload`), so
 every family compiles to its own specialisation of the whole loop and nothing is decided per
-tick. Without the compiler (``NUMBA_DISABLE_JIT=1``) the same functions dispatch in Python.
+tick. On the Python backend (:func:`mecanum._jit.backend`) the same functions dispatch in
+Python.
 """
 
 from __future__ import annotations
@@ -19,10 +20,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import types
-from numba.extending import overload
 
-from .._jit import njit
+from .._jit import is_array_type, njit, overload
 from ..errors import MecanumError
 from ..layout import COUNTERS_DTYPE, new_record, record_dtype
 from .kalman import Kalman, kalman_encoder, kalman_estimate, kalman_fix, make_kalman
@@ -300,7 +299,7 @@ def estimator_from_blob(blob):
 
 @overload(estimator_from_blob)
 def _ov_from_blob(blob):
-    if not isinstance(blob, types.Array):
+    if not is_array_type(blob):
         return None
     names = blob.dtype.fields
     if "given_state" in names:
