@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from mecanum import cli, model_info
-from mecanum.control.servo_design import design
-from mecanum.dynamics import discretize, mass_matrix
+from mecanum.control.servo_design import augmented, closed_loop, design
+from mecanum.dynamics import discretize, mass_matrix, state_space
 from mecanum.kinematics import jacobian, jacobian_pinv
 from mecanum.params import ServoParams, VehicleParams
 
@@ -169,7 +169,7 @@ def test_damp_rows_of_complex_poles_by_hand() -> None:
     """p = -a ± jb: wn = sqrt(a² + b²), zeta = a/wn, tau = 1/a; a discrete pole
     z = r·e^(±jφ): wn = sqrt(ln² r + φ²)/T, zeta = -ln r/(wn T)."""
     a, b = 3.0, 4.0
-    rows = model_info.damp_rows(control.ss([[-a, b], [-b, -a]], [[1], [0]], [[1, 0]], 0))
+    rows = model_info.damp_rows(np.array([[-a, b], [-b, -a]]))
     assert len(rows) == 2
     for r in rows:
         assert r["wn_rad_s"] == pytest.approx(5.0) and r["zeta"] == pytest.approx(0.6)
@@ -177,12 +177,37 @@ def test_damp_rows_of_complex_poles_by_hand() -> None:
         assert abs(r["pole"].imag) == pytest.approx(4.0)
     rr, phi, t = 0.9, 0.3, 0.01
     c, s = rr * math.cos(phi), rr * math.sin(phi)
-    rows = model_info.damp_rows(control.ss([[c, s], [-s, c]], [[1], [0]], [[1, 0]], 0, t))
+    rows = model_info.damp_rows(np.array([[c, s], [-s, c]]), t)
     wn = math.hypot(math.log(rr), phi) / t
     for r in rows:
         assert r["wn_rad_s"] == pytest.approx(wn)
         assert r["zeta"] == pytest.approx(-math.log(rr) / (wn * t))
         assert r["time_constant_s"] == pytest.approx(-t / math.log(rr))
+
+
+def test_damp_rows_equal_python_controls_damp() -> None:
+    """The damping tables of the default vehicle's open and closed loops against
+    python-control's own ``damp`` (an independent implementation), pole by pole."""
+    v, ts = VehicleParams(), 0.001
+    gains = design(v, ServoParams(), ts)
+    a, b = augmented(v, ts)
+    cases = [
+        (state_space(v).A, None),
+        (discretize(v, ts).A, ts),
+        (closed_loop(a, b, gains.h_rate, gains.k), ts),
+    ]
+    for mat, dt in cases:
+        n = mat.shape[0]
+        sys_ = control.ss(mat, np.zeros((n, 1)), np.zeros((1, n)), 0, 0 if dt is None else dt)
+        with np.errstate(divide="ignore", invalid="ignore"):  # the integrators' poles
+            wn, zeta, poles = sys_.damp()
+        ref = sorted(zip(np.abs(wn), poles.imag, poles.real, zeta, strict=True))
+        rows = model_info.damp_rows(mat, dt)
+        assert len(rows) == n
+        for r, (w, _, _, z) in zip(rows, ref, strict=True):
+            assert r["wn_rad_s"] == pytest.approx(w, rel=1e-9, abs=1e-9)
+            if w > 0.0:
+                assert r["zeta"] == pytest.approx(z, rel=1e-9, abs=1e-12)
 
 
 def test_a_scenario_gives_its_own_vehicle_servo_and_period(tmp_path: Path, capsys) -> None:

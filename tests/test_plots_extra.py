@@ -57,8 +57,8 @@ def test_matplotlib_is_an_extra_not_a_dependency() -> None:
 def no_matplotlib(monkeypatch):
     """matplotlib missing: blocked, and the modules that already imported it forgotten.
 
-    python-control imports matplotlib itself (see the last test), so it is imported first:
-    what is checked is that our drawing commands name the extra."""
+    python-control (the tests' independent check) imports matplotlib itself, so it is
+    imported first: what is checked is that our drawing commands name the extra."""
     import control  # noqa: F401
 
     from mecanum import batch, scenario, sim  # noqa: F401
@@ -121,10 +121,11 @@ def test_drawing_commands_without_matplotlib_name_the_extra(
     assert not list(tmp_path.glob("out*"))
 
 
-def test_python_control_still_requires_matplotlib() -> None:
-    """Why a vehicle install is not lean yet: python-control (the servo design) requires
-    matplotlib and imports pyplot on ``import control``. When this fails, python-control has
-    made matplotlib optional: check that ``mecanum simulate`` runs without it and say so."""
-    from importlib.metadata import requires
-
-    assert any(r.split(";")[0].strip().startswith("matplotlib") for r in requires("control"))
+def test_python_control_is_not_a_run_time_dependency() -> None:
+    """python-control requires matplotlib; the servo design uses SciPy, so neither is in the
+    vehicle install (python-control is the tests' independent check and the ``analysis``
+    extra's)."""
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["project"]
+    names = [d.split(";")[0].split(">")[0].strip() for d in meta["dependencies"]]
+    assert set(names) == {"numpy", "scipy", "numba"}
+    assert any(d.startswith("control") for d in meta["optional-dependencies"]["test"])

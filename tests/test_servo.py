@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mecanum import MecanumError, ServoParams, VehicleParams, slip
+from mecanum.control import servo_design
 from mecanum.control.servo import (
     R_TORQUE_BASE,
     VelocityServo,
@@ -36,6 +37,26 @@ def test_eight_distinct_poles_placed():
     poles = (0.80, 0.82, 0.84, 0.86, 0.90, 0.92, 0.94, 0.96)
     g = design(VehicleParams(), ServoParams(design="poles", poles=poles), T_S)
     np.testing.assert_allclose(np.sort(g.poles_locked.real), poles, atol=1e-8)
+
+
+def test_scipy_dlqr_and_place_equal_python_controls() -> None:
+    """Our SciPy LQ and pole placement against python-control's ``dlqr`` and ``place`` on
+    the servo's augmented pair and on a random controllable pair, to 1e-9."""
+    rng = np.random.default_rng(7)
+    a_s, b_s = augmented(VehicleParams(), T_S)
+    a_r = rng.normal(size=(5, 5)) * 0.3
+    b_r = rng.normal(size=(5, 2))
+    for a, b in ((a_s, b_s), (a_r, b_r)):
+        n, m = b.shape
+        q = np.diag(rng.uniform(0.5, 5.0, n))
+        r = np.diag(rng.uniform(1e-4, 1e-2, m))
+        want, _, _ = control.dlqr(a, b, q, r)
+        got = servo_design.dlqr(a, b, q, r)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    poles = [0.80, 0.82, 0.84, 0.86, 0.90, 0.92, 0.94, 0.96]
+    np.testing.assert_allclose(
+        servo_design.place(a_s, b_s, poles), control.place(a_s, b_s, poles), rtol=1e-9, atol=1e-6
+    )
 
 
 def test_lq_gain_matches_dlqr_closed_loop():

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, _jit
 from .errors import MecanumError, MecanumWarning, SimulationDiverged
 from .estimation import registry
 from .progress import Reporter
@@ -321,7 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Model, control and simulate Mecanum-wheeled vehicles with position "
         "rectification.",
     )
-    parser.add_argument("--version", action="version", version=f"mecanum {__version__}")
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"mecanum {__version__} (kernels: {_jit.backend_description()})",
+    )
     parser.add_argument("-q", "--quiet", action="store_true", help=_QUIET_HELP)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 

@@ -5,8 +5,9 @@ Everything comes from the functions the simulator uses (:func:`~mecanum.kinemati
 :func:`~mecanum.dynamics.state_space` and :func:`~mecanum.dynamics.discretize` for the
 wheels, :func:`~mecanum.control.servo_design.design` for the servo, whose closed loop is
 :func:`~mecanum.control.servo_design.closed_loop` on
-:func:`~mecanum.control.servo_design.augmented`); the damping figures are python-control's
-:meth:`control.StateSpace.damp`. Two models each time, as the servo design checks them: the
+:func:`~mecanum.control.servo_design.augmented`); the damping figures are computed here from
+the eigenvalues of each system matrix, as python-control's ``damp`` computes them (the tests
+check them against it). Two models each time, as the servo design checks them: the
 wheels locked to the chassis (mass matrix M) and every wheel free (diag(J_w), traction lost).
 
 Per pole: natural frequency wn (rad/s and Hz), damping ratio zeta and time constant
@@ -24,7 +25,6 @@ import json
 import math
 from collections.abc import Callable
 
-import control
 import numpy as np
 
 from .params import ServoParams, VehicleParams
@@ -36,15 +36,18 @@ MODELS = (("locked", "wheels locked to the chassis (M)"), ("free", "free wheels 
 # --------------------------------------------------------------------------- numbers
 
 
-def damp_rows(system: control.StateSpace) -> list[dict[str, object]]:
-    """One row per pole of ``system`` (continuous or discrete): ``pole`` (complex; z for a
-    discrete system), ``s`` (the continuous pole: ln(z)/T_s when discrete), ``wn_rad_s``,
-    ``wn_hz``, ``zeta`` and ``time_constant_s`` (NaN and inf where undefined: an
-    integrator). Sorted by natural frequency (the slowest first), then imaginary part."""
+def damp_rows(a: np.ndarray, period: float | None = None) -> list[dict[str, object]]:
+    """One row per pole of the system matrix ``a`` (continuous, or discrete with sample
+    period ``period`` s): ``pole`` (complex; z for a discrete system), ``s`` (the continuous
+    pole: ln(z)/T_s when discrete), ``wn_rad_s`` = |s|, ``wn_hz``, ``zeta`` = -Re(s)/|s| and
+    ``time_constant_s`` (NaN and inf where undefined: an integrator). Sorted by natural
+    frequency (the slowest first), then imaginary part."""
+    poles = np.linalg.eigvals(np.asarray(a, dtype=float)).astype(complex)
+    dt = period
     with np.errstate(divide="ignore", invalid="ignore"):
-        wn, zeta, poles = system.damp()
-    poles = np.asarray(poles, dtype=complex)
-    dt = system.dt if control.isdtime(system, strict=True) else None
+        ss = np.log(poles) / dt if dt else poles
+        wn = np.abs(ss)
+        zeta = -ss.real / wn
     rows = []
     for p, w, z in zip(poles, wn, zeta, strict=True):
         s = complex(np.log(p) / dt) if dt else complex(p)
@@ -81,12 +84,12 @@ def model(vehicle: VehicleParams, period: float) -> dict[str, object]:
         damp[f"open_{key}_continuous"] = {
             "title": f"open loop, {title}, continuous: x_dot = A x + B tau",
             "period_s": None,
-            "rows": damp_rows(control.ss(c.A, c.B, c.C, c.D)),
+            "rows": damp_rows(c.A),
         }
         damp[f"open_{key}_discrete"] = {
             "title": f"open loop, {title}, zero-order hold: x[i+1] = A_d x[i] + B_d tau[i]",
             "period_s": period,
-            "rows": damp_rows(control.ss(d.A, d.B, d.C, d.D, period)),
+            "rows": damp_rows(d.A, period),
         }
     return {
         "J": jacobian(vehicle),
@@ -110,15 +113,13 @@ def servo(vehicle: VehicleParams, servo_params: ServoParams, period: float) -> d
     masses = {"locked": None, "free": free_wheel_mass_matrix(vehicle)}
     poles = {"locked": gains.poles_locked, "free": gains.poles_free}
     damp: dict[str, dict[str, object]] = {}
-    b_ref = np.vstack([np.zeros((4, 4)), np.eye(4)])  # the reference enters the integrators
-    c_rate = np.hstack([np.eye(4), np.zeros((4, 4))])
     for key, title in MODELS:
         a, b = augmented(vehicle, period, masses[key])
         a_cl = closed_loop(a, b, gains.h_rate, gains.k)
         damp[f"closed_{key}"] = {
             "title": f"closed servo loop, {title}: [theta_dot; z][i+1], theta_dot_ref in",
             "period_s": period,
-            "rows": damp_rows(control.ss(a_cl, b_ref, c_rate, np.zeros((4, 4)), period)),
+            "rows": damp_rows(a_cl, period),
         }
     return {
         "h": gains.h,

@@ -14,14 +14,15 @@ position period: with X = [theta; theta_dot; z] at the position samples,
 
 :func:`lifted_closed_loop` returns it as a python-control discrete system (period T_p): what a
 control engineer would simulate with ``control.forced_response``; the test suite checks that
-the nonlinear multi-rate simulator reproduces it.
+the nonlinear multi-rate simulator reproduces it. python-control is not a run-time dependency
+(the vehicle install stays lean): ``pip install 'mecanum[analysis]'`` for this module.
 """
 
 from __future__ import annotations
 
-import control
 import numpy as np
 
+from ..errors import MecanumError
 from ..params import PositionParams, ServoParams, TimingParams, VehicleParams
 from .cascade import closed_matrix, lifted_parts, position_gains
 
@@ -31,9 +32,16 @@ def lifted_closed_loop(
     timing: TimingParams,
     servo: ServoParams,
     position: PositionParams,
-) -> control.StateSpace:
-    """The closed loop (reference pose r (3,) in, true pose p (3,) out) lifted to T_p (the
-    position gains :func:`position_gains` resolves: the automatic ones when ``kp`` is None)."""
+):
+    """The closed loop (reference pose r (3,) in, true pose p (3,) out) lifted to T_p, as a
+    ``control.StateSpace`` (the position gains :func:`position_gains` resolves: the
+    automatic ones when ``kp`` is None)."""
+    try:
+        import control
+    except ImportError:
+        raise MecanumError(
+            "lifted_closed_loop: needs python-control (pip install 'mecanum[analysis]')"
+        ) from None
     lift = lifted_parts(vehicle, timing, servo)
     kp = position_gains(vehicle, timing, servo, position)
     b_cl = lift.sb @ lift.j_over_r @ np.diag(kp)

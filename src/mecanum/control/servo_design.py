@@ -1,8 +1,10 @@
 """The design of the digital velocity servo (paper eq. 26-28): LQ or pole placement on the
 reduced (theta_dot, z) model, checked on the locked and the free-wheel models.
 
-Pure Python (python-control): the scenario schema checks a design when it loads, without
-importing the compiled servo law (:mod:`mecanum.control.servo`).
+Pure Python on SciPy (``scipy.linalg.solve_discrete_are`` for LQ, ``scipy.signal.place_poles``
+for pole placement): the scenario schema checks a design when it loads, without importing the
+compiled servo law (:mod:`mecanum.control.servo`). The test suite checks both against
+python-control's ``dlqr`` and ``place``.
 """
 
 from __future__ import annotations
@@ -11,8 +13,9 @@ import functools
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
+import scipy.linalg
+import scipy.signal
 
 from ..dynamics import discretize, free_wheel_mass_matrix
 from ..errors import MecanumError
@@ -58,8 +61,23 @@ def closed_loop(a: np.ndarray, b: np.ndarray, h_rate: np.ndarray, k: np.ndarray)
     return a - b @ np.hstack([h_rate, -k])
 
 
+def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The discrete LQ state-feedback gain K of u = -K x minimising sum(x'Qx + u'Ru) for
+    x[i+1] = A x[i] + B u[i]: K = (R + B'PB)^-1 B'PA, with P the stabilising solution of the
+    discrete algebraic Riccati equation P = A'PA - A'PB (R + B'PB)^-1 B'PA + Q."""
+    p = scipy.linalg.solve_discrete_are(a, b, q, r)
+    bp = b.T @ p
+    return np.linalg.solve(r + bp @ b, bp @ a)
+
+
+def place(a: np.ndarray, b: np.ndarray, poles) -> np.ndarray:
+    """The state-feedback gain K of u = -K x that puts the eigenvalues of A - B K at
+    ``poles`` (the Yang-Tits method of ``scipy.signal.place_poles``)."""
+    return np.asarray(scipy.signal.place_poles(a, b, poles, method="YT").gain_matrix)
+
+
 def design(params: VehicleParams, servo: ServoParams, period_s: float) -> ServoGains:
-    """Design the servo gains by LQ (``control.dlqr``) or pole placement (``control.place``).
+    """Design the servo gains by LQ (:func:`dlqr`) or pole placement (:func:`place`).
 
     Raises MecanumError when the closed loop is not stable (some |pole| >= 1) on the locked
     model or on the free-wheel model. The design is a pure function of its (frozen)
@@ -92,8 +110,7 @@ def _lq_poles(params: VehicleParams, servo: ServoParams, period_s: float, r_torq
     """(gain, locked poles, free-wheel poles) of the LQ design with torque weight r."""
     a, b = augmented(params, period_s)
     q = np.diag([servo.q_velocity] * 4 + [servo.q_integral] * 4)
-    gain, _, _ = control.dlqr(a, b, q, np.eye(4) * r_torque)
-    gain = np.asarray(gain, dtype=float)
+    gain = dlqr(a, b, q, np.eye(4) * r_torque)
     h_rate, k = gain[:, :4], -gain[:, 4:]
     af, bf = augmented(params, period_s, free_wheel_mass_matrix(params))
     locked = np.linalg.eigvals(closed_loop(a, b, h_rate, k))
@@ -173,8 +190,8 @@ def _design(params: VehicleParams, servo: ServoParams, period_s: float) -> Servo
         if len(poles) == 2:
             poles = [poles[0]] * 4 + [poles[1]] * 4
         try:
-            gain = control.place(a, b, poles)
-        except Exception as exc:  # python-control raises several types here
+            gain = place(a, b, poles)
+        except (ValueError, np.linalg.LinAlgError) as exc:
             raise MecanumError(f"servo.poles: cannot place {poles}: {exc}") from exc
     gain = np.asarray(gain, dtype=float)
     h_rate = gain[:, :4].copy()
