@@ -62,7 +62,12 @@ def test_same_api_and_no_slip_means_odometry() -> None:
 
 def test_it_learns_the_slip_and_stops_drifting() -> None:
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.005,) * 3,
     )
     true_x = _drive(est, 0.1, 12.0)
     np.testing.assert_allclose(est.kappa, 0.9, atol=0.02)  # 1 - slip on every wheel
@@ -78,7 +83,12 @@ def test_it_learns_the_slip_and_stops_drifting() -> None:
 def test_a_late_fix_is_applied_at_its_timestamp_and_reset_keeps_kappa() -> None:
     def run(fix_time: float | None) -> tuple[float, SlipAwareMecanumDrivePoseEstimator]:
         est = SlipAwareMecanumDrivePoseEstimator(
-            KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+            KIN,
+            Rotation2d(0.0),
+            _wp(0.0),
+            Pose2d(),
+            stateStdDevs=None,
+            visionMeasurementStdDevs=(0.005,) * 3,
         )
         for i in range(1, 301):
             est.updateWithTime(i * 0.01, Rotation2d(0.0), _wp(0.005 * i))
@@ -139,16 +149,31 @@ def test_the_fixes_choose_the_model() -> None:
     it and counts whole). Slip that keeps growing (1 % per second): neither the nominal
     nor the still one."""
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.01,) * 3,
     )
     assert _drive_slips(est, [(0.05, 20.0)], 0.01)[-10:] == ["still"] * 10
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.005,) * 3,
     )
     models = _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
     assert models[:11] == ["nominal"] * 11 and models[11:] == ["lively"] * 9
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.01,) * 3,
     )
     models = _drive_slips(est, [(0.01 * k, 1.0) for k in range(30)], 0.01)
     assert not {"nominal", "still"} & set(models[-20:])
@@ -162,7 +187,12 @@ def _first_fix_model(dx: float, dy: float) -> str:
     """The model handed out after one fix, told 10 mm, that lies (dx, dy) m off the
     odometry's pose after 3 s straight ahead at 0.5 m/s (no fix before)."""
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.01,) * 3,
     )
     for k in range(1, 301):
         est.updateWithTime(k * 0.01, Rotation2d(0.0), _wp(0.005 * k))
@@ -189,7 +219,12 @@ def _kappa_resets_at_10_hz(seed: int = 3) -> int:
     factor resets of the model handed out."""
     rng = np.random.default_rng(seed)
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.01,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.01,) * 3,
     )
     for k in range(1, 1501):
         t = 0.02 * k
@@ -206,7 +241,7 @@ def test_a_10_hz_camera_does_not_reset_the_learned_slip_by_chance(monkeypatch) -
     import mecanum.wpilib as dropin
 
     assert _kappa_resets_at_10_hz() == 0
-    monkeypatch.setattr(dropin, "change_threshold", lambda base, age: base)
+    monkeypatch.setattr(dropin, "CHANGE_PERIOD_S", 1e-9)  # false alarms per fix
     assert _kappa_resets_at_10_hz() >= 2
 
 
@@ -339,7 +374,12 @@ def test_a_fix_between_loop_samples_is_compared_with_the_pose_at_its_capture() -
     # where the true x is 2·t. Read as the pose of the sample before it, it would be 14 mm of
     # error; taken at its own time it agrees with the (exact) odometry.
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.005,) * 3,
     )
     for i in range(1, 101):
         t = 0.02 * i
@@ -398,7 +438,12 @@ def _weave_with_camera(t, pose, wheels, seed: int, outliers: float = 0.0):
     model handed out, the estimator)."""
     rng = np.random.default_rng(seed)
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.03, 0.03, 0.006)
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.03, 0.03, 0.006),
     )
     fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]  # (arrival, capture)
     err, models = [], []
@@ -488,12 +533,13 @@ def test_vision_std_devs_are_kept_from_now_on_and_across_resets() -> None:
     est.setVisionMeasurementStdDevs((0.3, 0.5, 0.2))
     est.resetPosition(Rotation2d(0.0), _wp(0.0), Pose2d())
     for model in est._models.values():
-        assert model.cfg[0]["r_xy"] == pytest.approx(0.16)  # ((0.3 + 0.5) / 2)²
+        assert model.cfg[0]["r_x"] == pytest.approx(0.09)  # x and y each their own
+        assert model.cfg[0]["r_y"] == pytest.approx(0.25)
         assert model.cfg[0]["r_heading"] == pytest.approx(0.04)
     est.updateWithTime(0.02, Rotation2d(0.0), _wp(0.0))
     est.addVisionMeasurement(Pose2d(), 0.02, (0.01, 0.01, 0.01))  # WPILib's: from now on
     est.resetPose(Pose2d())
-    assert est._est.cfg[0]["r_xy"] == pytest.approx(1e-4)
+    assert est._est.cfg[0]["r_x"] == est._est.cfg[0]["r_y"] == pytest.approx(1e-4)
     with pytest.raises(MecanumError, match="visionMeasurementStdDevs"):
         est.setVisionMeasurementStdDevs((0.1, -1.0, 0.1))
     with pytest.raises(MecanumError, match="translation"):
@@ -528,7 +574,12 @@ def test_a_floor_that_starts_slipping_hard_is_learned_not_re_anchored_for_good()
     # the estimate 150-300 mm off at every fix); the growth between the two agreeing fixes
     # now widens the factors' variance to cover it, and the next fix teaches kappa = 0.7.
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.005,) * 3
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.005,) * 3,
     )
     _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
     np.testing.assert_allclose(est.kappa, 0.7, atol=0.01)
@@ -541,7 +592,12 @@ def test_a_huge_standard_deviation_ignores_that_component_instead_of_the_fix() -
     # fix is used for its position (it was dropped as bad: every fix, for such a program),
     # its heading ignored; the same given to the constructor or to setVisionMeasurementStdDevs
     est = SlipAwareMecanumDrivePoseEstimator(
-        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), visionMeasurementStdDevs=(0.7, 0.7, 9999999)
+        KIN,
+        Rotation2d(0.0),
+        _wp(0.0),
+        Pose2d(),
+        stateStdDevs=None,
+        visionMeasurementStdDevs=(0.7, 0.7, 9999999),
     )
     est.setVisionMeasurementStdDevs((0.05, 0.05, 9999999))
     est.updateWithTime(0.02, Rotation2d(0.0), _wp(0.0))

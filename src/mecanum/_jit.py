@@ -159,6 +159,41 @@ def typeof(value):
     return _numba.typeof(value)
 
 
+def compile_for(func, args: tuple) -> bool:
+    """Compile (or load from the cache) the specialisation of the compiled ``func`` for
+    arguments like ``args``, without running it. Returns True when it had to be compiled
+    (it was not cached), False when it was loaded, already there, or on the Python
+    backend."""
+    if not COMPILED:
+        return False
+    sig = tuple(_numba.typeof(a) for a in args)
+    if sig in func.overloads:
+        return False
+    before = sum(func.stats.cache_misses.values())
+    func.compile(sig)
+    return sum(func.stats.cache_misses.values()) > before
+
+
+def warm(what: str, calls, stream=None) -> float:
+    """Compile every ``(func, args)`` of ``calls`` (:func:`compile_for`); when any had to be
+    compiled, say so on ``stream`` (default stderr) in one line with the time it took.
+    Returns the seconds spent."""
+    import sys
+    import time
+
+    t0 = time.perf_counter()
+    fresh = [compile_for(f, a) for f, a in calls]
+    dt = time.perf_counter() - t0
+    if any(fresh):
+        print(
+            f"mecanum: compiled {what} in {dt:.1f} s (once per installation; "
+            f"'mecanum precompile' does it ahead of time)",
+            file=sys.stderr if stream is None else stream,
+            flush=True,
+        )
+    return dt
+
+
 def cache_is_warm() -> bool:
     """Whether the kernels of this installation are already compiled and cached (or run
     as Python): False means the next simulation compiles them first (~15-25 s, once)."""

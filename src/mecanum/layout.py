@@ -38,6 +38,13 @@ def new_record(dtype: np.dtype) -> np.ndarray:
     return rec if COMPILED else rec.view(PyRecord)
 
 
+def new_records(dtype: np.dtype, n: int) -> np.ndarray:
+    """``n`` zeroed records in one structured array of shape (n,) (a :class:`PyRecord` on
+    the Python backend, as :func:`new_record`)."""
+    rec = np.zeros(n, dtype=dtype)
+    return rec if COMPILED else rec.view(PyRecord)
+
+
 class PyRecord(np.ndarray):
     """A record array for the kernels on the Python backend: ``rec.field`` and
     ``rec["field"]`` are the field's array (a :class:`PyRecord` again where the field is a

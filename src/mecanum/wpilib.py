@@ -97,24 +97,22 @@ import numpy as np
 from . import _checks
 from ._checks import pose_in_range
 from .errors import MecanumError
-from .estimation.kalman import (
-    NX,
-    KRow,
-    capture_offset,
-    change_threshold,
-    kalman_encoder,
-    kalman_estimate,
-    kalman_fix,
-    kalman_heading,
-    log_likelihood,
-    make_kalman,
-    score_fade,
+from .estimation.bank import (
+    Bank,
+    bank_fix,
+    bank_hand_out,
+    bank_sample,
+    bank_update,
+    fix_ok,
+    model_view,
+    new_bank,
+    set_std_devs,
+    warm_args,
 )
-from .estimation.ring import ring_at_or_before, ring_interpolate, ring_slot
+from .estimation.kalman import Kalman, make_kalman
 from .estimation.wpilib import wpimath_modules
-from .geometry import wrap_angle
 from .kinematics import jacobian_pinv
-from .layout import FIX_SIZE, put_fix, record_dict
+from .layout import record_dict
 from .params import KalmanParams, VehicleParams
 
 _COMMON = {
@@ -166,6 +164,12 @@ and fixes, after the first fix, mean of camera seeds 0-19 / 20-39): varying slip
 16.58 mm -> 14.60 / 16.28; no slip 1.62 / 1.12 mm unchanged, constant slip unchanged on
 seeds 0-4, 10-14 and 20-39 (at a bar of 6: varying 14.38, no slip 2.08 on seeds 0-19)."""
 
+CHANGE_PERIOD_S = 3.0
+"""The change detector's false alarms (``change_chi2``'s 1 % of consistent fixes) are
+counted per this time of fixes, s, not per fix
+(:func:`~mecanum.estimation.kalman.change_threshold`): at 1 % per fix a 10 Hz camera reset
+the learned factors a few times a run."""
+
 FORGETTING = KalmanParams.model_forgetting
 """Weight of a model's past log-likelihood after 3 s of time: the Kalman filter's own
 ``model_forgetting`` and ``FORGETTING_PERIOD_S`` (0.8: with a fix every 3 s, the last ~5
@@ -173,15 +177,23 @@ count; :func:`~mecanum.estimation.kalman.score_fade`)."""
 
 
 class SlipAwareMecanumDrivePoseEstimator:
-    """WPILib's ``MecanumDrivePoseEstimator`` interface on the slip-learning Kalman filter.
+    """WPILib's ``MecanumDrivePoseEstimator`` interface on a bank of slip-learning Kalman
+    filters (:mod:`mecanum.estimation.bank`).
 
-    ``visionMeasurementStdDevs`` are the fixes' standard deviations (x m, y m, heading rad;
-    x and y averaged); ``stateStdDevs`` is accepted for WPILib compatibility but not used:
-    the filter's odometry noise grows with wheel travel and is set by ``kalman``
-    (:class:`~mecanum.params.KalmanParams`, ``travel_noise`` in m per sqrt(m) here);
-    ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive. Without
-    ``kalman`` the four models of :data:`MODELS` run and the most likely one is handed out
-    (:attr:`model`; by a lead of :data:`MARGIN`); with it, that one filter.
+    ``stateStdDevs`` (x m, y m, heading rad) mean what they mean in WPILib, the trust in the
+    odometry: at a fix each model's pose variance is at least stateStdDev x visionStdDev per
+    axis (the covariance for which the filter's gain is WPILib's steady-state gain
+    q / (q + sqrt(q r))), on top of what the filter knows of its own drift (its travel
+    noise, ``kalman``'s ``travel_noise`` in m per sqrt(m) here). ``stateStdDevs=None`` (an
+    extension) leaves the filters' own odometry model alone. ``visionMeasurementStdDevs``
+    are the fixes' standard deviations, x, y and heading each its own (per measurement
+    too: ``addVisionMeasurement(pose, t, stdDevs)``, which, as in WPILib, stay from then
+    on). ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive.
+    Without ``kalman`` the four models of :data:`MODELS` run and the most likely one is
+    handed out (:attr:`model`; by a lead of :data:`MARGIN`); with it, that one filter.
+
+    Every kernel is compiled (or loaded from the cache) when the estimator is constructed
+    (``warmup=False`` defers it to :meth:`warmup`), so no update or fix compiles.
     """
 
     def __init__(
@@ -196,8 +208,11 @@ class SlipAwareMecanumDrivePoseEstimator:
         gyro_std: float = 0.002,
         history_s: float = 1.5,
         kalman: KalmanParams | None = None,
+        warmup: bool = True,
     ) -> None:
         self._geo = wpimath_modules("SlipAwareMecanumDrivePoseEstimator")[1]
+        self._Pose2d = self._geo.Pose2d
+        self._Rotation2d = self._geo.Rotation2d
         try:
             fl = kinematics.getFrontLeft()
             corners = (
@@ -215,22 +230,33 @@ class SlipAwareMecanumDrivePoseEstimator:
                 raise MecanumError(f"kinematics: {name}: expected a symmetric layout (±L, ±l)")
         self._vehicle = VehicleParams(half_wheelbase=L, half_track=l, wheel_radius=1.0)
         self._jp = jacobian_pinv(self._vehicle)  # R_w = 1: wheel positions are metres
-        _std_devs("stateStdDevs", stateStdDevs)  # not used (see above), but checked
-        sv = _std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs)
-        sigmas = _sigmas(sv)
+        self._state_std = (
+            None if stateStdDevs is None else _std_devs("stateStdDevs", stateStdDevs)
+        )
+        self._vision_std = _std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs)
         if kalman is not None and not isinstance(kalman, KalmanParams):
             raise MecanumError(f"kalman: expected a KalmanParams, got {_checks.show(kalman)}")
         if kalman is not None:
             bases = {"given": kalman}
         else:
             bases = {name: KalmanParams(**o) for name, o in MODELS.items()}
-        self._params = {name: replace(b, **sigmas) for name, b in bases.items()}
+        sig = _sigmas(self._vision_std)
+        self._params = {name: replace(b, **sig) for name, b in bases.items()}
+        self._names = tuple(self._params)
         self._gyro_var = _checks.bounded("gyro_std", gyro_std, 1e-9, 10.0, "rad") ** 2
         self._history = _checks.bounded("history_s", history_s, 1e-3, 3600.0, "s")
-        self._fix = np.zeros(FIX_SIZE)
-        self._out = np.zeros(3)
-        self._bad = {"bad_samples": 0, "bad_fixes": 0}
+        self._bank: Bank | None = None
         self.resetPosition(gyroAngle, wheelPositions, initialPose)
+        if warmup:
+            self.warmup()
+
+    def warmup(self) -> float:
+        """Compile (or load from the cache) every kernel the estimator calls; returns the
+        seconds it took. One line on stderr when something had to be compiled."""
+        from . import _jit
+
+        calls = list(warm_args(self._bank, self._jp).values())
+        return _jit.warm("the drop-in's kernels", calls)
 
     @staticmethod
     def _positions(wp) -> np.ndarray:
@@ -240,6 +266,11 @@ class SlipAwareMecanumDrivePoseEstimator:
             raise MecanumError(
                 f"wheelPositions: expected a MecanumDriveWheelPositions, got {_checks.show(wp)}"
             ) from None
+
+    @property
+    def _raw(self) -> tuple[float, np.ndarray]:
+        h = self._bank.head[0]
+        return float(h["raw_gyro"]), np.array(h["raw_wheels"])
 
     def resetPosition(self, gyroAngle, wheelPositions, pose) -> None:
         """Start again at ``pose`` with these gyro and wheel readings (learned kappa kept).
@@ -267,33 +298,50 @@ class SlipAwareMecanumDrivePoseEstimator:
             raise MecanumError(
                 f"translation: expected a Translation2d, got {_checks.show(translation)}"
             ) from None
-        self._reset(*self._raw, _checked_pose((x, y, float(self._pose_of(self._est)[2]))))
+        self._reset(*self._raw, _checked_pose((x, y, float(self._out[2]))))
 
     def resetRotation(self, rotation) -> None:
         """Turn the estimate to ``rotation`` (a ``Rotation2d``), position kept."""
         r = _radians("rotation", rotation)
-        p = self._pose_of(self._est)
+        p = self._out
         self._reset(*self._raw, _checked_pose((float(p[0]), float(p[1]), r)))
 
     def _reset(self, gyro: float, wheels: np.ndarray, p0: tuple[float, float, float]) -> None:
-        """Every model restarts at p0 with these raw gyro (rad) and wheel (m) readings."""
-        old = getattr(self, "_models", None)
-        self._raw = (gyro, wheels.copy())
-        self._models = {}
-        for name, params in self._params.items():
-            est = make_kalman(params, 1.0, 1e-3, self._history, p0, wheels)
-            if old is not None:  # what each model learned survives the reset
-                est.state[0]["x"][3:7] = old[name].state[0]["x"][3:7]
-            self._models[name] = est
-        if old is None:
-            self._score = dict.fromkeys(self._params, 0.0)
-            self._scored = False  # no fix scored yet (kept across resets, as the scores)
-            self._active = next(iter(self._params))
-        self._last_fix_t = -math.inf  # the filter's clock restarts
-        self._est = self._models[self._active]
-        self._gyro0 = gyro - p0[2]
-        self._t: float | None = None
-        self._off_clock = 0  # samples in a row off the clock (behind it, or far ahead)
+        """Every model restarts at p0 with these raw gyro (rad) and wheel (m) readings; what
+        each model learned (its factors), the scores, the model handed out and the
+        bad-input counts survive."""
+        old = self._bank
+        filters = [
+            make_kalman(params, 1.0, 1e-3, self._history, p0, wheels)
+            for params in self._params.values()
+        ]
+        if old is not None:
+            for m, f in enumerate(filters):
+                f.state[0]["x"][3:7] = old.models["state"][m]["x"][3:7]
+        bank = new_bank(filters)
+        h = bank.head[0]
+        if old is not None:
+            oh = old.head[0]
+            for name in ("active", "scored", "score", "bad_samples", "bad_fixes"):
+                h[name] = oh[name]
+        h["margin"] = MARGIN
+        h["first_fix_chi2"] = FIRST_FIX_CHI2
+        h["forgetting"] = FORGETTING
+        h["change_period"] = CHANGE_PERIOD_S
+        h["max_step"] = MAX_STEP_S
+        h["rebase_samples"] = REBASE_SAMPLES
+        h["nominal_step"] = NOMINAL_STEP_S
+        h["wheel_bound"] = WHEEL_BOUND
+        h["gyro0"] = gyro - p0[2]
+        h["gyro_var"] = self._gyro_var
+        h["raw_gyro"] = gyro
+        h["raw_wheels"] = wheels
+        h["change_base"][: len(filters)] = [p.change_chi2 for p in self._params.values()]
+        self._bank = bank
+        self._arrays = (bank.models, bank.ring_t, bank.ring_v, bank.ring_idx, bank.head)
+        self._out = h["out"]
+        self._set_std_devs(self._vision_std)
+        bank_hand_out(*self._arrays)
 
     def updateWithTime(self, currentTime: float, gyroAngle, wheelPositions):
         """One odometry sample at ``currentTime`` s: returns the estimated ``Pose2d``.
@@ -301,34 +349,23 @@ class SlipAwareMecanumDrivePoseEstimator:
         A sample not after the last one, or more than :data:`MAX_STEP_S` after it, is
         dropped and counted (``bad_samples``); after :data:`REBASE_SAMPLES` such samples in a
         row the clock is taken as reset and the filter goes on from the new time base (one
-        timestamp of 1e300 froze the estimate for good)."""
-        t = _time("currentTime", currentTime)
-        wheels = self._positions(wheelPositions)
-        heading = _radians("gyroAngle", gyroAngle) - self._gyro0
-        if not (np.isfinite(t) and _wheels_ok(wheels)):
-            # a sample that cannot be placed: skipped (the next good one carries the motion)
-            self._bad["bad_samples"] += 1
-            return self.getEstimatedPosition()
-        if self._t is not None and not self._t < t <= self._t + MAX_STEP_S:
-            self._off_clock += 1
-            self._bad["bad_samples"] += 1
-            if self._off_clock < REBASE_SAMPLES:
-                return self.getEstimatedPosition()
-            # the clock was reset (or jumped for good): the filter's time goes on from here
-            self._t0 += t - self._t - NOMINAL_STEP_S
-        self._off_clock = 0
-        if self._t is None:
-            self._t0 = t
-        self._t = t
-        gyro_ok = bool(np.isfinite(heading) and abs(heading) <= _checks.HEADING_BOUND)
-        if not gyro_ok:  # the wheels still count; the heading measurement is missing
-            self._bad["bad_samples"] += 1
-        self._raw = (heading + self._gyro0 if gyro_ok else self._raw[0], wheels)
-        for est in self._models.values():
-            kalman_encoder(est, self._jp, t - self._t0 + 1e-3, wheels)
-            if gyro_ok:
-                kalman_heading(est, heading, self._gyro_var)
-        return self.getEstimatedPosition()
+        timestamp of 1e300 froze the estimate for good). A non-finite wheel position is a
+        dropped sample, a non-finite gyro a missing heading measurement (both counted)."""
+        t = currentTime if type(currentTime) is float else _time("currentTime", currentTime)
+        try:
+            fl = float(wheelPositions.frontLeft)
+            fr = float(wheelPositions.frontRight)
+            rl = float(wheelPositions.rearLeft)
+            rr = float(wheelPositions.rearRight)
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            raise MecanumError(
+                "wheelPositions: expected a MecanumDriveWheelPositions, got "
+                + _checks.show(wheelPositions)
+            ) from None
+        _, x, y, h = bank_update(
+            *self._arrays, self._jp, t, fl, fr, rl, rr, _radians("gyroAngle", gyroAngle)
+        )
+        return self._Pose2d(x, y, self._Rotation2d(h))
 
     def update(self, gyroAngle, wheelPositions):
         """:meth:`updateWithTime` now, on the robot's clock: robotpy's
@@ -343,69 +380,48 @@ class SlipAwareMecanumDrivePoseEstimator:
         """A fix of the pose taken at ``timestamp`` s (same clock as the updates). A fix
         with a non-finite or out-of-range pose or timestamp, or standard deviations that are
         not finite and positive, is dropped and counted (``bad_fixes``): one such fix made
-        the estimate NaN for good. Standard deviations beyond the filter's range
-        (:data:`SIGMA_XY_MAX`, :data:`SIGMA_HEADING_MAX`) are taken as its top: robot code
-        that gives the heading 9999999 to ignore the camera's heading is followed."""
-        z = np.array(_pose_tuple("visionRobotPose", visionRobotPose))
-        ts = _time("timestamp", timestamp)
-        s = None if stdDevs is None else _std_devs("stdDevs", stdDevs, strict=False)
-        if not (
-            pose_in_range(z)
-            and np.isfinite(ts)
-            and (s is None or all(np.isfinite(v) and 0 < v for v in s))
-        ):
-            self._bad["bad_fixes"] += 1
-            return
-        if s is not None:  # WPILib's: they stay the vision standard deviations from now on
+        the estimate NaN for good. ``stdDevs`` (x m, y m, heading rad), as in WPILib, are
+        the vision standard deviations from this fix on. Standard deviations beyond the
+        filter's range (:data:`SIGMA_XY_MAX`, :data:`SIGMA_HEADING_MAX`) are taken as its
+        top: robot code that gives the heading 9999999 to ignore the camera's heading is
+        followed."""
+        x, y, th = _pose_tuple("visionRobotPose", visionRobotPose)
+        ts = timestamp if type(timestamp) is float else _time("timestamp", timestamp)
+        if stdDevs is not None:
+            s = _std_devs("stdDevs", stdDevs, strict=False)
+            if not (fix_ok(x, y, th, ts) and all(math.isfinite(v) and 0 < v for v in s)):
+                self._bank.head[0]["bad_fixes"] += 1
+                return
             self._set_std_devs(s)
-        if self._t is None:  # before the first update: no time base yet
-            self._bad["bad_fixes"] += 1
-            return
-        t = ts - self._t0 + 1e-3
-        put_fix(self._fix, t, *z)
-        # the past fades by FORGETTING per 3 s of time, not per fix: at 10
-        # fixes a second a fade per fix would leave half a second of memory, and chance
-        # leads of a few fixes would hand out a learner on a floor that does not slip
-        age = t - self._last_fix_t
-        fade = score_fade(FORGETTING, age)
-        self._last_fix_t = max(t, self._last_fix_t)
-        scored = {name: _log_likelihood(est, t, z) for name, est in self._models.items()}
-        for name, est in self._models.items():
-            est.cfg[0]["change_chi2"] = change_threshold(self._params[name].change_chi2, age)
-        verdict = {name: kalman_fix(est, self._jp, self._fix) for name, est in self._models.items()}
-        # a fix the model handed out refused (an outlier, until fixes agree it is not)
-        # scores each model with its distance counted up to the gate only: it votes by the
-        # models' spread, not for the widest; one it used counts whole
-        refused = verdict[self._active] == 1
-        for name, ll in scored.items():
-            if ll is not None:
-                self._score[name] = fade * self._score[name] + ll[1 if refused else 0]
-        best = max(self._score, key=self._score.__getitem__)
-        margin = MARGIN
-        if not self._scored and scored[self._active] is not None:
-            self._scored = True
-            # the first fix has no past to weigh: one the model handed out (the nominal)
-            # predicted poorly hands out the likelier model without the margin
-            if scored[self._active][2] > FIRST_FIX_CHI2:
-                margin = 0.0
-        if best != self._active and self._score[best] > self._score[self._active] + margin:
-            # hand the difference to the new model's output smoothing
-            before = self._pose_of(self._est)
-            self._active, self._est = best, self._models[best]
-            self._est.state[0]["out"] += before - self._pose_of(self._est)
+        bank_fix(*self._arrays, self._jp, x, y, th, ts)
 
     def setVisionMeasurementStdDevs(self, visionMeasurementStdDevs) -> None:
-        """The fixes' standard deviations from now on (x m, y m, heading rad; x and y
-        averaged), as WPILib's; kept across resets."""
+        """The fixes' standard deviations from now on (x m, y m, heading rad), as WPILib's;
+        kept across resets."""
         self._set_std_devs(_std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs))
 
     def _set_std_devs(self, s: list[float]) -> None:
-        sig = _sigmas(s)
-        self._params = {name: replace(p, **sig) for name, p in self._params.items()}
-        for est in self._models.values():
-            cfg = est.cfg[0]
-            cfg["r_xy"] = sig["fix_sigma_xy"] ** 2
-            cfg["r_heading"] = sig["fix_sigma_heading"] ** 2
+        self._vision_std = list(s)
+        set_std_devs(
+            self._bank.models,
+            len(self._params),
+            float(s[0]),
+            float(s[1]),
+            float(s[2]),
+            SIGMA_XY_MAX,
+            SIGMA_HEADING_MAX,
+            self._pose_floor(s),
+        )
+
+    def _pose_floor(self, s: list[float]) -> np.ndarray:
+        """stateStdDev x visionStdDev per axis (m², m², rad²; the vision ones clamped as
+        the filter takes them), or zeros without ``stateStdDevs``."""
+        if self._state_std is None:
+            return np.zeros(3)
+        top = (SIGMA_XY_MAX, SIGMA_XY_MAX, SIGMA_HEADING_MAX)
+        return np.array(
+            [q * min(max(v, 1e-9), m) for q, v, m in zip(self._state_std, s, top, strict=True)]
+        )
 
     def sampleAt(self, timestamp: float):
         """The estimated ``Pose2d`` at ``timestamp`` s (the updates' clock), as WPILib's:
@@ -413,26 +429,30 @@ class SlipAwareMecanumDrivePoseEstimator:
         between the updates around it and clamped to the history kept; at or after the last
         update, :meth:`getEstimatedPosition`. None before the first update since a reset."""
         ts = _time("timestamp", timestamp)
-        if self._t is None or not np.isfinite(ts):
+        h = self._bank.head[0]
+        if not h["started"] or not np.isfinite(ts):
             return None
-        if ts >= self._t:
+        if ts >= h["t"]:
             return self.getEstimatedPosition()
-        ring = self._est.ring
-        row = np.empty(ring.v.shape[1])
-        ring_interpolate(ring, ts - self._t0 + 1e-3, row)
-        x, y, h = (float(v) for v in row[KRow.X : KRow.X + 3])
-        g = self._geo
-        return g.Pose2d(x, y, g.Rotation2d(h))
-
-    def _pose_of(self, est) -> np.ndarray:
-        kalman_estimate(est, self._out)
-        return self._out.copy()
+        found, x, y, th = bank_sample(*self._arrays[1:], ts)
+        if not found:  # pragma: no cover - started implies a history row
+            return None
+        return self._Pose2d(x, y, self._Rotation2d(th))
 
     def getEstimatedPosition(self):
         """The estimated ``Pose2d`` (metres, heading as a ``Rotation2d``)."""
-        kalman_estimate(self._est, self._out)
-        g = self._geo
-        return g.Pose2d(float(self._out[0]), float(self._out[1]), g.Rotation2d(float(self._out[2])))
+        o = self._out
+        return self._Pose2d(float(o[0]), float(o[1]), self._Rotation2d(float(o[2])))
+
+    @property
+    def _models(self) -> dict[str, Kalman]:
+        """Each model's filter record, by name (views into the bank)."""
+        return {name: model_view(self._bank, m) for m, name in enumerate(self._names)}
+
+    @property
+    def _est(self) -> Kalman:
+        """The filter record of the model handed out (views into the bank)."""
+        return model_view(self._bank, int(self._bank.head[0]["active"]))
 
     @property
     def kappa(self) -> np.ndarray:
@@ -444,13 +464,15 @@ class SlipAwareMecanumDrivePoseEstimator:
         """Fixes used, refused by the gate, too late for the history, ... (of the model
         handed out), and the samples and fixes dropped as bad input (``bad_samples``,
         ``bad_fixes``)."""
-        return {**record_dict(self._est.counters), **self._bad}
+        h = self._bank.head[0]
+        bad = {"bad_samples": int(h["bad_samples"]), "bad_fixes": int(h["bad_fixes"])}
+        return {**record_dict(self._est.counters), **bad}
 
     @property
     def model(self) -> str:
         """The model handed out: ``"nominal"``, ``"still"``, ``"steady"`` or ``"lively"``
         (:data:`MODELS`), or ``"given"`` with ``kalman=``."""
-        return self._active
+        return self._names[int(self._bank.head[0]["active"])]
 
 
 WHEEL_BOUND = 1e9
@@ -477,7 +499,9 @@ camera's heading", is taken as this (it was a dropped fix: every fix, for such a
 
 def _sigmas(s: list[float]) -> dict[str, float]:
     """The filter's fix_sigma_xy and fix_sigma_heading for standard deviations s (x m, y m,
-    heading rad; x and y averaged), each clamped into the filter's range."""
+    heading rad; x and y averaged), each clamped into the filter's range: the parameters a
+    model is made from (each model's x and y variances are then set apart,
+    :func:`~mecanum.estimation.bank.set_std_devs`)."""
     xy = min(max(0.5 * (s[0] + s[1]), 1e-9), SIGMA_XY_MAX)
     return {"fix_sigma_xy": xy, "fix_sigma_heading": min(max(s[2], 1e-9), SIGMA_HEADING_MAX)}
 
@@ -544,33 +568,6 @@ def _std_devs(name: str, value: object, strict: bool = True) -> list[float]:
 
 def _wheels_ok(w: np.ndarray) -> bool:
     return bool(np.isfinite(w).all() and (np.abs(w) <= WHEEL_BOUND).all())
-
-
-def _log_likelihood(est, t: float, z: np.ndarray) -> tuple[float, float, float] | None:
-    """(log N(z; x, P_pose + R), the same with the squared distance counted only up to the
-    filter's gate, the squared distance) of the fix z (3,) at capture time t under the
-    filter's state at t (the history row at or before t, moved on to t; up to a constant:
-    the filter's own, :func:`~mecanum.estimation.kalman.log_likelihood`), or None when t is
-    outside its history."""
-    ring = est.ring
-    j = ring_at_or_before(ring, t)
-    if j < 0:
-        return None
-    row = ring.v[ring_slot(ring, j)]
-    p = row[KRow.P : KRow.P + NX * NX].reshape(NX, NX).copy()
-    off = np.zeros(3)
-    capture_offset(ring, j, t, KRow.X, off)  # the motion from the row to t
-    nu = z - off - row[KRow.X : KRow.X + 3]
-    nu[2] = wrap_angle(float(nu[2]))
-    sinv = np.empty((3, 3))
-    ll = log_likelihood(est.cfg[0], p, nu, np.empty((3, 3)), sinv)
-    if ll <= -1e299:
-        return None
-    # counted up to the gate, a fix beyond it scores as the gate's edge: an outlier every
-    # model misses scores the models by their spread alone, and one that only the vaguer
-    # models explain still gives them the lead
-    d2 = float(nu @ sinv @ nu)
-    return float(ll), float(ll) + 0.5 * max(0.0, d2 - float(est.cfg[0]["gate_chi2"])), d2
 
 
 __all__ = ["SlipAwareMecanumDrivePoseEstimator"]

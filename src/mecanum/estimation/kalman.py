@@ -179,8 +179,11 @@ KALMAN_CONFIG_DTYPE = record_dtype(
         ("q_travel", np.float64),  # rad² per rad of wheel travel
         ("q_kappa", np.float64),  # per m of wheel surface travel
         ("wheel_radius", np.float64),  # m
-        ("r_xy", np.float64),  # m²
+        ("r_xy", np.float64),  # m²: the mean of r_x and r_y (the doubt test's)
+        ("r_x", np.float64),  # m²: a fix's variance in world x
+        ("r_y", np.float64),  # m²: in world y
         ("r_heading", np.float64),  # rad²
+        ("pose_floor", np.float64, (3,)),  # m², m², rad²: P_pose's least diagonal at a fix
         ("gate_chi2", np.float64),
         ("gate_drift", np.float64),
         ("max_rejections", np.int64),
@@ -303,22 +306,55 @@ def kappa_length(params: KalmanParams) -> float:
     return max(ell, 2.0 * var0 / params.kappa_walk**2)
 
 
-def change_threshold(base: float, age: float) -> float:
+@njit
+def chi2_sf_3(x):
+    """P(chi^2 with 3 degrees of freedom > x), in closed form:
+    erfc(sqrt(x/2)) + sqrt(2x/pi)·exp(-x/2) (1 for x <= 0)."""
+    if not x > 0.0:
+        return 1.0
+    return math.erfc(math.sqrt(0.5 * x)) + math.sqrt(2.0 * x / math.pi) * math.exp(-0.5 * x)
+
+
+@njit
+def chi2_isf_3(p):
+    """The x with P(chi^2 with 3 dof > x) = p (0 < p < 1): Newton's method on the log of
+    the tail from a bracketing bisection start, to about 1e-13 relative."""
+    lo, hi = 0.0, 1.0
+    while chi2_sf_3(hi) > p:
+        hi *= 2.0
+    for _ in range(60):  # bisection to a few per cent
+        mid = 0.5 * (lo + hi)
+        if chi2_sf_3(mid) > p:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-3 * hi:
+            break
+    x = 0.5 * (lo + hi)
+    target = math.log(p)
+    for _ in range(50):
+        q = chi2_sf_3(x)
+        pdf = math.sqrt(x / (2.0 * math.pi)) * math.exp(-0.5 * x)
+        step = (math.log(q) - target) * q / pdf  # d(log q)/dx = -pdf / q
+        x_new = min(max(x + step, lo), hi)
+        if abs(x_new - x) <= 1e-14 * x:
+            return x_new
+        x = x_new
+    return x
+
+
+@njit
+def change_threshold(base, age):
     """The change detector's squared-distance bar (3 dof) for a fix ``age`` s after the
     last one: the false alarms of ``base`` (``change_chi2``, 11.34: 1 % of consistent
-    fixes) per :data:`FORGETTING_PERIOD_S` of fixes, not per fix (at ``age`` >= 3 s,
-    ``base`` itself). At 1 % per fix a 10 Hz camera reset the learned factors a few times
-    a run (the robotpy drop-in, ``benchmarks/bench_dropin.py --loop 0.02 --fix-period
-    0.1``, 10 mm fixes, camera seeds 10-19: constant slip 3.92 -> 3.04 mm, varying 4.63 ->
-    4.38 mm after the first fix; at a fix every 3 s nothing changes). The filter built for
-    a scenario takes it at the camera's period (:func:`make_kalman`), the drop-in at each
-    fix's age."""
-    from scipy.special import chdtrc, chdtri  # the chi2 tail and its inverse
-
+    fixes) per :data:`FORGETTING_PERIOD_S` of fixes, not per fix: the chi2 (3 dof) quantile
+    of sf(base)·age/3 s; at ``age`` >= 3 s ``base`` itself. At 1 % per fix a 10 Hz camera
+    reset the learned factors a few times a run. The filter built for a scenario takes it
+    at the camera's period (:func:`make_kalman`), the drop-in's bank at each fix's age."""
     rate = max(age, 1e-3) / FORGETTING_PERIOD_S
     if not rate < 1.0:
-        return float(base)
-    return float(chdtri(3, chdtrc(3, base) * rate))
+        return base
+    return chi2_isf_3(chi2_sf_3(base) * rate)
 
 
 def make_kalman(
@@ -345,12 +381,14 @@ def make_kalman(
     c["wheel_radius"] = float(wheel_radius)
     sig_xy, sig_th = params.fix_sigma_xy, params.fix_sigma_heading
     c["r_xy"] = (KALMAN_FIX_SIGMA_MIN[0] if sig_xy is None else sig_xy) ** 2
+    c["r_x"] = c["r_xy"]
+    c["r_y"] = c["r_xy"]
     c["r_heading"] = (KALMAN_FIX_SIGMA_MIN[1] if sig_th is None else sig_th) ** 2
     c["gate_chi2"] = params.gate_chi2
     c["gate_drift"] = params.gate_drift
     c["max_rejections"] = params.max_rejections
     change = params.change_chi2
-    c["change_chi2"] = change if fix_period is None else change_threshold(change, fix_period)
+    c["change_chi2"] = change if fix_period is None else change_threshold(change, float(fix_period))
     c["kappa_var0"] = params.kappa_initial_std**2
     c["kappa_common_var0"] = params.kappa_common_std**2
     c["q_lateral"] = params.lateral_walk**2
@@ -592,6 +630,7 @@ def kalman_fix(est, jp_r, rec):
     k0 = ring_slot(ring, j)
     xc, pc, nu, s, sinv, ph, gain, ikh = st.xc, st.pc, st.nu, st.s3, st.sinv, st.ph, st.gain, st.ikh
     _load(ring, k0, xc, pc)
+    floor_pose(cfg, pc)
     # the fix taken back to the row's time (by the estimate's own motion to its capture)
     off, zc = st.off, st.zc
     capture_offset(ring, j, rec[Fix.T], KRow.X, off)
@@ -631,6 +670,7 @@ def kalman_fix(est, jp_r, rec):
         for r in range(3, NX):
             x0c[r] = st.x0[r]  # the nominal factors
         _load(ring, k0, x0c, p0c)
+        floor_pose(cfg, p0c)
         capture_offset(ring, j, rec[Fix.T], KRow.X0, off)
         nu0[0] = rec[Fix.X] - x0c[0] - off[0]
         nu0[1] = rec[Fix.Y] - x0c[1] - off[1]
@@ -830,7 +870,7 @@ def _apply_gain(cfg, x, p, nu, gain, ikh, fp):
     matmul_bt(fpn, ik, p)
     for r in range(n):
         for c in range(n):
-            p[r, c] += cfg.r_xy * (gain[r, 0] * gain[c, 0] + gain[r, 1] * gain[c, 1])
+            p[r, c] += cfg.r_x * gain[r, 0] * gain[c, 0] + cfg.r_y * gain[r, 1] * gain[c, 1]
             p[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
     symmetrize(p)
 
@@ -904,9 +944,19 @@ def _fix_cov(cfg, p, s):
     for r in range(3):
         for c in range(3):
             s[r, c] = p[r, c]
-    s[0, 0] += cfg.r_xy
-    s[1, 1] += cfg.r_xy
+    s[0, 0] += cfg.r_x
+    s[1, 1] += cfg.r_y
     s[2, 2] += cfg.r_heading
+
+
+@njit
+def floor_pose(cfg, p):
+    """Raise the pose variances of p (the filter's or the shadow's) to at least
+    ``pose_floor`` (a fix's view of the odometry: WPILib's state standard deviations,
+    :mod:`mecanum.wpilib`; 0 in the simulator, where nothing changes)."""
+    for i in range(3):
+        if p[i, i] < cfg.pose_floor[i]:
+            p[i, i] = cfg.pose_floor[i]
 
 
 @njit
