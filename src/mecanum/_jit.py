@@ -159,18 +159,30 @@ def typeof(value):
     return _numba.typeof(value)
 
 
+def _copied(value):
+    """``value`` with every array in it (inside tuples and named tuples too) copied."""
+    if hasattr(value, "copy") and hasattr(value, "dtype"):
+        return value.copy()
+    if isinstance(value, tuple):
+        items = [_copied(v) for v in value]
+        return type(value)(*items) if hasattr(value, "_fields") else tuple(items)
+    return value
+
+
 def compile_for(func, args: tuple) -> bool:
     """Compile (or load from the cache) the specialisation of the compiled ``func`` for
-    arguments like ``args``, without running it. Returns True when it had to be compiled
-    (it was not cached), False when it was loaded, already there, or on the Python
-    backend."""
+    arguments like ``args``, then call it once on copies of them (the state passed is
+    not touched): the dispatcher's first call types a structured array in Python, which
+    took milliseconds, so the caller's first real call would be slow. Returns True when it
+    had to be compiled (it was not cached), False when it was loaded, already there, or on
+    the Python backend (where nothing is called)."""
     if not COMPILED:
         return False
     sig = tuple(_numba.typeof(a) for a in args)
-    if sig in func.overloads:
-        return False
     before = sum(func.stats.cache_misses.values())
-    func.compile(sig)
+    if sig not in func.overloads:
+        func.compile(sig)
+    func(*_copied(args))
     return sum(func.stats.cache_misses.values()) > before
 
 

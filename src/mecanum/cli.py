@@ -160,6 +160,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- model
 
 
+def _cmd_precompile(args: argparse.Namespace) -> int:
+    from .precompile import precompile
+
+    precompile(args.scenario, simulator=args.simulator, say=lambda line: print(line, flush=True))
+    return EXIT_OK
+
+
 def _cmd_model(args: argparse.Namespace) -> int:
     from . import _checks, model_info
     from .params import RANGES, ServoParams, VehicleParams
@@ -345,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Print J, J+, M, the discretised A_d, B_d, the servo gains h, k, the "
         "closed-loop poles on the locked and free-wheel models, and the natural frequency, "
         "damping ratio and time constant of every pole (open loop and closed servo loop, both "
-        "models; python-control's damp) of the scenario's vehicle and servo (without a "
+        "models) of the scenario's vehicle and servo (without a "
         "scenario: the defaults).",
     )
     p.add_argument(
@@ -362,6 +369,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--json", action="store_true", help="the same content as one JSON document on stdout"
     )
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser(
+        "precompile",
+        help="compile the kernels ahead of time (the Controller, the drop-in, ...)",
+        description="Compile, or load from the kernel cache, the deployable Controller of "
+        "every compiled estimator and the robotpy drop-in (when robotpy-wpimath is "
+        "installed), so that the first run on this machine does not wait for the compiler. "
+        "Nothing to do where the kernels run as Python.",
+    )
+    p.add_argument(
+        "scenario",
+        nargs="*",
+        metavar="SCENARIO.toml",
+        help="scenario files whose own Controller and simulation to compile too",
+    )
+    p.add_argument(
+        "--simulator",
+        action="store_true",
+        help="also the simulator's loop of every compiled estimator (minutes)",
+    )
+    p.set_defaults(func=_cmd_precompile)
 
     p = sub.add_parser(
         "reproduce",

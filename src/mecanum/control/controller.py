@@ -27,6 +27,7 @@ from ..calibration import Calibration
 from ..errors import MecanumError
 from ..estimation import registry
 from ..estimation.family import (
+    _TRUTH,
     BLOB_PREFIX,
     EstimatorRecord,
     estimator_encoder,
@@ -37,6 +38,7 @@ from ..estimation.family import (
     estimator_truth,
     make_estimator,
 )
+from ..estimation.family import _kernels as _family_kernels
 from ..estimation.ring import Ring
 from ..faults import encoder_counts
 from ..kinematics import jacobian_pinv
@@ -278,6 +280,11 @@ class Controller:
     (:func:`mecanum.estimation.kalman.change_threshold`). ``history_s`` (s, 1e-3 to 3600,
     default 2): the span of encoder samples kept so that a late fix is applied at its
     capture time; a fix older than that is late (counted, not used).
+
+    Ready once constructed: the constructor compiles (or loads from the cache) every kernel
+    a tick, :attr:`kappa` or ``slip=`` calls (:meth:`warmup`; ``warmup=False`` defers it),
+    so no tick compiles. Where numba is not installed the same kernels run as Python
+    (:func:`mecanum.backend`).
     """
 
     def __init__(
@@ -297,6 +304,7 @@ class Controller:
         output: str = "torques",
         on_bad_input: str = "hold",
         max_bad_ticks: int = 100,
+        warmup: bool = True,
     ) -> None:
         if not isinstance(vehicle, VehicleParams):
             raise MecanumError(
@@ -383,6 +391,25 @@ class Controller:
         self._bad_run = 0
         self._extra = {"bad_samples": 0, "bad_fixes": 0}
         self._t0: float | None = None
+        if warmup:
+            self.warmup()
+
+    def warmup(self) -> float:
+        """Compile (or load from the cache) every kernel the controller calls, so that no
+        tick compiles; returns the seconds it took. One line on stderr when something had
+        to be compiled (the first run of an installation; ``mecanum precompile`` does it
+        ahead of time). The constructor calls it unless ``warmup=False``."""
+        from .. import _jit
+
+        z4, z3 = np.zeros(4), np.zeros(3)
+        est = self.record.estimator
+        calls = [
+            (controller_tick_packed, (self._blob, z4, z4, z3, z3)),
+            (_family_kernels(est)[3], (est,)),
+        ]
+        if self.spec.true_slip:
+            calls.append((_TRUTH[type(est)], (est, z4)))
+        return _jit.warm(f"the {self.spec.name!r} controller", calls)
 
     @property
     def time(self) -> float:
@@ -443,10 +470,15 @@ class Controller:
     def _vector(name: str, value: object, n: int) -> np.ndarray:
         """An (n,) reading; non-finite values pass (the guard holds them). Not
         :func:`mecanum._checks.array`: this runs four times a tick and must stay cheap."""
-        if type(value) is np.ndarray and value.dtype == np.float64:  # the common case
+        if (
+            type(value) is np.ndarray
+            and value.dtype == np.float64
+            and value.flags.c_contiguous
+            and value.flags.writeable
+        ):  # the common case, and the array type the tick was compiled for
             a = value
         else:
-            a = _checks.numbers(name, value)
+            a = np.array(_checks.numbers(name, value), dtype=np.float64)
         if a.shape != (n,):
             raise MecanumError(f"{name}: expected shape ({n},), got {a.shape}")
         return a

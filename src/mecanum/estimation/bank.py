@@ -38,12 +38,12 @@ from .._jit import COMPILED, njit
 from ..geometry import wrap_angle
 from ..layout import COUNTERS_DTYPE, FIX_SIZE, Fix, new_record, new_records, record_dtype
 from .kalman import (
+    FORGETTING_PERIOD_S,
     K_ROW_WIDTH,
     KALMAN_CONFIG_DTYPE,
     KALMAN_STATE_DTYPE,
     NX,
     Kalman,
-    FORGETTING_PERIOD_S,
     KRow,
     capture_offset,
     change_threshold,
