@@ -98,6 +98,101 @@ def copy_mat(src, dst):
             dst[i, j] = src[i, j]
 
 
+@njit
+def set_identity(a, n):
+    """a[:n, :n] = I."""
+    for i in range(n):
+        for j in range(n):
+            a[i, j] = 1.0 if i == j else 0.0
+
+
+@njit
+def put_flat(row, start, x, p):
+    """row[start : start + n] = x and row[start + n : start + n + n²] = p (n x n, row-major)."""
+    n = p.shape[0]
+    for i in range(n):
+        row[start + i] = x[i]
+    base = start + n
+    for i in range(n):
+        for j in range(n):
+            row[base + n * i + j] = p[i, j]
+
+
+@njit
+def get_flat(row, start, x, p):
+    """The inverse of :func:`put_flat`: x (n,) and p (n x n) from ``row``."""
+    n = p.shape[0]
+    for i in range(n):
+        x[i] = row[start + i]
+    base = start + n
+    for i in range(n):
+        for j in range(n):
+            p[i, j] = row[base + n * i + j]
+
+
+@njit
+def add_outer(p, u, v, a, n):
+    """p[:n, :n] += a · u[:n] v[:n]ᵀ."""
+    for r in range(n):
+        for c in range(n):
+            p[r, c] += u[r] * a * v[c]
+
+
+@njit
+def minus_outer(p, g, k, out):
+    """out = p - g p[k, :]ᵀ (n x n, n = p's size): a scalar measurement's covariance
+    update with gain g (n,) on state k (out must not alias p)."""
+    n = p.shape[0]
+    for r in range(n):
+        for c in range(n):
+            out[r, c] = p[r, c] - g[r] * p[k, c]
+
+
+@njit
+def add_gram(p, g, q, d, n):
+    """p[:n, :n] += G diag(q·|d|) Gᵀ with G = g[:n, :m] (m = d's length): process noise that
+    grows with each input's magnitude."""
+    for c in range(d.shape[0]):
+        a = q * abs(d[c])
+        for r in range(n):
+            for s in range(n):
+                p[r, s] += g[r, c] * a * g[s, c]
+
+
+@njit
+def matmul_identity_below(f, p, out, k):
+    """out = f @ p for a square f whose rows from k on are rows of the identity: rows < k
+    summed in full, the rest copied (the same numbers as :func:`matmul`; out must not alias
+    f or p)."""
+    n = f.shape[0]
+    for i in range(n):
+        if i < k:
+            for j in range(n):
+                acc = 0.0
+                for r in range(n):
+                    acc += f[i, r] * p[r, j]
+                out[i, j] = acc
+        else:
+            for j in range(n):
+                out[i, j] = p[i, j]
+
+
+@njit
+def matmul_bt_identity_below(a, f, out, k):
+    """out = a @ f.T for a square f whose rows from k on are rows of the identity: columns
+    < k summed in full, the rest copied (the same numbers as :func:`matmul_bt`)."""
+    n = f.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if j < k:
+                acc = 0.0
+                for r in range(n):
+                    acc += a[i, r] * f[j, r]
+                out[i, j] = acc
+            else:
+                out[i, j] = a[i, j]
+
+
 if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same operations
 
     def matmul(a, b, out):
@@ -125,3 +220,46 @@ if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same op
     def copy_mat(src, dst):
         """dst[:, :] = src (2-D, same shape)."""
         dst[...] = src[: dst.shape[0], : dst.shape[1]]
+
+    _EYES = [np.eye(n) for n in range(17)]
+
+    def set_identity(a, n):
+        """a[:n, :n] = I."""
+        a[:n, :n] = _EYES[n] if n < len(_EYES) else np.eye(n)
+
+    def put_flat(row, start, x, p):
+        """row[start : start + n] = x and row[start + n : start + n + n²] = p (row-major)."""
+        n = p.shape[0]
+        row[start : start + n] = x[:n]
+        row[start + n : start + n + n * n] = p.reshape(-1)
+
+    def get_flat(row, start, x, p):
+        """The inverse of :func:`put_flat`: x (n,) and p (n x n) from ``row``."""
+        n = p.shape[0]
+        x[:n] = row[start : start + n]
+        p[...] = row[start + n : start + n + n * n].reshape(n, n)
+
+    def add_outer(p, u, v, a, n):
+        """p[:n, :n] += a · u[:n] v[:n]ᵀ."""
+        p[:n, :n] += np.multiply.outer(u[:n] * a, v[:n])
+
+    def minus_outer(p, g, k, out):
+        """out = p - g p[k, :]ᵀ (n x n, n = p's size; out must not alias p)."""
+        n = p.shape[0]
+        np.subtract(p, np.multiply.outer(g[:n], p[k]), out=out[:n, :n])
+
+    def add_gram(p, g, q, d, n):
+        """p[:n, :n] += G diag(q·|d|) Gᵀ with G = g[:n, :m] (m = d's length)."""
+        m = d.shape[0]
+        gn = g[:n, :m]
+        p[:n, :n] += (gn * (q * np.abs(d))) @ gn.T
+
+    def matmul_identity_below(f, p, out, k):
+        """out = f @ p (f's rows from k on are rows of the identity)."""
+        n = f.shape[0]
+        np.matmul(f, p[:n, :n], out=out[:n, :n])
+
+    def matmul_bt_identity_below(a, f, out, k):
+        """out = a @ f.T (f's rows from k on are rows of the identity)."""
+        n = f.shape[0]
+        np.matmul(a[:n, :n], f.T, out=out[:n, :n])

@@ -230,9 +230,7 @@ class SlipAwareMecanumDrivePoseEstimator:
                 raise MecanumError(f"kinematics: {name}: expected a symmetric layout (±L, ±l)")
         self._vehicle = VehicleParams(half_wheelbase=L, half_track=l, wheel_radius=1.0)
         self._jp = jacobian_pinv(self._vehicle)  # R_w = 1: wheel positions are metres
-        self._state_std = (
-            None if stateStdDevs is None else _std_devs("stateStdDevs", stateStdDevs)
-        )
+        self._state_std = None if stateStdDevs is None else _std_devs("stateStdDevs", stateStdDevs)
         self._vision_std = _std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs)
         if kalman is not None and not isinstance(kalman, KalmanParams):
             raise MecanumError(f"kalman: expected a KalmanParams, got {_checks.show(kalman)}")

@@ -106,7 +106,21 @@ import numpy as np
 
 from .. import _checks
 from .._jit import njit
-from .._linalg import copy_mat, copy_vec, inv3, matmul, matmul_bt, symmetrize
+from .._linalg import (
+    add_gram,
+    copy_mat,
+    copy_vec,
+    get_flat,
+    inv3,
+    matmul,
+    matmul_bt,
+    matmul_bt_identity_below,
+    matmul_identity_below,
+    minus_outer,
+    put_flat,
+    set_identity,
+    symmetrize,
+)
 from ..geometry import wrap_angle
 from ..kinematics import advance, body_increment
 from ..layout import COUNTERS_DTYPE, Fix, new_record, record_dtype
@@ -454,26 +468,16 @@ def _columns(p):
 @njit
 def _store(ring, k, x, p):
     """Row k of the history takes x and p (the filter's or the shadow's, by p's size)."""
-    v = ring.v
-    n = p.shape[0]
-    cx, cp = _columns(p)
-    for i in range(n):
-        v[k, cx + i] = x[i]
-        for j in range(n):
-            v[k, cp + n * i + j] = p[i, j]
+    cx, _ = _columns(p)
+    put_flat(ring.v[k], cx, x, p)
 
 
 @njit
 def _load(ring, k, x, p):
     """x and p from row k of the history (the filter's or the shadow's, by p's size; the
     shadow's factors, not in the history, are left as they are)."""
-    v = ring.v
-    n = p.shape[0]
-    cx, cp = _columns(p)
-    for i in range(n):
-        x[i] = v[k, cx + i]
-        for j in range(n):
-            p[i, j] = v[k, cp + n * i + j]
+    cx, _ = _columns(p)
+    get_flat(ring.v[k], cx, x, p)
 
 
 @njit
@@ -498,9 +502,7 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g, kbar):
     wy = sm * dx + cm * dy
     fn = f[:n, :n]
     fpn = fp[:n, :n]
-    for i in range(n):
-        for j in range(n):
-            fn[i, j] = 1.0 if i == j else 0.0
+    set_identity(fn, n)
     fn[0, 2] = -wy
     fn[1, 2] = wx
     if full:
@@ -517,15 +519,13 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g, kbar):
         g[0, c] = bx * x[3 + c]
         g[1, c] = by * x[3 + c]
         g[2, c] = jp_r[2, c] * x[3 + c]
-    matmul(fn, p, fpn)
-    matmul_bt(fpn, fn, p)  # P <- F P Fᵀ
+    # P <- F P Fᵀ; F differs from the identity in the pose rows only
+    matmul_identity_below(fn, p, fpn, 3)
+    matmul_bt_identity_below(fpn, fn, p, 3)
     q = cfg.q_travel if full else cfg.q_travel0
-    for c in range(4):
-        a = q * abs(d[c])
-        for r in range(3):
-            for s in range(3):
-                p[r, s] += g[r, c] * a * g[s, c]
-        if full:
+    add_gram(p, g, q, d, 3)  # the pose block: the four wheels' travel noise
+    if full:  # the factors' rows and columns (the pose block is not theirs)
+        for c in range(4):
             _kappa_step(cfg, x, p, c, cfg.wheel_radius * abs(d[c]), kbar[c])
     if full:
         p[LAT, LAT] += cfg.q_lateral * abs(dy0)
@@ -1012,9 +1012,7 @@ def _heading_update(cfg, x, p, g, fp, heading, var):
     for r in range(n):
         x[r] += g[r] * nu
     fpn = fp[:n, :n]
-    for r in range(n):
-        for c in range(n):
-            fpn[r, c] = p[r, c] - g[r] * p[2, c]
+    minus_outer(p, g, 2, fpn)
     copy_mat(fpn, p)
     symmetrize(p)
     if n == NX:
