@@ -38,6 +38,16 @@ than 1 ms) after a loop sample and arrives at the first loop sample after its la
 ``--fix-period`` (s, default 3) is the camera's period (the latency stays 100 ms, so a
 period of 0.1 s has up to one fix in flight); ``--outliers`` the fraction of fixes that
 are 1 m off in a random direction (and 0.3 rad), on top of the noise.
+
+The main table runs ours with ``stateStdDevs=None`` (the filters' own odometry model), the
+fixes' true standard deviation and ``smoothing_s=0.05`` (the output smoothing: no jumps). ``--same-args`` instead constructs both estimators
+with the *same* arguments, WPILib's defaults and every point of the sweep, and prints
+ours / WPILib per case (whole run and after the first fix; the drop-in's promise is <= 1
+at every one). ``--timing`` measures the cost of a call instead: a 10-minute drive at a
+50 Hz loop with a 10 Hz camera, both estimators in the same process, per-call median, p99
+and worst of ``updateWithTime`` and ``addVisionMeasurement``, the first call after
+construction, and the ratios to WPILib; then the same on the Python backend
+(``MECANUM_BACKEND=python``, a subprocess, a 60 s drive).
 """
 
 from __future__ import annotations
@@ -232,6 +242,142 @@ def _best_wpilib(kin, rec, fx, sweep):
     )
 
 
+WPILIB_DEFAULTS = ((0.1, 0.1, 0.1), (0.45, 0.45, 0.45))
+"""WPILib's own default state and vision standard deviations."""
+
+
+def same_args(rec, rec1, kin, fix_period, loop, phase, outliers, seeds, sweep):
+    """[(label, worst ours/WPILib whole run, worst after the first fix, the arguments of the
+    worst)] over WPILib's defaults and every (state, vision) point of ``sweep``: both
+    estimators constructed with the same arguments, fed the same drive and fixes."""
+    from wpimath.estimator import MecanumDrivePoseEstimator
+
+    from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
+
+    args = [WPILIB_DEFAULTS] + [((a,) * 3, (b,) * 3) for a, b in sweep]
+    out = []
+    for label, latency, sigma, runs in (("exact", 0.0, 0.0, [0]), ("10 mm", 0.1, 0.01, seeds)):
+        worst = (0.0, 0.0, None)
+        for seed in runs:
+            fx = fixes(rec1, fix_period, latency, sigma, seed, loop, phase, outliers)
+            for st, vi in args:
+                w = run(
+                    lambda g, wp, p, st=st, vi=vi: MecanumDrivePoseEstimator(kin, g, wp, p, st, vi),
+                    rec,
+                    fx,
+                )
+                o = run(
+                    lambda g, wp, p, st=st, vi=vi: SlipAwareMecanumDrivePoseEstimator(
+                        kin, g, wp, p, st, vi
+                    ),
+                    rec,
+                    fx,
+                )
+                r_whole, r_after = o[0] / max(w[0], 1e-9), o[2] / max(w[2], 1e-9)
+                if max(r_whole, r_after) > max(worst[0], worst[1]):
+                    worst = (r_whole, r_after, (st[0], vi[0], seed))
+        out.append((label, *worst))
+    return out
+
+
+def timing(minutes: float = 10.0, backend_label: str = "") -> dict[str, float]:
+    """Per-call cost (us) of both estimators on a drive at 50 Hz with a 10 Hz camera (100 ms
+    latency), in this process; prints a table and returns the medians."""
+    import time
+
+    from wpimath.estimator import MecanumDrivePoseEstimator
+    from wpimath.geometry import Pose2d, Rotation2d, Translation2d
+    from wpimath.kinematics import MecanumDriveKinematics, MecanumDriveWheelPositions
+
+    import mecanum
+    from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
+
+    kin = MecanumDriveKinematics(
+        Translation2d(0.3, 0.25),
+        Translation2d(0.3, -0.25),
+        Translation2d(-0.3, 0.25),
+        Translation2d(-0.3, -0.25),
+    )
+    n = round(minutes * 60 / 0.02)
+    t = np.arange(1, n + 1) * 0.02
+    # a weave: ahead at 0.7-1.3 m/s, turning; the wheels slip 5 %, the camera is 10 mm noisy
+    rng = np.random.default_rng(0)
+    heading = 0.5 * np.sin(0.1 * t)
+    step = (1.0 + 0.3 * np.sin(0.3 * t)) * 0.02
+    wheels = np.repeat(np.cumsum(step)[:, None], 4, axis=1)
+    x = np.cumsum(0.95 * step * np.cos(heading))
+    y = np.cumsum(0.95 * step * np.sin(heading))
+    poses = [
+        Pose2d(float(a), float(b), Rotation2d(float(h)))
+        for a, b, h in zip(x, y, heading, strict=True)
+    ]
+    wps, gyros = [], []
+    for row, h in zip(wheels, heading, strict=True):
+        w = MecanumDriveWheelPositions()
+        w.frontLeft, w.frontRight, w.rearLeft, w.rearRight = (float(v) for v in row)
+        wps.append(w)
+        gyros.append(Rotation2d(float(h)))
+    noise = 0.01 * rng.standard_normal((n, 2))
+    results = {}
+    for name in ("WPILib", "ours"):
+        t0 = time.perf_counter()
+        if name == "WPILib":
+            est = MecanumDrivePoseEstimator(kin, gyros[0], wps[0], Pose2d())
+        else:
+            est = SlipAwareMecanumDrivePoseEstimator(kin, gyros[0], wps[0], Pose2d())
+        build = time.perf_counter() - t0
+        up, fx = np.empty(n), []
+        clock = time.perf_counter_ns
+        for i in range(n):
+            a = clock()
+            est.updateWithTime(float(t[i]), gyros[i], wps[i])
+            up[i] = clock() - a
+            if i % 5 == 4 and i >= 5:
+                k = i - 5  # captured 100 ms ago
+                p = poses[k]
+                fix = Pose2d(p.X() + noise[k, 0], p.Y() + noise[k, 1], p.rotation())
+                a = clock()
+                est.addVisionMeasurement(fix, float(t[k]))
+                fx.append(clock() - a)
+        fx = np.array(fx)
+        up, fx = up / 1e3, fx / 1e3
+        loop = up.copy()
+        loop[9::5] += fx[: loop[9::5].size]
+        results[name] = {
+            "build_s": build,
+            "first_update_us": float(up[0]),
+            "update_median_us": float(np.median(up)),
+            "update_p99_us": float(np.percentile(up, 99)),
+            "update_max_us": float(up.max()),
+            "fix_median_us": float(np.median(fx)),
+            "fix_p99_us": float(np.percentile(fx, 99)),
+            "fix_max_us": float(fx.max()),
+            "loop_median_us": float(np.median(loop)),
+            "loop_mean_us": float(np.mean(loop)),
+        }
+    label = backend_label or mecanum.backend()
+    print(f"\ncost per call, {minutes:g} min at 50 Hz, 10 Hz camera, kernels: {label} (us)")
+    print(
+        f"{'':8} {'build s':>8} {'1st upd':>8} {'update':>8} {'p99':>8} {'worst':>8} "
+        f"{'fix':>8} {'p99':>8} {'worst':>8} {'loop mean':>10}"
+    )
+    for name, r in results.items():
+        print(
+            f"{name:8} {r['build_s']:8.2f} {r['first_update_us']:8.1f} "
+            f"{r['update_median_us']:8.2f} {r['update_p99_us']:8.1f} {r['update_max_us']:8.0f} "
+            f"{r['fix_median_us']:8.2f} {r['fix_p99_us']:8.1f} {r['fix_max_us']:8.0f} "
+            f"{r['loop_mean_us']:10.2f}"
+        )
+    w, o = results["WPILib"], results["ours"]
+    print(
+        f"ours / WPILib: update {o['update_median_us'] / w['update_median_us']:.2f}x, fix "
+        f"{o['fix_median_us'] / w['fix_median_us']:.2f}x, loop (update + fix, mean) "
+        f"{o['loop_mean_us'] / w['loop_mean_us']:.2f}x; ours' worst call "
+        f"{max(o['update_max_us'], o['fix_max_us']) / 1e3:.2f} ms"
+    )
+    return results
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -240,7 +386,35 @@ def main() -> int:
     ap.add_argument("--phase", type=float, default=None, help="fix capture after a loop, s")
     ap.add_argument("--fix-period", type=float, default=3.0, help="camera period, s")
     ap.add_argument("--outliers", type=float, default=0.0, help="fraction of 1 m outliers")
+    ap.add_argument("--same-args", action="store_true", help="ours vs WPILib, same arguments")
+    ap.add_argument("--timing", action="store_true", help="the cost of a call, not accuracy")
+    ap.add_argument("--minutes", type=float, default=10.0, help="--timing: the drive, min")
+    ap.add_argument("--json", metavar="FILE", help="--timing: write the figures as JSON")
     args = ap.parse_args()
+    if args.timing:
+        import json
+        import os
+        import subprocess
+        import sys
+
+        results = {"compiled": timing(args.minutes)}
+        env = dict(os.environ, MECANUM_BACKEND="python")
+        minutes = min(args.minutes, 1.0)
+        code = f"import bench_dropin, json; print(json.dumps(bench_dropin.timing({minutes})))"
+        done = subprocess.run(
+            [sys.executable, "-c", code],
+            env=env,
+            cwd=os.path.dirname(os.path.abspath(__file__)),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        print(done.stdout.rsplit("\n", 2)[0])
+        results["python"] = json.loads(done.stdout.strip().splitlines()[-1])
+        if args.json:
+            with open(args.json, "w", encoding="utf-8") as f:
+                json.dump(results, f, indent=2)
+        return 0
     loop = round(args.loop / 1e-3)
     if loop < 1 or abs(loop * 1e-3 - args.loop) > 1e-9:
         ap.error("--loop: expected a whole number of milliseconds")
@@ -264,6 +438,12 @@ def main() -> int:
             Translation2d(-rec["L"], rec["l"]),
             Translation2d(-rec["L"], -rec["l"]),
         )
+        if args.same_args:
+            for label, whole, after, where in same_args(
+                rec, rec1, kin, args.fix_period, loop, phase, args.outliers, seeds, sweep
+            ):
+                rows.append((slip_name, label, whole, after, where))
+            continue
         kinds = (("ideal", 0.0, 0.0, [0]), ("noisy", 0.1, 0.01, seeds))
         if slip_name == "none":  # exact fixes of an exact odometry: both are exact
             kinds = kinds[1:]
@@ -275,7 +455,13 @@ def main() -> int:
                 best = _best_wpilib(kin, rec, fx, sweep)
                 ours = run(
                     lambda g, w, p, vis=vis, kin=kin: SlipAwareMecanumDrivePoseEstimator(
-                        kin, g, w, p, visionMeasurementStdDevs=(vis, vis, vis)
+                        kin,
+                        g,
+                        w,
+                        p,
+                        stateStdDevs=None,
+                        visionMeasurementStdDevs=(vis,) * 3,
+                        smoothing_s=0.05,
                     ),
                     rec,
                     fx,
@@ -285,6 +471,21 @@ def main() -> int:
                 )
                 per_seed.append((best, ours, limits))
             rows.append((f"{slip_name}-{label}", per_seed))
+    if args.same_args:
+        print("ours / WPILib, both constructed with the same arguments (WPILib's defaults and")
+        print("every point of the sweep): the worst case (<= 1: never worse)")
+        print(f"{'slip':<10} {'fixes':<7} {'whole run':>10} {'after fix 1':>12}  worst at")
+        for slip_name, label, whole, after, where in rows:
+            st, vi, seed = where
+            print(
+                f"{slip_name:<10} {label:<7} {whole:10.3f} {after:12.3f}  "
+                f"state {st:g}, vision {vi:g}, seed {seed}"
+            )
+        print(
+            f"robot loop {1e3 * args.loop:g} ms, a fix every {args.fix_period:g} s; 10 mm rows "
+            f"over camera seeds {','.join(str(x) for x in seeds)}"
+        )
+        return 0
     print(
         f"{'scenario':<16} {'WPILib rms':>11} {'jump':>8} {'after fix 1':>11} "
         f"{'(state, vision)':>16} {'ours rms':>9} {'jump':>8} {'after fix 1':>11} "

@@ -635,3 +635,50 @@ def test_update_reads_the_robots_clock_when_wpilib_is_there(monkeypatch) -> None
     from mecanum.wpilib import _robot_clock
 
     assert _robot_clock() is time.monotonic
+
+
+def test_state_std_devs_give_wpilibs_gain_when_the_filter_knows_no_better() -> None:
+    """stateStdDevs are WPILib's trust in the odometry: standing still, one fix 0.1 m off
+    moves both estimators by WPILib's gain q / (q + sqrt(q r)) of it, for several argument
+    pairs (the learners' models, which explain the fix no better, stay in the
+    background); x and y each by its own pair."""
+    for st, vi in (((0.1, 0.1, 0.1), (0.45, 0.45, 0.45)), ((0.05, 0.2, 0.1), (0.3, 0.1, 0.5))):
+        ours = SlipAwareMecanumDrivePoseEstimator(KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), st, vi)
+        theirs = MecanumDrivePoseEstimator(KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), st, vi)
+        for est in (ours, theirs):
+            for i in range(1, 51):
+                est.updateWithTime(0.02 * i, Rotation2d(0.0), _wp(0.0))
+            est.addVisionMeasurement(Pose2d(0.1, -0.1, Rotation2d(0.0)), 1.0)
+            for i in range(51, 151):  # the output smoothing settles
+                est.updateWithTime(0.02 * i, Rotation2d(0.0), _wp(0.0))
+        for axis, k in (("X", 0), ("Y", 1)):
+            q, r = st[k] ** 2, vi[k] ** 2
+            gain = q / (q + math.sqrt(q * r))
+            want = (0.1 if axis == "X" else -0.1) * gain
+            assert getattr(theirs.getEstimatedPosition(), axis)() == pytest.approx(want, rel=1e-6)
+            assert getattr(ours.getEstimatedPosition(), axis)() == pytest.approx(want, rel=1e-3)
+        assert ours.model == "nominal"
+
+
+def test_at_wpilibs_defaults_it_is_not_worse_than_wpilib_on_a_slipping_floor() -> None:
+    """Both at WPILib's default arguments (0.1, 0.45), wheels slipping 10 %, exact fixes
+    every second: the drop-in ignored stateStdDevs and took the fixes as 0.45 m noisy, so it
+    corrected less than WPILib (twice its error); now its RMS is at most WPILib's (to
+    rounding: here the nominal model, handed out throughout, makes WPILib's corrections)."""
+    errs = {}
+    for name, cls in (("ours", SlipAwareMecanumDrivePoseEstimator), ("wpilib", None)):
+        if cls is None:
+            est = MecanumDrivePoseEstimator(
+                KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), (0.1, 0.1, 0.1), (0.45, 0.45, 0.45)
+            )
+        else:
+            est = cls(KIN, Rotation2d(0.0), _wp(0.0), Pose2d())
+        sq = []
+        for i in range(1, 1501):
+            t = 0.02 * i
+            est.updateWithTime(t, Rotation2d(0.0), _wp(0.5 * t))
+            if i % 50 == 0:
+                est.addVisionMeasurement(Pose2d(0.9 * 0.5 * t, 0.0, Rotation2d(0.0)), t)
+            sq.append((est.getEstimatedPosition().X() - 0.9 * 0.5 * t) ** 2)
+        errs[name] = math.sqrt(sum(sq) / len(sq))
+    assert errs["ours"] <= errs["wpilib"] * (1.0 + 1e-9)

@@ -188,7 +188,10 @@ class SlipAwareMecanumDrivePoseEstimator:
     extension) leaves the filters' own odometry model alone. ``visionMeasurementStdDevs``
     are the fixes' standard deviations, x, y and heading each its own (per measurement
     too: ``addVisionMeasurement(pose, t, stdDevs)``, which, as in WPILib, stay from then
-    on). ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive.
+    on). ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive;
+    ``smoothing_s`` (s, default 0: as WPILib's, the estimate takes each fix at once) the
+    time constant over which a fix's correction, or a change of model, is handed out
+    instead (0.05 s: no jump for a closed loop to react to).
     Without ``kalman`` the four models of :data:`MODELS` run and the most likely one is
     handed out (:attr:`model`; by a lead of :data:`MARGIN`); with it, that one filter.
 
@@ -208,6 +211,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         gyro_std: float = 0.002,
         history_s: float = 1.5,
         kalman: KalmanParams | None = None,
+        smoothing_s: float = 0.0,
         warmup: bool = True,
     ) -> None:
         self._geo = wpimath_modules("SlipAwareMecanumDrivePoseEstimator")[1]
@@ -237,7 +241,11 @@ class SlipAwareMecanumDrivePoseEstimator:
         if kalman is not None:
             bases = {"given": kalman}
         else:
-            bases = {name: KalmanParams(**o) for name, o in MODELS.items()}
+            tau = _checks.bounded("smoothing_s", smoothing_s, 0.0, 10.0, "s")
+            bases = {
+                name: KalmanParams(**{**o, "output_time_constant": tau})
+                for name, o in MODELS.items()
+            }
         sig = _sigmas(self._vision_std)
         self._params = {name: replace(b, **sig) for name, b in bases.items()}
         self._names = tuple(self._params)

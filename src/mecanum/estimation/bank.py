@@ -337,9 +337,10 @@ def bank_fix(models, ring_t, ring_v, ring_idx, head, jp, x, y, theta, ts):
         kalman_estimate(_model(models, ring_t, ring_v, ring_idx, active), before)
         new = _model(models, ring_t, ring_v, ring_idx, best)
         kalman_estimate(new, after)
-        out = new.state[0].out
-        for i in range(3):
-            out[i] += before[i] - after[i]
+        if new.cfg[0].out_tau > 0.0:  # smoothed: the switch does not jump either
+            out = new.state[0].out
+            for i in range(3):
+                out[i] += before[i] - after[i]
         h.active = best
     bank_hand_out(models, ring_t, ring_v, ring_idx, head)
     return 0, h.out[0], h.out[1], h.out[2]

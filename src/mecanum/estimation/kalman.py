@@ -766,8 +766,9 @@ def kalman_fix(est, jp_r, rec):
     # output smoothing
     before = st.x0 if was_shadow else st.x
     after = x0c if st.shadow_out else xc
-    for i in range(3):
-        st.out[i] += before[i] - after[i]
+    if cfg.out_tau > 0.0:  # without smoothing the estimate takes the fix at once
+        for i in range(3):
+            st.out[i] += before[i] - after[i]
     copy_vec(xc, st.x)
     copy_mat(pc, st.P)
     if shadow:
