@@ -40,8 +40,9 @@ period of 0.1 s has up to one fix in flight); ``--outliers`` the fraction of fix
 are 1 m off in a random direction (and 0.3 rad), on top of the noise.
 
 The main table runs ours with ``stateStdDevs=None`` (the filters' own odometry model), the
-fixes' true standard deviation and ``smoothing_s=0.05`` (the output smoothing: no jumps). ``--same-args`` instead constructs both estimators
-with the *same* arguments, WPILib's defaults and every point of the sweep, and prints
+fixes' true standard deviation and ``smoothing_s=0.05`` (the output smoothing: no jumps).
+``--same-args`` instead constructs both estimators with the *same* arguments, WPILib's
+defaults and every point of the sweep (and their default smoothing), and prints
 ours / WPILib per case (whole run and after the first fix; the drop-in's promise is <= 1
 at every one). ``--timing`` measures the cost of a call instead: a 10-minute drive at a
 50 Hz loop with a 10 Hz camera, both estimators in the same process, per-call median, p99
@@ -256,7 +257,7 @@ def same_args(rec, rec1, kin, fix_period, loop, phase, outliers, seeds, sweep):
 
     args = [WPILIB_DEFAULTS] + [((a,) * 3, (b,) * 3) for a, b in sweep]
     out = []
-    for label, latency, sigma, runs in (("exact", 0.0, 0.0, [0]), ("10 mm", 0.1, 0.01, seeds)):
+    for label, latency, sigma, runs in (("exact", 0.0, 0.0, [0]), ("10mm", 0.1, 0.01, seeds)):
         worst = (0.0, 0.0, None)
         for seed in runs:
             fx = fixes(rec1, fix_period, latency, sigma, seed, loop, phase, outliers)
@@ -482,7 +483,7 @@ def main() -> int:
                 f"state {st:g}, vision {vi:g}, seed {seed}"
             )
         print(
-            f"robot loop {1e3 * args.loop:g} ms, a fix every {args.fix_period:g} s; 10 mm rows "
+            f"robot loop {1e3 * args.loop:g} ms, a fix every {args.fix_period:g} s; 10mm rows "
             f"over camera seeds {','.join(str(x) for x in seeds)}"
         )
         return 0

@@ -78,3 +78,51 @@ def test_bench_dropin_quick_at_a_robot_loop_with_outliers():
     for r in rows:
         assert all(math.isfinite(float(x.removesuffix("mm"))) for x in r[1:] if x != "exact")
     assert "robot loop 20 ms, a fix every 0.5 s" in out and "outliers 5 %" in out
+
+
+@pytest.mark.slow
+def test_bench_dropin_same_arguments_is_never_worse_than_wpilib():
+    """--same-args --quick: the drop-in and WPILib's estimator built with the same
+    arguments (WPILib's defaults and a sweep), on varying slip with exact and 10 mm fixes:
+    every worst ratio ours / WPILib is at most 1 (to rounding)."""
+    pytest.importorskip("wpimath")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    script = str(ROOT / "benchmarks" / "bench_dropin.py")
+    out = subprocess.run(
+        [sys.executable, script, "--same-args", "--quick"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+        check=True,
+    ).stdout
+    rows = [line.split() for line in out.splitlines() if line.startswith("varying ")]
+    assert [r[1] for r in rows] == ["exact", "10mm"]
+    for r in rows:
+        whole, after = float(r[2]), float(r[3])
+        assert 0.0 < whole <= 1.0 + 1e-9 and 0.0 < after <= 1.0 + 1e-9, r
+
+
+@pytest.mark.slow
+def test_bench_dropin_timing_reports_both_backends(tmp_path):
+    """--timing on a short drive: both estimators, both backends, every figure a positive
+    number (what they are is the benchmark's to print, not a test's to assert)."""
+    pytest.importorskip("wpimath")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    script = str(ROOT / "benchmarks" / "bench_dropin.py")
+    dest = tmp_path / "t.json"
+    subprocess.run(
+        [sys.executable, script, "--timing", "--minutes", "0.1", "--json", str(dest)],
+        capture_output=True,
+        text=True,
+        env={**env, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), str(ROOT / "benchmarks")])},
+        timeout=900,
+        check=True,
+    )
+    data = json.loads(dest.read_text())
+    assert set(data) == {"compiled", "python"}
+    for backend in data.values():
+        assert set(backend) == {"WPILib", "ours"}
+        for figures in backend.values():
+            assert all(math.isfinite(v) and v >= 0.0 for v in figures.values())
+            assert figures["update_median_us"] > 0.0 and figures["fix_median_us"] > 0.0

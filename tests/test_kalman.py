@@ -634,6 +634,20 @@ def _chi2_sf_3(x: float) -> float:
     return math.erfc(math.sqrt(x / 2.0)) + math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
 
 
+def test_the_compiled_chi2_tail_and_quantile_equal_scipys() -> None:
+    """The closed-form chi2 (3 dof) tail and its Newton inverse, which the kernels use,
+    against SciPy's chdtrc / chdtri (an independent implementation) to 1e-12."""
+    from scipy.special import chdtrc, chdtri
+
+    from mecanum.estimation.kalman import chi2_isf_3, chi2_sf_3
+
+    for x in (1e-6, 0.1, 1.0, 3.0, 11.34, 16.27, 40.0, 100.0):
+        assert chi2_sf_3(x) == pytest.approx(float(chdtrc(3, x)), rel=1e-12, abs=1e-300)
+    for p in (1e-15, 1e-9, 1e-4, 0.01, 0.3, 0.9, 0.999999):
+        assert chi2_isf_3(p) == pytest.approx(float(chdtri(3, p)), rel=1e-12)
+    assert chi2_sf_3(0.0) == 1.0 and chi2_sf_3(-1.0) == 1.0
+
+
 def test_the_change_detector_false_alarms_per_time_not_per_fix() -> None:
     """The bar for a fix 0.1 s after the last is crossed 30 times less often by chance
     than the filter's own (11.34: 1 % of fixes) at a fix every 3 s or more."""
