@@ -50,23 +50,26 @@ def test_bench_sim_quick_json():
     assert data["max_diff_vs_forced_response_m"] < 1e-6
 
 
+def _bench_dropin(*args: str) -> str:
+    """stdout of ``benchmarks/bench_dropin.py`` with ``args`` (the package from src/)."""
+    path = os.pathsep.join([str(ROOT / "src"), str(ROOT / "benchmarks")])
+    return subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_dropin.py"), *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": path},
+        timeout=900,
+        check=True,
+    ).stdout
+
+
 @pytest.mark.slow
 def test_bench_dropin_quick_at_a_robot_loop_with_outliers():
     """The drop-in benchmark runs at a 20 ms loop with a 2 Hz camera and 5 % outliers, and
     prints its rows: the drop-in ahead of best-tuned WPILib on both (a smoke test with a
     floor: each ratio above 1)."""
     pytest.importorskip("wpimath")
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    script = str(ROOT / "benchmarks" / "bench_dropin.py")
-    args = ["--quick", "--loop", "0.02", "--fix-period", "0.5", "--outliers", "0.05"]
-    out = subprocess.run(
-        [sys.executable, script, *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=900,
-        check=True,
-    ).stdout
+    out = _bench_dropin("--quick", "--loop", "0.02", "--fix-period", "0.5", "--outliers", "0.05")
     table, _, limits = out.partition("fix-limit comparators")
     rows = [line.split() for line in table.splitlines() if line.startswith("varying-")]
     assert [r[0] for r in rows] == ["varying-ideal", "varying-noisy"]
@@ -86,16 +89,7 @@ def test_bench_dropin_same_arguments_is_never_worse_than_wpilib():
     arguments (WPILib's defaults and a sweep), on varying slip with exact and 10 mm fixes:
     every worst ratio ours / WPILib is at most 1 (to rounding)."""
     pytest.importorskip("wpimath")
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    script = str(ROOT / "benchmarks" / "bench_dropin.py")
-    out = subprocess.run(
-        [sys.executable, script, "--same-args", "--quick"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=900,
-        check=True,
-    ).stdout
+    out = _bench_dropin("--same-args", "--quick")
     rows = [line.split() for line in out.splitlines() if line.startswith("varying ")]
     assert [r[1] for r in rows] == ["exact", "10mm"]
     for r in rows:
@@ -108,17 +102,8 @@ def test_bench_dropin_timing_reports_both_backends(tmp_path):
     """--timing on a short drive: both estimators, both backends, every figure a positive
     number (what they are is the benchmark's to print, not a test's to assert)."""
     pytest.importorskip("wpimath")
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    script = str(ROOT / "benchmarks" / "bench_dropin.py")
     dest = tmp_path / "t.json"
-    subprocess.run(
-        [sys.executable, script, "--timing", "--minutes", "0.1", "--json", str(dest)],
-        capture_output=True,
-        text=True,
-        env={**env, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), str(ROOT / "benchmarks")])},
-        timeout=900,
-        check=True,
-    )
+    _bench_dropin("--timing", "--minutes", "0.1", "--json", str(dest))
     data = json.loads(dest.read_text())
     assert set(data) == {"compiled", "python"}
     for backend in data.values():

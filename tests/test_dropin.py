@@ -27,6 +27,16 @@ KIN = MecanumDriveKinematics(
 )
 
 
+def _learner(std) -> SlipAwareMecanumDrivePoseEstimator:
+    """The drop-in at rest at the origin with the filters' own odometry model
+    (``stateStdDevs=None``) and fixes of standard deviation ``std`` (one number for all
+    three, or three)."""
+    stds = (std,) * 3 if isinstance(std, float) else tuple(std)
+    return SlipAwareMecanumDrivePoseEstimator(
+        KIN, Rotation2d(0.0), _wp(0.0), Pose2d(), stateStdDevs=None, visionMeasurementStdDevs=stds
+    )
+
+
 def _wp(d: float) -> MecanumDriveWheelPositions:
     w = MecanumDriveWheelPositions()
     w.frontLeft = w.frontRight = w.rearLeft = w.rearRight = d
@@ -61,14 +71,7 @@ def test_same_api_and_no_slip_means_odometry() -> None:
 
 
 def test_it_learns_the_slip_and_stops_drifting() -> None:
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.005,) * 3,
-    )
+    est = _learner(0.005)
     true_x = _drive(est, 0.1, 12.0)
     np.testing.assert_allclose(est.kappa, 0.9, atol=0.02)  # 1 - slip on every wheel
     # between fixes the estimate now follows the true pose: 0.9 s after the last fix
@@ -82,14 +85,7 @@ def test_it_learns_the_slip_and_stops_drifting() -> None:
 
 def test_a_late_fix_is_applied_at_its_timestamp_and_reset_keeps_kappa() -> None:
     def run(fix_time: float | None) -> tuple[float, SlipAwareMecanumDrivePoseEstimator]:
-        est = SlipAwareMecanumDrivePoseEstimator(
-            KIN,
-            Rotation2d(0.0),
-            _wp(0.0),
-            Pose2d(),
-            stateStdDevs=None,
-            visionMeasurementStdDevs=(0.005,) * 3,
-        )
+        est = _learner(0.005)
         for i in range(1, 301):
             est.updateWithTime(i * 0.01, Rotation2d(0.0), _wp(0.005 * i))
             if i == 200 and fix_time is not None:  # at t = 2 s, a fix taken at 1 s
@@ -148,33 +144,12 @@ def test_the_fixes_choose_the_model() -> None:
     handed out, scores only up to the gate: it could be an outlier; the second agrees with
     it and counts whole). Slip that keeps growing (1 % per second): neither the nominal
     nor the still one."""
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.01,) * 3,
-    )
+    est = _learner(0.01)
     assert _drive_slips(est, [(0.05, 20.0)], 0.01)[-10:] == ["still"] * 10
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.005,) * 3,
-    )
+    est = _learner(0.005)
     models = _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
     assert models[:11] == ["nominal"] * 11 and models[11:] == ["lively"] * 9
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.01,) * 3,
-    )
+    est = _learner(0.01)
     models = _drive_slips(est, [(0.01 * k, 1.0) for k in range(30)], 0.01)
     assert not {"nominal", "still"} & set(models[-20:])
     given = SlipAwareMecanumDrivePoseEstimator(
@@ -186,14 +161,7 @@ def test_the_fixes_choose_the_model() -> None:
 def _first_fix_model(dx: float, dy: float) -> str:
     """The model handed out after one fix, told 10 mm, that lies (dx, dy) m off the
     odometry's pose after 3 s straight ahead at 0.5 m/s (no fix before)."""
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.01,) * 3,
-    )
+    est = _learner(0.01)
     for k in range(1, 301):
         est.updateWithTime(k * 0.01, Rotation2d(0.0), _wp(0.005 * k))
     est.addVisionMeasurement(Pose2d(1.5 + dx, dy, Rotation2d(0.0)), 3.0)
@@ -218,14 +186,7 @@ def _kappa_resets_at_10_hz(seed: int = 3) -> int:
     """Straight ahead at 0.5 m/s on wheels slipping 5 %, 30 s, a 10 mm fix at 10 Hz: the
     factor resets of the model handed out."""
     rng = np.random.default_rng(seed)
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.01,) * 3,
-    )
+    est = _learner(0.01)
     for k in range(1, 1501):
         t = 0.02 * k
         est.updateWithTime(t, Rotation2d(0.0), _wp(0.5 * t))
@@ -373,14 +334,7 @@ def test_a_fix_between_loop_samples_is_compared_with_the_pose_at_its_capture() -
     # clock is not in phase with the loop: the exact fix is captured 7 ms after a sample,
     # where the true x is 2·t. Read as the pose of the sample before it, it would be 14 mm of
     # error; taken at its own time it agrees with the (exact) odometry.
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.005,) * 3,
-    )
+    est = _learner(0.005)
     for i in range(1, 101):
         t = 0.02 * i
         est.updateWithTime(t, Rotation2d(0.0), _wp(2.0 * t))
@@ -437,14 +391,7 @@ def _weave_with_camera(t, pose, wheels, seed: int, outliers: float = 0.0):
     direction and 0.3 rad. Returns (position RMS m, fraction of samples with the nominal
     model handed out, the estimator)."""
     rng = np.random.default_rng(seed)
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.03, 0.03, 0.006),
-    )
+    est = _learner((0.03, 0.03, 0.006))
     fixes = [(k + 40, k) for k in range(500, t.size - 40, 100)]  # (arrival, capture)
     err, models = [], []
     for i in range(0, t.size, 20):
@@ -573,14 +520,7 @@ def test_a_floor_that_starts_slipping_hard_is_learned_not_re_anchored_for_good()
     # variance, so every later fix was refused and re-anchored in turn (kappa 1.0 for good,
     # the estimate 150-300 mm off at every fix); the growth between the two agreeing fixes
     # now widens the factors' variance to cover it, and the next fix teaches kappa = 0.7.
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.005,) * 3,
-    )
+    est = _learner(0.005)
     _drive_slips(est, [(0.0, 10.0), (0.3, 10.0)], 0.0)
     np.testing.assert_allclose(est.kappa, 0.7, atol=0.01)
     assert est.counters["reanchors"] == 1
@@ -591,14 +531,7 @@ def test_a_huge_standard_deviation_ignores_that_component_instead_of_the_fix() -
     # robot code's idiom for "do not trust the camera's heading": (0.7, 0.7, 9999999). The
     # fix is used for its position (it was dropped as bad: every fix, for such a program),
     # its heading ignored; the same given to the constructor or to setVisionMeasurementStdDevs
-    est = SlipAwareMecanumDrivePoseEstimator(
-        KIN,
-        Rotation2d(0.0),
-        _wp(0.0),
-        Pose2d(),
-        stateStdDevs=None,
-        visionMeasurementStdDevs=(0.7, 0.7, 9999999),
-    )
+    est = _learner((0.7, 0.7, 9999999))
     est.setVisionMeasurementStdDevs((0.05, 0.05, 9999999))
     est.updateWithTime(0.02, Rotation2d(0.0), _wp(0.0))
     for i in range(2, 40):

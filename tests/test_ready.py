@@ -48,17 +48,12 @@ def test_a_constructed_controller_never_compiles(estimator: str) -> None:
 
 def test_a_constructed_drop_in_never_compiles() -> None:
     pytest.importorskip("wpimath")
-    from wpimath.geometry import Pose2d, Rotation2d, Translation2d
-    from wpimath.kinematics import MecanumDriveKinematics, MecanumDriveWheelPositions
+    from wpimath.geometry import Pose2d, Rotation2d
+    from wpimath.kinematics import MecanumDriveWheelPositions
 
     from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
+    from test_dropin import KIN as kin
 
-    kin = MecanumDriveKinematics(
-        Translation2d(0.3, 0.25),
-        Translation2d(0.3, -0.25),
-        Translation2d(-0.3, 0.25),
-        Translation2d(-0.3, -0.25),
-    )
     ds = _dispatchers(bank)
     est = SlipAwareMecanumDrivePoseEstimator(
         kin, Rotation2d(0), MecanumDriveWheelPositions(), Pose2d()
