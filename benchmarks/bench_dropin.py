@@ -246,6 +246,11 @@ def _best_wpilib(kin, rec, fx, sweep):
 WPILIB_DEFAULTS = ((0.1, 0.1, 0.1), (0.45, 0.45, 0.45))
 """WPILib's own default state and vision standard deviations."""
 
+TIE_M = 1e-5
+"""RMS errors (m) closer than this count as equal in ``--same-args`` (10 µm: with exact
+fixes on a floor that does not slip both are a few µm off, from how each interpolates the
+pose between two loop samples)."""
+
 
 def same_args(rec, rec1, kin, fix_period, loop, phase, outliers, seeds, sweep):
     """[(label, worst ours/WPILib whole run, worst after the first fix, the arguments of the
@@ -258,7 +263,7 @@ def same_args(rec, rec1, kin, fix_period, loop, phase, outliers, seeds, sweep):
     args = [WPILIB_DEFAULTS] + [((a,) * 3, (b,) * 3) for a, b in sweep]
     out = []
     for label, latency, sigma, runs in (("exact", 0.0, 0.0, [0]), ("10mm", 0.1, 0.01, seeds)):
-        worst = (0.0, 0.0, None)
+        worst = (0.0, 0.0, (0.0, 0.0, 0, 0.0, 0.0))
         for seed in runs:
             fx = fixes(rec1, fix_period, latency, sigma, seed, loop, phase, outliers)
             for st, vi in args:
@@ -274,9 +279,11 @@ def same_args(rec, rec1, kin, fix_period, loop, phase, outliers, seeds, sweep):
                     rec,
                     fx,
                 )
-                r_whole, r_after = o[0] / max(w[0], 1e-9), o[2] / max(w[2], 1e-9)
+                # within TIE_M of each other the two are the same (interpolation round-off)
+                r_whole = 1.0 if abs(o[0] - w[0]) < TIE_M else o[0] / max(w[0], 1e-12)
+                r_after = 1.0 if abs(o[2] - w[2]) < TIE_M else o[2] / max(w[2], 1e-12)
                 if max(r_whole, r_after) > max(worst[0], worst[1]):
-                    worst = (r_whole, r_after, (st[0], vi[0], seed))
+                    worst = (r_whole, r_after, (st[0], vi[0], seed, o[0], w[0]))
         out.append((label, *worst))
     return out
 
@@ -477,10 +484,10 @@ def main() -> int:
         print("every point of the sweep): the worst case (<= 1: never worse)")
         print(f"{'slip':<10} {'fixes':<7} {'whole run':>10} {'after fix 1':>12}  worst at")
         for slip_name, label, whole, after, where in rows:
-            st, vi, seed = where
+            st, vi, seed, o, w = where
             print(
-                f"{slip_name:<10} {label:<7} {whole:10.3f} {after:12.3f}  "
-                f"state {st:g}, vision {vi:g}, seed {seed}"
+                f"{slip_name:<10} {label:<7} {whole:10.3f} {after:12.3f}  state {st:g}, "
+                f"vision {vi:g}, seed {seed} (whole run {1e3 * o:.4f} mm / {1e3 * w:.4f} mm)"
             )
         print(
             f"robot loop {1e3 * args.loop:g} ms, a fix every {args.fix_period:g} s; 10mm rows "

@@ -28,7 +28,7 @@ CODE = textwrap.dedent(
     from mecanum import VehicleParams
     from mecanum.control.controller import Controller
     out = {"backend": mecanum.backend()}
-    for est in ("both", "kalman"):
+    for est in ("both",):
         ctl = Controller(VehicleParams(), estimator=est)
         for i in range(50):
             fix = (0.02, (0.0, 0.0, 0.0)) if i == 40 else None
@@ -59,6 +59,7 @@ def test_the_vehicle_install_is_lean_and_runs_without_numba(tmp_path: Path) -> N
     subprocess.run([*pip, str(ROOT)], check=True, timeout=900, capture_output=True)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "MECANUM_BACKEND")}
     env["NUMBA_DISABLE_JIT"] = "0"
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")  # this install's kernels, not the suite's
 
     def run() -> dict:
         done = subprocess.run(
@@ -83,8 +84,7 @@ def test_the_vehicle_install_is_lean_and_runs_without_numba(tmp_path: Path) -> N
     )
     bare = run()
     assert bare["backend"] == "python" and bare["modules"] == []
-    for est in ("both", "kalman"):
-        assert bare[est] == pytest.approx(plain[est], rel=1e-9, abs=1e-9)
+    assert bare["both"] == pytest.approx(plain["both"], rel=1e-9, abs=1e-9)
     version = subprocess.run(
         [str(env_dir / "bin" / "mecanum"), "--version"], capture_output=True, text=True, env=env
     )

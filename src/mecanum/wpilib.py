@@ -181,11 +181,14 @@ class SlipAwareMecanumDrivePoseEstimator:
     filters (:mod:`mecanum.estimation.bank`).
 
     ``stateStdDevs`` (x m, y m, heading rad) mean what they mean in WPILib, the trust in the
-    odometry: at a fix each model's pose variance is at least stateStdDev x visionStdDev per
-    axis (the covariance for which the filter's gain is WPILib's steady-state gain
+    odometry: at a fix each model's x and y variances are at least stateStdDev x
+    visionStdDev (the variance for which the filter's gain is WPILib's steady-state gain
     q / (q + sqrt(q r))), on top of what the filter knows of its own drift (its travel
-    noise, ``kalman``'s ``travel_noise`` in m per sqrt(m) here). ``stateStdDevs=None`` (an
-    extension) leaves the filters' own odometry model alone. ``visionMeasurementStdDevs``
+    noise, ``kalman``'s ``travel_noise`` in m per sqrt(m) here); the heading stays the
+    gyro's (a measurement of standard deviation ``gyro_std`` at every update), and a
+    learner is handed out only when it has also predicted the fixes closer than the
+    nominal model, which is then WPILib's estimator. ``stateStdDevs=None`` (an extension)
+    leaves the filters' own odometry model alone and hands out the likeliest model. ``visionMeasurementStdDevs``
     are the fixes' standard deviations, x, y and heading each its own (per measurement
     too: ``addVisionMeasurement(pose, t, stdDevs)``, which, as in WPILib, stay from then
     on). ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive;
@@ -328,12 +331,15 @@ class SlipAwareMecanumDrivePoseEstimator:
         h = bank.head[0]
         if old is not None:
             oh = old.head[0]
-            for name in ("active", "scored", "score", "bad_samples", "bad_fixes"):
+            for name in ("active", "scored", "score", "sq_error", "bad_samples", "bad_fixes"):
                 h[name] = oh[name]
         h["margin"] = MARGIN
         h["first_fix_chi2"] = FIRST_FIX_CHI2
         h["forgetting"] = FORGETTING
         h["change_period"] = CHANGE_PERIOD_S
+        # with WPILib's semantics the nominal model is WPILib's estimator: another is handed
+        # out only when it also predicted the fixes closer (never worse than WPILib's)
+        h["error_rule"] = self._state_std is not None
         h["max_step"] = MAX_STEP_S
         h["rebase_samples"] = REBASE_SAMPLES
         h["nominal_step"] = NOMINAL_STEP_S
@@ -420,13 +426,14 @@ class SlipAwareMecanumDrivePoseEstimator:
         )
 
     def _pose_floor(self, s: list[float]) -> np.ndarray:
-        """stateStdDev x visionStdDev per axis (m², m², rad²; the vision ones clamped as
-        the filter takes them), or zeros without ``stateStdDevs``."""
+        """stateStdDev x visionStdDev in x and y (m²; the vision ones clamped as the filter
+        takes them), none on the heading (the gyro's: see the class docstring), or zeros
+        without ``stateStdDevs``."""
         if self._state_std is None:
             return np.zeros(3)
-        top = (SIGMA_XY_MAX, SIGMA_XY_MAX, SIGMA_HEADING_MAX)
         return np.array(
-            [q * min(max(v, 1e-9), m) for q, v, m in zip(self._state_std, s, top, strict=True)]
+            [q * min(max(v, 1e-9), SIGMA_XY_MAX) for q, v in zip(self._state_std[:2], s[:2])]
+            + [0.0]
         )
 
     def sampleAt(self, timestamp: float):

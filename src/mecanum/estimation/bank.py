@@ -14,9 +14,12 @@ A fix the model handed out refuses (an outlier, until fixes agree it is not) sco
 model with its squared distance counted only up to the gate, so outliers do not vote for
 the model whose covariance is widest. The model handed out changes when another leads by
 ``margin``; at the first scored fix, which has no past to weigh, without the margin when
-the model handed out predicted that fix beyond ``first_fix_chi2``. A switch hands the
-difference of the two estimates to the new model's output smoothing, so the estimate does
-not jump.
+the model handed out predicted that fix beyond ``first_fix_chi2``. With ``error_rule`` a
+model also has to have predicted the fixes closer than the one handed out (their faded sum
+of squared position errors, before each fix was seen): a likelihood rewards a vaguer model
+when the fixes' stated noise is too small, and the learner it hands out then reads that
+noise as slip. A switch hands the difference of the two estimates to the new model's
+output smoothing (when it has one), so the estimate does not jump.
 
 Layout (all plain arrays, so a new history length is new data, not a new compiled
 specialisation): ``models`` (M,) of :data:`MODEL_DTYPE` (each filter's config, state and
@@ -71,6 +74,8 @@ HEAD_DTYPE = record_dtype(
         ("active", np.int64),  # the model handed out
         ("scored", np.bool_),  # a fix has been scored (kept across resets)
         ("score", np.float64, (MAX_MODELS,)),  # faded log-likelihoods
+        ("sq_error", np.float64, (MAX_MODELS,)),  # faded squared position prediction errors
+        ("error_rule", np.bool_),  # a model takes over only if it also predicted closer
         ("change_base", np.float64, (MAX_MODELS,)),  # each model's change_chi2
         ("margin", np.float64),  # the lead a model needs to take over
         ("first_fix_chi2", np.float64),  # the first fix's bar (see the module docstring)
@@ -94,7 +99,7 @@ HEAD_DTYPE = record_dtype(
         ("bad_samples", np.int64),
         ("bad_fixes", np.int64),
         ("fix", np.float64, (FIX_SIZE,)),  # scratch: the fix record
-        ("ll", np.float64, (MAX_MODELS, 3)),  # scratch: (ll, gated ll, d²) per model
+        ("ll", np.float64, (MAX_MODELS, 4)),  # scratch: (ll, gated ll, d², |error|²)
         ("ll_ok", np.int64, (MAX_MODELS,)),  # scratch: 1 when the fix lies in the model's history
         ("verdict", np.int64, (MAX_MODELS,)),  # scratch: each model's kalman_fix verdict
         ("pose_a", np.float64, (3,)),  # scratch
@@ -219,8 +224,9 @@ def bank_hand_out(models, ring_t, ring_v, ring_idx, head):
 @njit
 def _score(est, t, z, out):
     """(log N(z; x(t), P_pose(t) + R), the same with the squared distance counted only up
-    to the gate, the squared distance) of the fix z (3,) captured at t (bank clock) into
-    ``out`` (3,), under model ``est``'s state at t (the history row at or before t, moved on
+    to the gate, the squared distance, the squared position error |z_xy - x_xy(t)|² m²) of
+    the fix z (3,) captured at t (bank clock) into ``out`` (4,), under model ``est``'s state
+    at t (the history row at or before t, moved on
     to t; P_pose floored as a fix sees it, :func:`~mecanum.estimation.kalman.floor_pose`).
     Returns False when t is outside the model's history or P_pose + R is singular."""
     ring = est.ring
@@ -252,6 +258,7 @@ def _score(est, t, z, out):
     out[0] = ll
     out[1] = ll + 0.5 * max(0.0, d2 - cfg.gate_chi2)
     out[2] = d2
+    out[3] = nu[0] * nu[0] + nu[1] * nu[1]
     return True
 
 
@@ -322,6 +329,7 @@ def bank_fix(models, ring_t, ring_v, ring_idx, head, jp, x, y, theta, ts):
     for m in range(n):
         if h.ll_ok[m] == 1:
             h.score[m] = fade * h.score[m] + h.ll[m, 1 if refused else 0]
+            h.sq_error[m] = fade * h.sq_error[m] + h.ll[m, 3]
     best = 0
     for m in range(1, n):
         if h.score[m] > h.score[best]:
@@ -331,7 +339,8 @@ def bank_fix(models, ring_t, ring_v, ring_idx, head, jp, x, y, theta, ts):
         h.scored = True
         if h.ll[active, 2] > h.first_fix_chi2:
             margin = 0.0
-    if best != active and h.score[best] > h.score[active] + margin:
+    closer = not h.error_rule or h.sq_error[best] < h.sq_error[active]
+    if best != active and h.score[best] > h.score[active] + margin and closer:
         before = h.pose_a
         after = h.pose_b
         kalman_estimate(_model(models, ring_t, ring_v, ring_idx, active), before)

@@ -175,8 +175,10 @@ forward)."""
 
 class KRow(IntEnum):
     """One history row of the filter: state x (NX), covariance P (NX x NX, row-major), the
-    encoder increment that led to it (4, rad), the running skid count, and the nominal
-    shadow's pose (3) and covariance (3 x 3, row-major)."""
+    encoder increment that led to it (4, rad), the running skid count, the nominal
+    shadow's pose (3) and covariance (3 x 3, row-major), and the heading measurement taken
+    at that sample (rad, and its variance rad²; 0: none), which a late fix's replay
+    applies again."""
 
     X = 0
     P = NX
@@ -184,9 +186,11 @@ class KRow(IntEnum):
     SKID = NX + NX * NX + 4
     X0 = NX + NX * NX + 5
     P0 = NX + NX * NX + 8
+    HEADING = NX + NX * NX + 17
+    HEADING_VAR = NX + NX * NX + 18
 
 
-K_ROW_WIDTH = NX + NX * NX + 17
+K_ROW_WIDTH = NX + NX * NX + 19
 
 KALMAN_CONFIG_DTYPE = record_dtype(
     [
@@ -454,6 +458,7 @@ def _push(ring, st, t, d, shadow):
     for c in range(4):
         v[k, KRow.D + c] = d[c]
     v[k, KRow.SKID] = st.skid_count
+    v[k, KRow.HEADING_VAR] = 0.0  # no heading measurement at this sample (yet)
 
 
 @njit
@@ -753,14 +758,22 @@ def kalman_fix(est, jp_r, rec):
                 x0c[r] = xc[r]
             copy_mat(pc, p0c)  # the pose block
         _store(ring, k0, x0c, p0c)
-    # replay the stored increments up to now
+    # replay the stored increments up to now, and the heading measurements taken with them
+    # (without them a replayed row kept the odometry's heading, and at a 10 Hz camera with
+    # 100 ms of latency every fix replayed rows a fix before had replayed: the history's
+    # heading became the odometry's, the gyro only pulling each new estimate back)
     for m in range(j + 1, ring.idx[1]):
         k = ring_slot(ring, m)
         dk = ring.v[k, KRow.D : KRow.D + 4]
+        h_var = ring.v[k, KRow.HEADING_VAR]
         _predict(cfg, jp_r, xc, pc, dk, st.f, st.fp, st.g, st.kappa_mean)
+        if h_var > 0.0:
+            _heading_update(cfg, xc, pc, st.xb, st.fp, ring.v[k, KRow.HEADING], h_var)
         _store(ring, k, xc, pc)
         if shadow:
             _predict(cfg, jp_r, x0c, p0c, dk, st.f, st.fp, st.g, st.kappa_mean)
+            if h_var > 0.0:
+                _heading_update(cfg, x0c, p0c, st.xb, st.fp, ring.v[k, KRow.HEADING], h_var)
             _store(ring, k, x0c, p0c)
     # the jump of the estimate handed out (an update, or a switch of model) goes to the
     # output smoothing
@@ -997,6 +1010,8 @@ def kalman_heading(est, heading, var):
         _store(ring, k, st.x, st.P)
         if shadow:
             _store(ring, k, st.x0, st.P0)
+        ring.v[k, KRow.HEADING] = heading  # for a late fix's replay
+        ring.v[k, KRow.HEADING_VAR] = var
 
 
 @njit
