@@ -181,14 +181,15 @@ class SlipAwareMecanumDrivePoseEstimator:
     filters (:mod:`mecanum.estimation.bank`).
 
     ``stateStdDevs`` (x m, y m, heading rad) mean what they mean in WPILib, the trust in the
-    odometry: at a fix each model's x and y variances are at least stateStdDev x
-    visionStdDev (the variance for which the filter's gain is WPILib's steady-state gain
+    odometry: at a fix each model's pose variances are at least stateStdDev x visionStdDev
+    per axis (the variance for which the filter's gain is WPILib's steady-state gain
     q / (q + sqrt(q r))), on top of what the filter knows of its own drift (its travel
-    noise, ``kalman``'s ``travel_noise`` in m per sqrt(m) here); the heading stays the
-    gyro's (a measurement of standard deviation ``gyro_std`` at every update), and a
-    learner is handed out only when it has also predicted the fixes closer than the
-    nominal model, which is then WPILib's estimator. ``stateStdDevs=None`` (an extension)
-    leaves the filters' own odometry model alone and hands out the likeliest model. ``visionMeasurementStdDevs``
+    noise, ``kalman``'s ``travel_noise`` in m per sqrt(m) here); between fixes the heading
+    follows the gyro (a measurement of standard deviation ``gyro_std`` at every update).
+    A learner is handed out only when it has also predicted the fixes clearly closer than
+    the nominal model (:data:`~mecanum.estimation.bank.ERROR_LEAD`), which then makes
+    WPILib's corrections. ``stateStdDevs=None`` (an extension) leaves the filters' own
+    odometry model alone and hands out the likeliest model. ``visionMeasurementStdDevs``
     are the fixes' standard deviations, x, y and heading each its own (per measurement
     too: ``addVisionMeasurement(pose, t, stdDevs)``, which, as in WPILib, stay from then
     on). ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive;
@@ -426,14 +427,13 @@ class SlipAwareMecanumDrivePoseEstimator:
         )
 
     def _pose_floor(self, s: list[float]) -> np.ndarray:
-        """stateStdDev x visionStdDev in x and y (m²; the vision ones clamped as the filter
-        takes them), none on the heading (the gyro's: see the class docstring), or zeros
-        without ``stateStdDevs``."""
+        """stateStdDev x visionStdDev per axis (m², m², rad²; the vision ones clamped as
+        the filter takes them), or zeros without ``stateStdDevs``."""
         if self._state_std is None:
             return np.zeros(3)
+        top = (SIGMA_XY_MAX, SIGMA_XY_MAX, SIGMA_HEADING_MAX)
         return np.array(
-            [q * min(max(v, 1e-9), SIGMA_XY_MAX) for q, v in zip(self._state_std[:2], s[:2])]
-            + [0.0]
+            [q * min(max(v, 1e-9), m) for q, v, m in zip(self._state_std, s, top, strict=True)]
         )
 
     def sampleAt(self, timestamp: float):

@@ -15,8 +15,9 @@ model with its squared distance counted only up to the gate, so outliers do not 
 the model whose covariance is widest. The model handed out changes when another leads by
 ``margin``; at the first scored fix, which has no past to weigh, without the margin when
 the model handed out predicted that fix beyond ``first_fix_chi2``. With ``error_rule`` a
-model also has to have predicted the fixes closer than the one handed out (their faded sum
-of squared position errors, before each fix was seen): a likelihood rewards a vaguer model
+model also has to have predicted the fixes clearly closer than the one handed out (their
+faded sum of squared position errors, before each fix was seen, below :data:`ERROR_LEAD`
+of its): a likelihood rewards a vaguer model
 when the fixes' stated noise is too small, and the learner it hands out then reads that
 noise as slip. A switch hands the difference of the two estimates to the new model's
 output smoothing (when it has one), so the estimate does not jump.
@@ -62,6 +63,12 @@ from .ring import Ring, ring_at_or_before, ring_interpolate, ring_slot
 
 MAX_MODELS = 4
 """Models a bank holds at most."""
+
+ERROR_LEAD = 0.5
+"""With ``error_rule``, a model takes over only when its faded squared prediction error is
+below this fraction of the handed-out model's (its predictions about 30 % closer in RMS):
+on a floor that does not slip, a learner reading the fixes' noise as slip came out a
+little closer by chance now and then."""
 
 MODEL_DTYPE = record_dtype(
     [("cfg", KALMAN_CONFIG_DTYPE), ("state", KALMAN_STATE_DTYPE), ("counters", COUNTERS_DTYPE)]
@@ -339,7 +346,7 @@ def bank_fix(models, ring_t, ring_v, ring_idx, head, jp, x, y, theta, ts):
         h.scored = True
         if h.ll[active, 2] > h.first_fix_chi2:
             margin = 0.0
-    closer = not h.error_rule or h.sq_error[best] < h.sq_error[active]
+    closer = not h.error_rule or h.sq_error[best] < ERROR_LEAD * h.sq_error[active]
     if best != active and h.score[best] > h.score[active] + margin and closer:
         before = h.pose_a
         after = h.pose_b
