@@ -58,11 +58,14 @@ estimate after the first fix was 9.99 mm off on average where the odometry alone
 fixes); with the nominal model 4.10 mm, and with the margin too 0.64 mm; what they cost
 where the wheels slip: after the first fix 9.75 / 9.92 / 14.56 mm on constant, uneven and
 varying slip against 10.03 / 10.12 / 13.51 (exact fixes: 1.36 / 1.95 / 6.85 against 1.36 /
-1.79 / 5.95). Switching hands the difference of the two estimates to the output smoothing,
-so the estimate does not jump.
+1.79 / 5.95). With ``smoothing_s`` > 0 a switch hands the difference of the two estimates
+to the output smoothing, so the estimate does not jump (the figures of this docstring were
+measured with ``stateStdDevs=None`` and ``smoothing_s=0.05``: ``benchmarks/bench_dropin.py``'s
+main table; what ``stateStdDevs`` mean is :class:`SlipAwareMecanumDrivePoseEstimator`'s and
+docs/wpilib.md's).
 
 A robot loop of any period: the output smoothing decays over the time between updates
-(0.05 s at 1 ms or at WPILib's 20 ms; it was counted in samples of 1 ms, so a 20 ms loop
+(``smoothing_s`` at 1 ms or at WPILib's 20 ms; it was counted in samples of 1 ms, so a 20 ms loop
 smoothed over 2 s), and a fix is compared with the estimate at its own capture time,
 interpolated between the two updates around it, as WPILib's estimator does (it was compared
 with the update before: up to a loop's travel of error, 60 mm at 3 m/s and 20 ms). At a
