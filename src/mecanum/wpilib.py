@@ -167,6 +167,14 @@ and fixes, after the first fix, mean of camera seeds 0-19 / 20-39): varying slip
 16.58 mm -> 14.60 / 16.28; no slip 1.62 / 1.12 mm unchanged, constant slip unchanged on
 seeds 0-4, 10-14 and 20-39 (at a bar of 6: varying 14.38, no slip 2.08 on seeds 0-19)."""
 
+WPILIB_GATE_CHI2 = 40.0
+"""The fix gate (squared Mahalanobis distance, 3 dof) with WPILib's semantics
+(``stateStdDevs`` given): robot code's vision standard deviations are a tuning knob, often
+a third of the camera's real noise, and at the filter's own gate (16.27, 0.1 % of
+consistent fixes) a tenth of such fixes were refused where WPILib's estimator takes them
+all; at 40 (2e-8 of consistent fixes, 6.3 sigma in one axis) a 1 m outlier of a camera
+told 3 cm is still refused (d² ~ 1e3)."""
+
 CHANGE_PERIOD_S = 3.0
 """The change detector's false alarms (``change_chi2``'s 1 % of consistent fixes) are
 counted per this time of fixes, s, not per fix
@@ -254,6 +262,8 @@ class SlipAwareMecanumDrivePoseEstimator:
                 for name, o in MODELS.items()
             }
         sig = _sigmas(self._vision_std)
+        if self._state_std is not None and kalman is None:
+            sig["gate_chi2"] = WPILIB_GATE_CHI2
         self._params = {name: replace(b, **sig) for name, b in bases.items()}
         self._names = tuple(self._params)
         self._gyro_var = _checks.bounded("gyro_std", gyro_std, 1e-9, 10.0, "rad") ** 2
