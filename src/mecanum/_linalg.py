@@ -193,6 +193,20 @@ def matmul_bt_identity_below(a, f, out, k):
                 out[i, j] = a[i, j]
 
 
+
+@njit
+def column_over(p, k, s, g):
+    """g[:n] = p[:, k] / s (n = p's size): a scalar measurement's gain on state k."""
+    for r in range(p.shape[0]):
+        g[r] = p[r, k] / s
+
+
+@njit
+def add_scaled(x, g, a, n):
+    """x[:n] += a · g[:n]."""
+    for r in range(n):
+        x[r] += g[r] * a
+
 if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same operations
 
     def matmul(a, b, out):
@@ -263,3 +277,12 @@ if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same op
         """out = a @ f.T (f's rows from k on are rows of the identity)."""
         n = f.shape[0]
         np.matmul(a[:n, :n], f.T, out=out[:n, :n])
+
+    def column_over(p, k, s, g):
+        """g[:n] = p[:, k] / s (n = p's size)."""
+        n = p.shape[0]
+        np.divide(p[:, k], s, out=g[:n])
+
+    def add_scaled(x, g, a, n):
+        """x[:n] += a · g[:n]."""
+        x[:n] += g[:n] * a

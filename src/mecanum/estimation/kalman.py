@@ -108,6 +108,8 @@ from .. import _checks
 from .._jit import njit
 from .._linalg import (
     add_gram,
+    add_scaled,
+    column_over,
     copy_mat,
     copy_vec,
     get_flat,
@@ -1023,10 +1025,8 @@ def _heading_update(cfg, x, p, g, fp, heading, var):
     if not s > 0.0:
         return
     nu = wrap_angle(heading - x[2])
-    for r in range(n):
-        g[r] = p[r, 2] / s
-    for r in range(n):
-        x[r] += g[r] * nu
+    column_over(p, 2, s, g)
+    add_scaled(x, g, nu, n)
     fpn = fp[:n, :n]
     minus_outer(p, g, 2, fpn)
     copy_mat(fpn, p)
