@@ -193,7 +193,6 @@ def matmul_bt_identity_below(a, f, out, k):
                 out[i, j] = a[i, j]
 
 
-
 @njit
 def column_over(p, k, s, g):
     """g[:n] = p[:, k] / s (n = p's size): a scalar measurement's gain on state k."""
@@ -206,6 +205,7 @@ def add_scaled(x, g, a, n):
     """x[:n] += a · g[:n]."""
     for r in range(n):
         x[r] += g[r] * a
+
 
 if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same operations
 
