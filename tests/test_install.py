@@ -28,12 +28,11 @@ CODE = textwrap.dedent(
     from mecanum import VehicleParams
     from mecanum.control.controller import Controller
     out = {"backend": mecanum.backend()}
-    for est in ("both",):
-        ctl = Controller(VehicleParams(), estimator=est)
-        for i in range(50):
-            fix = (0.02, (0.0, 0.0, 0.0)) if i == 40 else None
-            tau = ctl.tick(np.full(4, 1e-3 * i), np.ones(4), (0.1, 0.0, 0.0), (0, 0, 0), fix)
-        out[est] = tau.tolist()
+    ctl = Controller(VehicleParams(), estimator="both")
+    for i in range(50):
+        fix = (0.02, (0.0, 0.0, 0.0)) if i == 40 else None
+        tau = ctl.tick(np.full(4, 1e-3 * i), np.ones(4), (0.1, 0.0, 0.0), (0, 0, 0), fix)
+    out["both"] = tau.tolist()
     out["modules"] = sorted(
         m for m in ("matplotlib", "control", "numba") if m in sys.modules
     )

@@ -154,11 +154,6 @@ def is_array_type(t) -> bool:
     return COMPILED and isinstance(t, _numba.types.Array)
 
 
-def typeof(value):
-    """numba's type of ``value`` (for ahead-of-time compilation)."""
-    return _numba.typeof(value)
-
-
 def _copied(value):
     """``value`` with every array in it (inside tuples and named tuples too) copied."""
     if hasattr(value, "copy") and hasattr(value, "dtype"):

@@ -278,8 +278,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         seconds it took. One line on stderr when something had to be compiled."""
         from . import _jit
 
-        calls = list(warm_args(self._bank, self._jp).values())
-        return _jit.warm("the drop-in's kernels", calls)
+        return _jit.warm("the drop-in's kernels", warm_args(self._bank, self._jp))
 
     @staticmethod
     def _positions(wp) -> np.ndarray:

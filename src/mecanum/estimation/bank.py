@@ -46,9 +46,10 @@ from .kalman import (
     K_ROW_WIDTH,
     KALMAN_CONFIG_DTYPE,
     KALMAN_STATE_DTYPE,
-    NX,
     Kalman,
     KRow,
+    _load,
+    _mahalanobis,
     capture_offset,
     change_threshold,
     floor_pose,
@@ -242,26 +243,19 @@ def _score(est, t, z, out):
         return False
     st = est.state[0]
     cfg = est.cfg[0]
-    k = ring_slot(ring, j)
-    v = ring.v
-    p = st.pc
-    for r in range(3):
-        for c in range(3):
-            p[r, c] = v[k, KRow.P + NX * r + c]
+    x, p = st.xc, st.pc
+    _load(ring, ring_slot(ring, j), x, p)
     floor_pose(cfg, p)
     off = st.off
     capture_offset(ring, j, t, KRow.X, off)
     nu = st.nu
     for i in range(3):
-        nu[i] = z[i] - off[i] - v[k, KRow.X + i]
+        nu[i] = z[i] - off[i] - x[i]
     nu[2] = wrap_angle(nu[2])
-    ll = log_likelihood(cfg, p[:3, :3], nu, st.s3, st.sinv)
+    ll = log_likelihood(cfg, p, nu, st.s3, st.sinv)
     if ll <= -1e299:
         return False
-    d2 = 0.0
-    for r in range(3):
-        for c in range(3):
-            d2 += nu[r] * st.sinv[r, c] * nu[c]
+    d2 = _mahalanobis(nu, st.sinv)
     out[0] = ll
     out[1] = ll + 0.5 * max(0.0, d2 - cfg.gate_chi2)
     out[2] = d2
@@ -408,20 +402,18 @@ def put_model(bank: Bank, m: int, f: Kalman) -> None:
     bank.ring_idx[m] = f.ring.idx
 
 
-def warm_args(bank: Bank, jp: np.ndarray) -> dict[str, tuple]:
-    """Arguments of each compiled entry point (for ahead-of-time compilation)."""
+def warm_args(bank: Bank, jp: np.ndarray) -> list[tuple]:
+    """``(entry point, arguments)`` of every compiled entry point the drop-in calls (for
+    :func:`mecanum._jit.warm`)."""
     ring = (bank.models, bank.ring_t, bank.ring_v, bank.ring_idx, bank.head)
-    return {
-        "bank_update": (bank_update, (*ring, jp, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
-        "bank_fix": (bank_fix, (*ring, jp, 0.0, 0.0, 0.0, 0.0)),
-        "bank_sample": (bank_sample, (*ring[1:], 0.0)),
-        "bank_hand_out": (bank_hand_out, ring),
-        "fix_ok": (fix_ok, (0.0, 0.0, 0.0, 0.0)),
-        "set_std_devs": (
-            set_std_devs,
-            (bank.models, 1, 1.0, 1.0, 1.0, 1.0, 1.0, np.zeros(3)),
-        ),
-    }
+    return [
+        (bank_update, (*ring, jp, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
+        (bank_fix, (*ring, jp, 0.0, 0.0, 0.0, 0.0)),
+        (bank_sample, (*ring[1:], 0.0)),
+        (bank_hand_out, ring),
+        (fix_ok, (0.0, 0.0, 0.0, 0.0)),
+        (set_std_devs, (bank.models, 1, 1.0, 1.0, 1.0, 1.0, 1.0, np.zeros(3))),
+    ]
 
 
 __all__ = [
