@@ -13,6 +13,17 @@ SHOWN_CHARS = 80
 """A value quoted in a message is cut to about this many characters."""
 
 
+MAX_RUNS = 1_000_000
+"""Most runs one command may plan: rows of a sweep, runs of a tune, values of one axis.
+Refused from the sizes before anything is built."""
+
+
+def short_int(n: int) -> str:
+    """An integer in at most about 24 characters: ``123,456`` or ``1.0e+20`` (a message
+    never prints a 20-digit number whole)."""
+    return f"{n:,}" if abs(n) < 10**15 else f"{float(n):.1e}" if abs(n) < 10**300 else "huge"
+
+
 def show(value: object, limit: int = 0) -> str:
     """``repr(value)`` cut to about ``limit`` (default :data:`SHOWN_CHARS`) characters (a
     message never echoes a whole huge value): ``'xxxx...' (1000000 characters)``."""

@@ -17,12 +17,14 @@ import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from . import _checks
 from .errors import MecanumError
-from .estimation import registry
-from .scenario import Scenario
-from .sim import SimResult, prepare, run_prepared, simulate
+
+if TYPE_CHECKING:  # imported where used: parse_axis runs before the heavy modules load
+    from .scenario import Scenario
+    from .sim import SimResult
 
 
 def simulate_many(
@@ -36,6 +38,10 @@ def simulate_many(
     Python (not ``compiled`` in the registry) run in the calling thread.
     ``progress(done, total)`` is called after each run.
     """
+    from .estimation import registry
+    from .scenario import Scenario
+    from .sim import prepare, run_prepared, simulate
+
     if isinstance(scenarios, Scenario) or not isinstance(scenarios, Iterable):
         raise MecanumError(
             f"scenarios: expected a list of Scenario (one: [s]), got {_checks.show(scenarios, 60)}"
@@ -82,6 +88,10 @@ def variants(base: Scenario, **axes: Iterable[object]) -> list[Scenario]:
     ``[v]``); a section and one of its fields are not both axes (the section would replace
     the field's values, or the field the section's).
     """
+    from .scenario import Scenario
+
+    if not isinstance(base, Scenario):
+        raise MecanumError(f"variants: base: expected a Scenario, got {_checks.show(base, 60)}")
     names = list(axes)
     for n in names:
         section = n.split("__", 1)[0]
@@ -119,34 +129,44 @@ def metrics_table(results: Iterable[SimResult]) -> list[Mapping[str, object]]:
     ]
 
 
-def parse_axis(spec: str) -> tuple[str, list[object]]:
+def parse_axis(spec: str, option: str = "--set") -> tuple[str, list[object]]:
     """``"section.key=v1,v2,..."`` or ``"section.key=a:b"`` (integers a..b-1) as a sweep axis.
 
     Values are TOML literals (``2.5``, ``true``, ``"paper"``, ``[0.05, 0.05, 0.05, 0.05]``);
-    a comma inside brackets does not split. An empty range (``5:5``, ``5:3``) is refused.
+    a comma inside brackets does not split. An empty range (``5:5``, ``5:3``) is refused, and
+    so is a range or list of more than :data:`mecanum._checks.MAX_RUNS` values: sized from
+    its bounds before it is built. ``option`` names the command-line option in messages.
     """
     import tomllib
 
+    shown = _checks.show(spec, 60)
     key, sep, values = spec.partition("=")
     key = key.strip()
     if not sep or "." not in key or not values.strip():
-        raise MecanumError(f"--set {spec!r}: expected section.key=v1,v2,... or section.key=a:b")
+        raise MecanumError(f"{option} {shown}: expected section.key=v1,v2,... or section.key=a:b")
+    where = f"{option} {_checks.show(key, 40)[1:-1]}"
     text = values.strip()
     if ":" in text and not text.startswith(("[", '"')):
-        lo, _, hi = text.partition(":")
+        lo_text, _, hi_text = text.partition(":")
         try:
-            values_range = list(range(int(lo), int(hi)))
-        except ValueError as exc:
-            raise MecanumError(f"--set {spec!r}: expected integers around ':'") from exc
-        if not values_range:
+            lo, hi = int(lo_text), int(hi_text)
+        except ValueError as exc:  # also beyond int's 4300 digits
+            raise MecanumError(f"{where}: expected integers a:b, got {shown}") from exc
+        if hi <= lo:
+            raise MecanumError(f"{where}: an empty range (a:b is the integers a..b-1, so b > a)")
+        if hi - lo > _checks.MAX_RUNS:
             raise MecanumError(
-                f"--set {spec!r}: an empty range (a:b is the integers a..b-1, so b > a)"
+                f"{where}: the range {_checks.short_int(lo)}:{_checks.short_int(hi)} has "
+                f"{_checks.short_int(hi - lo)} values (at most {_checks.MAX_RUNS:,})"
             )
-        return key, values_range
+        return key, list(range(lo, hi))
     try:
         parsed = tomllib.loads(f"v = [{text}]")["v"]
     except tomllib.TOMLDecodeError as exc:
-        raise MecanumError(f"--set {spec!r}: values are not TOML literals ({exc})") from exc
+        why = _checks.show(str(exc), 80)[1:-1]
+        raise MecanumError(f"{where}: values are not TOML literals ({why})") from exc
+    if len(parsed) > _checks.MAX_RUNS:
+        raise MecanumError(f"{where}: {len(parsed):,} values (at most {_checks.MAX_RUNS:,})")
     return key, list(parsed)
 
 

@@ -16,8 +16,10 @@ which is removed, so no partial output is left behind.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import math
+import os
 import shlex
 import signal
 import sys
@@ -244,16 +246,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .batch import parse_axis
     from .progress import Reporter
+
+    axes = [parse_axis(spec, "--set") for spec in args.set]  # sized before anything loads
+    try:
+        from .sweep import check_axes, sweep_to_dir
+    except ImportError as exc:
+        raise _CommandUnavailable(f"the 'sweep' command is not available ({exc})") from exc
+    axes = check_axes(axes)  # the grid's size too
     from .scenario import read
 
     data = read(args.scenario)
     if "name" not in data:  # named after the file, as `mecanum simulate` names it
         data = {"name": Path(args.scenario).stem, **data}
-    axes = [parse_axis(spec) for spec in args.set]
-    try:
-        from .sweep import sweep_to_dir
-    except ImportError as exc:
-        raise _CommandUnavailable(f"the 'sweep' command is not available ({exc})") from exc
     rows, paths = sweep_to_dir(
         data,
         axes,
@@ -274,11 +278,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from .batch import parse_axis
 
+    param = parse_axis(args.param, "--param")
+    over = parse_axis(args.over, "--over")
+    averaged = tuple((k, tuple(v)) for k, v in (parse_axis(s, "--set") for s in args.set))
+    estimators = ()
+    if args.estimator is not None:
+        estimators = tuple(e.strip() for e in args.estimator.split(",") if e.strip())
+        if not estimators:
+            raise MecanumError(
+                f"--estimator: expected one or more estimator names, got {args.estimator!r:.60}"
+            )
     tune = importlib.import_module("mecanum.tune")
-    param = parse_axis(args.param)
-    over = parse_axis(args.over)
-    averaged = tuple((k, tuple(v)) for k, v in (parse_axis(s) for s in args.set))
-    estimators = tuple(e.strip() for e in (args.estimator or "").split(",") if e.strip())
     relative = None if args.relative_to in ("", "none") else args.relative_to
     spec = tune.TuneSpec(
         param=(param[0], tuple(param[1])),
@@ -288,6 +298,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         metric=args.metric,
         relative_to=relative,
     )
+    # sized before the files load (each file's own estimator when --estimator is not given)
+    tune.check_size(spec, [len(estimators) or 1] * len(args.scenario))
     command = shlex.join(["mecanum", *getattr(args, "words", ["tune"])])
     engine = tune.sweep_engine(args.scheduler, args.workers, spec)
     report = tune.run(
@@ -481,7 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--estimator",
-        default="",
+        default=None,
         metavar="E1,E2",
         help="estimators to tune, each on its own (default: each file's [estimator] kind)",
     )
@@ -609,5 +621,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         output.abort_with(None)
 
 
+def console() -> int:
+    """The ``mecanum`` console script: :func:`main`, and after Ctrl-C or SIGTERM an exit
+    that does not wait for worker threads still running a row (a compile cannot be
+    interrupted): the outputs are already cleaned up when :func:`main` returns."""
+    code = main()
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())

@@ -834,6 +834,10 @@ def metrics_from(acc: np.ndarray, duration: float, n_ticks: int) -> dict[str, fl
     }
 
 
+METRIC_NAMES: tuple[str, ...] = tuple(metrics_from(new_record(METRICS_DTYPE), 1.0, 1))
+"""The keys of :attr:`SimResult.metrics` (and of ``metrics.json``), in order."""
+
+
 def simulate_to_dir(
     scenario: Scenario, out_dir: str | os.PathLike[str]
 ) -> tuple[SimResult, dict[str, Path]]:

@@ -44,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from . import __version__, _checks
 from .errors import MecanumError
 from .estimation import registry
 from .output import building, write_text
-from .progress import Reporter, as_reporter, compiling_notice
+from .progress import Reporter, as_reporter
 from .report import tables
 
 DEFAULT_METRIC = "tracking_position_rms_m"
@@ -81,12 +81,23 @@ class TuneSpec:
         keys = [self.param[0], self.over[0], *(k for k, _ in self.averaged)]
         if len(set(keys)) != len(keys):
             raise MecanumError(f"tune: an axis is given twice ({', '.join(keys)})")
-        for name in (*self.estimators, *([self.relative_to] if self.relative_to else [])):
+        named = [("--estimator", e) for e in self.estimators]
+        if self.relative_to:
+            named.append(("--relative-to", self.relative_to))
+        for option, name in named:
             if name not in registry.names():
                 raise MecanumError(
-                    f"tune: unknown estimator {str(name)[:40]!r} "
-                    f"(expected one of {', '.join(registry.names())})"
+                    f"{option}: unknown estimator {str(name)[:40]!r} "
+                    f"(one of {', '.join(registry.names())})"
                 )
+        from .sim import METRIC_NAMES
+
+        if self.metric not in METRIC_NAMES:
+            raise MecanumError(
+                f"--metric: unknown metric {str(self.metric)[:40]!r} (a key of metrics.json: "
+                "tracking_position_rms_m, estimation_position_rms_m, ...; see mecanum.sim."
+                "METRIC_NAMES)"
+            )
 
 
 def _check_axis(option: str, key: str, values: Sequence[Any], *, numeric: bool) -> None:
@@ -182,10 +193,32 @@ def _kind_of(name: str, data: Mapping[str, Any]) -> str:
     return kind
 
 
+def run_count(spec: TuneSpec, estimators_per_file: Sequence[int]) -> int:
+    """How many runs :func:`plan` makes: per file, every outer value x combination of the
+    averaged axes x (its estimators x inner values, plus the reference run if any)."""
+    per_cell = math.prod(len(v) for _, v in spec.averaged) * len(spec.over[1])
+    ref = 1 if spec.relative_to else 0
+    return sum(per_cell * (n * len(spec.param[1]) + ref) for n in estimators_per_file)
+
+
+def check_size(spec: TuneSpec, estimators_per_file: Sequence[int]) -> None:
+    """Refuse a tune of more than :data:`mecanum._checks.MAX_RUNS` runs (:func:`run_count`),
+    naming the options, before anything is built."""
+    total = run_count(spec, estimators_per_file)
+    if total > _checks.MAX_RUNS:
+        axes = " x ".join(f"{len(v)} {k}" for k, v in (spec.param, spec.over, *spec.averaged))
+        raise MecanumError(
+            f"--param x --over x --set: {_checks.short_int(total)} runs "
+            f"({_checks.show(axes, 100)[1:-1]}, {len(estimators_per_file)} file(s); at most "
+            f"{_checks.MAX_RUNS:,})"
+        )
+
+
 def plan(files: Sequence[tuple[str, Mapping[str, Any]]], spec: TuneSpec) -> list[Run]:
     """Every run of the tune, in a stable order: for each file, outer value and combination
     of the averaged axes, the reference run (if any), then each estimator's run per inner
     value. ``files`` are ``(name, scenario data)``; runs are named ``<file>-<index>``."""
+    check_size(spec, [len(spec.estimators or (_kind_of(f, b),)) for f, b in files])
     runs: list[Run] = []
     for fname, base in files:
         ests = spec.estimators or (_kind_of(fname, base),)
@@ -248,11 +281,8 @@ def measure(
     runs: Sequence[Run], spec: TuneSpec, metrics: Sequence[Mapping[str, float]]
 ) -> list[dict[str, Any]]:
     """One row per run that is not a reference: the metric, the reference's, and the ratio."""
-    if metrics and spec.metric not in metrics[0]:
-        raise MecanumError(
-            f"--metric: unknown metric {spec.metric[:60]!r} "
-            f"(expected one of {', '.join(sorted(metrics[0]))})"
-        )
+    if metrics and spec.metric not in metrics[0]:  # TuneSpec checked the name: a bug
+        raise AssertionError(f"metric {spec.metric!r} missing from a run's metrics")
     ref: dict[tuple[Any, ...], float] = {}
     for r, m in zip(runs, metrics, strict=True):
         if r.inner is None:
@@ -371,8 +401,7 @@ def tune(
     rep = as_reporter(progress)
     runs = plan(files, spec)
     run_engine = sweep_engine(spec=spec) if engine is None else engine
-    compiling_notice(rep)
-    metrics = run_engine(runs, rep)
+    metrics = run_engine(runs, rep)  # the sweep engine says when it compiles
     rows = measure(runs, spec, metrics)
     table = scores(rows)
     best = best_per_outer(table)

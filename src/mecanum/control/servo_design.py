@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from ..dynamics import discretize, free_wheel_mass_matrix
 from ..errors import MecanumError
@@ -73,6 +72,8 @@ def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarr
 def place(a: np.ndarray, b: np.ndarray, poles) -> np.ndarray:
     """The state-feedback gain K of u = -K x that puts the eigenvalues of A - B K at
     ``poles`` (the Yang-Tits method of ``scipy.signal.place_poles``)."""
+    import scipy.signal  # here: a slow import, and only pole placement needs it
+
     return np.asarray(scipy.signal.place_poles(a, b, poles, method="YT").gain_matrix)
 
 
