@@ -21,7 +21,12 @@ Refused from the sizes before anything is built."""
 def short_int(n: int) -> str:
     """An integer in at most about 24 characters: ``123,456`` or ``1.0e+20`` (a message
     never prints a 20-digit number whole)."""
-    return f"{n:,}" if abs(n) < 10**15 else f"{float(n):.1e}" if abs(n) < 10**300 else "huge"
+    if abs(n) < 10**15:
+        return f"{n:,}"
+    try:
+        return f"{float(n):.1e}"
+    except OverflowError:  # beyond a float
+        return "more than 1e308" if n > 0 else "less than -1e308"
 
 
 def show(value: object, limit: int = 0) -> str:

@@ -39,6 +39,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from PIL import Image
 
+from . import _checks
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 from .kinematics import jacobian
@@ -127,7 +128,8 @@ def frame_times(
     if n > limit:
         need = duration * fps_v / (limit - 1)
         raise MecanumError(
-            f"--speedup {speed:g} at --fps {fps_v:g} needs {n} frames for the {duration:g} s "
+            f"--speedup {speed:.6g} at --fps {fps_v:g} needs {_checks.short_int(n)} frames for "
+            f"the {duration:g} s "
             f"run, above --max-frames {limit}: give --speedup {need:.3g} or more, fewer --fps "
             "or a larger --max-frames"
         )

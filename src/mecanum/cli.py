@@ -183,15 +183,21 @@ def _cmd_model(args: argparse.Namespace) -> int:
     if args.period is not None:
         lo, hi, _ = RANGES["timing.servo_period"]  # the range a scenario file has
         period, period_from = _checks.bounded("--period", args.period, lo, hi, "s"), " (--period)"
-    model_info.report(
-        vehicle,
-        servo,
-        period,
-        source=source,
-        period_from=period_from if source is not None else "",
-        as_json=args.json,
-        write=lambda text: print(text, flush=True),
-    )
+    try:
+        model_info.report(
+            vehicle,
+            servo,
+            period,
+            source=source,
+            period_from=period_from if source is not None else "",
+            as_json=args.json,
+            write=lambda text: print(text, flush=True),
+        )
+    except MecanumError as exc:
+        key = "timing.servo_period"
+        if args.period is None or not str(exc).startswith(key):
+            raise
+        raise MecanumError("--period" + str(exc)[len(key) :]) from exc  # what was given
     return EXIT_OK
 
 

@@ -118,13 +118,22 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
             os.fsync(f.fileno())
         os.chmod(tmp, _file_mode())
         os.replace(tmp, target)
+    except OSError as exc:
+        if exc.filename is None or os.fsdecode(exc.filename) == tmp:
+            exc.filename = str(target)  # the file being written, not its temporary name
+        _unlink_quietly(tmp)
+        raise
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        _unlink_quietly(tmp)
         raise
     return target
+
+
+def _unlink_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
@@ -353,14 +362,45 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
 
 def check_writable_parent(out: Path, option: str, text: str) -> None:
     """Refuse (naming ``option`` and the path as given, ``text``) an absolute output path
-    whose nearest existing ancestor is a file, or a directory we cannot write in."""
+    whose nearest existing ancestor is a file, or a directory we cannot write in: what the
+    operating system answers when a probe directory is created there and removed again
+    (:func:`building` creates its temporary directory there; mode bits say nothing of a
+    read-only or special file system, or of root)."""
     base = out.parent
     while not base.exists() and base.parent != base:
         base = base.parent
+    shown = _short_path(text)
     if not base.is_dir():
-        raise MecanumError(f"{option}: {text}: {base} is a file, not a directory")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise MecanumError(f"{option}: {text}: cannot write in {base} (permission denied)")
+        raise MecanumError(
+            f"{option}: {shown}: {_short_path(str(base))} is a file, not a directory"
+        )
+    try:
+        probe = tempfile.mkdtemp(prefix=".mecanum-probe.", dir=base)
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise MecanumError(
+            f"{option}: {shown}: cannot write in {_short_path(str(base))} ({why})"
+        ) from exc
+    try:
+        os.rmdir(probe)
+    except OSError as exc:  # created but not removable: say so, leave nothing we can remove
+        why = exc.strerror or type(exc).__name__
+        raise MecanumError(
+            f"{option}: {shown}: cannot remove a probe in {_short_path(str(base))} ({why})"
+        ) from exc
+    if out.is_dir():  # publish carries its entries over: they must be listable
+        try:
+            os.listdir(out)
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+            raise MecanumError(
+                f"{option}: {shown}: cannot list the existing directory ({why})"
+            ) from exc
+
+
+def _short_path(text: str, limit: int = 70) -> str:
+    """A path as given, cut in the middle beyond ``limit`` characters (messages stay short)."""
+    return text if len(text) <= limit else f"{text[: limit // 2 - 2]}...{text[-(limit // 2 - 2) :]}"
 
 
 @contextmanager
@@ -386,11 +426,25 @@ def building(out_dir: str | os.PathLike[str], option: str = "--out") -> Iterator
             shutil.copymode(out, tmp)
         else:
             os.chmod(tmp, 0o777 & ~_umask())
-        yield tmp
-        raise_if_aborted()
-        publish(tmp, out)
+        try:
+            yield tmp
+            raise_if_aborted()
+            publish(tmp, out)
+        except OSError as exc:
+            raise _named_in(exc, tmp, out)  # noqa: B904 - the same exception, renamed
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _named_in(exc: OSError, tmp: Path, out: Path) -> OSError:
+    """``exc`` naming the file as the user will see it: a path inside the temporary
+    directory as the same path inside ``out`` (the writers name their files:
+    :func:`write_text`, :func:`atomic_write_bytes`)."""
+    if exc.filename is not None:
+        text, base = os.fsdecode(exc.filename), str(tmp)
+        if text == base or text.startswith(base + os.sep):
+            exc.filename = str(out) + text[len(base) :]
+    return exc
 
 
 def _umask() -> int:
@@ -476,8 +530,14 @@ def publish(tmp: str | os.PathLike[str], out: str | os.PathLike[str]) -> None:
 
 
 def write_text(path: Path, text: str) -> None:
-    """UTF-8 text with \\n newlines (a file inside a directory being built)."""
-    path.write_text(text, encoding="utf-8", newline="\n")
+    """UTF-8 text with \\n newlines (a file inside a directory being built); an OS error
+    names the file."""
+    try:
+        path.write_text(text, encoding="utf-8", newline="\n")
+    except OSError as exc:
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise
 
 
 def print_progress(line: str) -> None:

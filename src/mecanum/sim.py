@@ -851,14 +851,20 @@ def simulate_to_dir(
     """
     out = Path(out_dir)
     with building(out) as tmp:
-        with open(tmp / LOG_NAME, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(",".join(LOG_COLUMNS) + "\n")
+        log_path = tmp / LOG_NAME
+        try:
+            with open(log_path, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(",".join(LOG_COLUMNS) + "\n")
 
-            def sink(rows: np.ndarray) -> None:
-                check_finite_rows(rows)  # a diverged run stops here, writing nothing
-                np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
+                def sink(rows: np.ndarray) -> None:
+                    check_finite_rows(rows)  # a diverged run stops here, writing nothing
+                    np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
 
-            result = simulate(scenario, log_sink=sink)
+                result = simulate(scenario, log_sink=sink)
+        except OSError as exc:  # a full disk, a file-size limit: name the file
+            if exc.filename is None:
+                exc.filename = str(log_path)
+            raise
         write_text(tmp / LOG_UNITS_NAME, log_units_csv())
         write_text(tmp / FIXES_NAME, fixes_csv(result))
         write_text(tmp / FIXES_UNITS_NAME, fixes_units_csv())

@@ -56,18 +56,20 @@ class SlipProfile:
         v = _checks.array("slip.values", self.values, (t.shape[0], 4))
         if t.shape[0] == 0:
             raise MecanumError("slip.times: expected at least one breakpoint, got none")
-        if np.any(np.diff(t) < 0.0):
+        if np.any(t[1:] < t[:-1]):
             raise MecanumError("slip.times: expected non-decreasing breakpoint times")
         amp = _checks.array("slip.amplitude", self.amplitude, (4,))
         per = _checks.array("slip.period", self.period, (4,))
         ph = _checks.array("slip.phase", self.phase, (4,))
         if np.any((amp != 0.0) & (per <= 0.0)):
             raise MecanumError("slip.period: expected a positive period for every sine term")
-        peak = np.max(np.abs(v), axis=0) + np.abs(amp)
-        if np.any(peak >= 1.0):
+        with np.errstate(all="ignore"):
+            peak = np.max(np.abs(v), axis=0) + np.abs(amp)
+        if np.any(~(peak < 1.0)):
             i = int(np.argmax(peak))
             raise MecanumError(
-                f"slip: expected |s| < 1 on every wheel, wheel {i + 1} reaches {peak[i]:.3g}"
+                f"slip.values, slip.amplitude: expected |s| < 1 on every wheel, wheel {i + 1} "
+                f"reaches {peak[i]:.3g}"
             )
         for name in ("lateral", "yaw"):
             _checks.in_range(f"slip.{name}", getattr(self, name), -1.0, 1.0, closed=False)
@@ -285,6 +287,19 @@ def _four(name: str, value: object) -> np.ndarray:
     return _checks.array(name, value, (4,))
 
 
+def _below_one(name: str, values: np.ndarray, what: str = "") -> None:
+    """Refuse, naming ``name``, slip rates (rows of 4) whose magnitude reaches 1."""
+    with np.errstate(all="ignore"):
+        bad = ~(np.abs(values) < 1.0)
+    if bad.any():
+        row, wheel = (int(i) for i in np.argwhere(bad.reshape(-1, 4))[0])
+        at = f" row {row + 1}" if values.ndim > 1 and values.shape[0] > 1 else ""
+        x = float(values.reshape(-1, 4)[row, wheel])
+        raise MecanumError(
+            f"{name}: expected |s| < 1{what} on every wheel,{at} wheel {wheel + 1} is {x:.3g}"
+        )
+
+
 def none() -> SlipProfile:
     """No slip on any wheel."""
     return constant(_ZERO4)
@@ -293,12 +308,24 @@ def none() -> SlipProfile:
 def constant(values: object) -> SlipProfile:
     """Constant slip rates (4,) per wheel."""
     v = _four("slip.values", values)
+    _below_one("slip.values", v)
     return SlipProfile(np.zeros(1), v[None, :], np.zeros(4), np.ones(4), np.zeros(4))
 
 
 def table(rows: object) -> SlipProfile:
     """Piecewise-linear slip from rows (t, s1, s2, s3, s4); two rows at one t make a step."""
     r = _checks.array("slip.table", rows, (None, 5))
+    if r.shape[0] == 0:
+        raise MecanumError("slip.table: expected at least one row (t, s1, s2, s3, s4), got none")
+    t = r[:, 0]
+    back = np.flatnonzero(t[1:] < t[:-1])
+    if back.size:
+        k = int(back[0]) + 1
+        raise MecanumError(
+            f"slip.table: expected non-decreasing times (the first column), row {k + 1} at "
+            f"{t[k]:.6g} s comes after row {k} at {t[k - 1]:.6g} s"
+        )
+    _below_one("slip.table", r[:, 1:])
     return SlipProfile(r[:, 0], r[:, 1:], np.zeros(4), np.ones(4), np.zeros(4))
 
 
@@ -308,10 +335,14 @@ def sine(offset: object, amplitude: object, period: object, phase: object = _ZER
     per = _four("slip.period", period)
     if np.any(per <= 0.0):
         raise MecanumError(f"slip.period: expected positive periods (s), got {per.tolist()}")
+    amp = _four("slip.amplitude", amplitude)
+    with np.errstate(all="ignore"):
+        peak = np.abs(off) + np.abs(amp)
+    _below_one("slip.offset, slip.amplitude", peak, " (|offset| + |amplitude|)")
     return SlipProfile(
         np.zeros(1),
         off[None, :],
-        _four("slip.amplitude", amplitude),
+        amp,
         per,
         _four("slip.phase", phase),
     )
@@ -321,6 +352,8 @@ def step(time: float, before: object, after: object) -> SlipProfile:
     """Slip ``before`` (4,) until ``time`` s, ``after`` (4,) from then on."""
     t = _checks.nonnegative("slip.time", time)
     b, a = _four("slip.before", before), _four("slip.after", after)
+    _below_one("slip.before", b)
+    _below_one("slip.after", a)
     return SlipProfile(np.array([t, t]), np.vstack([b, a]), np.zeros(4), np.ones(4), np.zeros(4))
 
 

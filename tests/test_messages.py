@@ -1,0 +1,191 @@
+"""Refusals that name the real key or option in one short line, ``--out`` checked by asking
+the operating system, and an OS error that names its file (issue: bad input, second round)."""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mecanum import _checks, cli
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+BASE = """\
+name = "m"
+
+[timing]
+duration = 0.3
+
+[trajectory]
+kind = "step"
+target = [0.1, 0.0, 0.0]
+"""
+
+
+def _one_line(capsys: pytest.CaptureFixture[str], argv: list[str], code: int = 2) -> str:
+    assert cli.main(argv) == code
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert len(lines[0]) <= 200, lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("slip", "needle"),
+    [
+        (  # decreasing times: was a numpy overflow warning and "slip.times"
+            'kind = "table"\ntable = [[1e308, 0, 0, 0, 0], [-1e308, 0, 0, 0, 0]]',
+            "slip.table: expected non-decreasing times (the first column), row 2 at -1e+308 s "
+            "comes after row 1 at 1e+308 s",
+        ),
+        (
+            'kind = "table"\ntable = [[0, 0, 0, 0, 0], [5, 0, 1.5, 0, 0]]',
+            "slip.table: expected |s| < 1 on every wheel, row 2 wheel 2 is 1.5",
+        ),
+        (
+            'kind = "sine"\noffset = [0.5, 0, 0, 0]\namplitude = [0.6, 0, 0, 0]\n'
+            "period = [1, 1, 1, 1]",
+            "slip.offset, slip.amplitude: expected |s| < 1 (|offset| + |amplitude|) on every "
+            "wheel, wheel 1 is 1.1",
+        ),
+        (
+            'kind = "step"\ntime = 1\nbefore = [0, 0, 0, 0]\nafter = [0, 0, 0, -1]',
+            "slip.after: expected |s| < 1 on every wheel, wheel 4 is -1",
+        ),
+        (
+            'kind = "constant"\nvalues = [0.1, 0.1, 1.0, 0.1]',
+            "slip.values: expected |s| < 1 on every wheel, wheel 3 is 1",
+        ),
+    ],
+)
+def test_slip_refusals_name_the_key_of_the_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], slip: str, needle: str
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(f"{BASE}\n[slip]\n{slip}\n")
+    with _no_warnings():
+        line = _one_line(capsys, ["simulate", str(path), "--out", str(tmp_path / "o")])
+    assert line == f"mecanum: error: {path}: {needle}"
+    assert not (tmp_path / "o").exists()
+
+
+class _no_warnings:
+    """Fail on any warning inside the block (an overflow warning was printed before)."""
+
+    def __enter__(self) -> None:
+        import warnings
+
+        self._ctx = warnings.catch_warnings()
+        self._ctx.__enter__()
+        warnings.simplefilter("error")
+
+    def __exit__(self, *exc: object) -> None:
+        self._ctx.__exit__(*exc)
+
+
+def test_model_period_errors_name_the_option(capsys: pytest.CaptureFixture[str]) -> None:
+    line = _one_line(capsys, ["model", "--period", "0.5"])
+    assert line.startswith("mecanum: error: --period: no torque weight keeps every servo pole")
+
+
+def test_speedup_message_prints_bounded_numbers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    gif = tmp_path / "a.gif"
+    line = _one_line(capsys, ["animate", str(path), "--out", str(gif), "--speedup", "1e-300"])
+    # 0.3 s at 12 frames/s with 1e-300 s per 1/12 s of frames: ceil(0.3 / (1e-300/12)) + 1
+    assert "needs 3.6e+300 frames" in line and not gif.exists()
+
+
+@pytest.mark.parametrize("parent", ["/proc", "/sys"])
+def test_out_on_a_special_file_system_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], parent: str
+) -> None:
+    if not Path(parent).is_dir():
+        pytest.skip(f"no {parent} here")
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    out = f"{parent}/mecanum-x"
+    line = _one_line(capsys, ["simulate", str(path), "--out", out])
+    assert line.startswith(f"mecanum: error: --out: {out}: cannot write in {parent} (")
+
+
+def test_out_probe_asks_the_os(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The mode bits say yes, the file system says no (a read-only mount): refused up front,
+    naming --out, and nothing ran."""
+    import tempfile
+
+    import mecanum.sim
+
+    def refuse(*args: object, **kwargs: object) -> str:
+        raise OSError(30, "Read-only file system")
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the run started")
+
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    monkeypatch.setattr(mecanum.sim, "simulate", never)
+    out = tmp_path / "ro" / "run"
+    line = _one_line(capsys, ["simulate", str(path), "--out", str(out)])
+    assert (
+        line == f"mecanum: error: --out: {out}: cannot write in {tmp_path} (Read-only file system)"
+    )
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".mecanum-probe")]
+
+
+def test_a_long_out_path_is_shortened_in_messages(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    if not Path("/proc").is_dir():
+        pytest.skip("no /proc here")
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    out = "/proc/" + "d" * 150 + "/x"
+    line = _one_line(capsys, ["simulate", str(path), "--out", out])
+    assert line.startswith("mecanum: error: --out: /proc/ddd") and "...ddd" in line
+
+
+def _limit_file_size() -> None:
+    resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+
+@pytest.mark.skipif(not hasattr(resource, "RLIMIT_FSIZE"), reason="no file-size limit here")
+def test_a_full_disk_names_the_file(tmp_path: Path) -> None:
+    """``ulimit -f``: the write of log.csv fails (EFBIG); the message names log.csv in --out
+    (not the temporary directory) and nothing is published."""
+    path = tmp_path / "s.toml"
+    path.write_text(BASE.replace("duration = 0.3", "duration = 5.0"))
+    out = tmp_path / "o"
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "mecanum", "simulate", str(path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        preexec_fn=_limit_file_size,
+        timeout=600,
+    )
+    assert proc.returncode == cli.EXIT_IO, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last == f"mecanum: error: {out}/log.csv: File too large", proc.stderr
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_short_int_bounds_its_digits() -> None:
+    assert _checks.short_int(999_999) == "999,999"
+    assert _checks.short_int(10**20) == "1.0e+20"
+    assert _checks.short_int(10**400) == "more than 1e308"
+    assert len(_checks.short_int(-(10**400))) <= 24
