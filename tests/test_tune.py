@@ -177,7 +177,7 @@ def test_tune_end_to_end_matches_independent_simulations(tmp_path, capsys) -> No
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
-        (["--param", f"{TF}=", "--over", f"{TV}=1"], "--set"),
+        (["--param", f"{TF}=", "--over", f"{TV}=1"], "--param"),
         (["--param", f"{TF}=-1,1", "--over", f"{TV}=1"], "positive"),
         (["--param", f"{TF}=1,2", "--over", f"{TV}=1", "--metric", "speed"], "--metric"),
         (["--param", f"{TF}=1,2", "--over", f"{TV}=1", "--estimator", "nope"], "estimator"),
