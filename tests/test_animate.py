@@ -62,7 +62,7 @@ def test_frame_times_fit_the_limit_and_end_at_the_end() -> None:
     assert speed == 1.0 and len(times) == 21
     times, _, speed = animate.frame_times(10.0, fps=10, speedup=2.0)
     assert speed == 2.0 and len(times) == 51
-    with pytest.raises(MecanumError, match=r"--speedup 0\.1 at --fps 10 needs 1001 frames"):
+    with pytest.raises(MecanumError, match=r"--speedup 0\.1 at --fps 10 needs 1,001 frames"):
         animate.frame_times(10.0, fps=10, speedup=0.1)
     for kw, field in (
         ({"fps": 0}, "--fps"),

@@ -183,20 +183,29 @@ def test_random_ou_rejects_bad_arguments() -> None:
 )
 def test_slip_magnitude_one_rejected(values: tuple[float, ...]) -> None:
     wheel = next(i for i, v in enumerate(values) if v != 0.0) + 1
-    with pytest.raises(MecanumError, match=rf"^slip: expected \|s\| < 1.*wheel {wheel}"):
+    with pytest.raises(MecanumError, match=rf"^slip\.values: expected \|s\| < 1.*wheel {wheel} "):
         slip.constant(values)
+    with pytest.raises(MecanumError, match=rf"^slip\.after: expected \|s\| < 1.*wheel {wheel} "):
+        slip.step(1.0, (0.0,) * 4, values)
+    profile = slip.constant((0.0,) * 4)  # assembled directly: the profile's own names
+    with pytest.raises(MecanumError, match=rf"^slip\.values, slip\.amplitude: .*wheel {wheel} "):
+        SlipProfile(
+            profile.times, np.array([values]), profile.amplitude, profile.period, profile.phase
+        )
 
 
 def test_slip_sine_peak_rejected() -> None:
-    with pytest.raises(MecanumError, match=r"^slip:"):
+    with pytest.raises(MecanumError, match=r"^slip\.offset, slip\.amplitude: .* wheel 1 is 1$"):
         slip.sine((0.5, 0.0, 0.0, 0.0), (0.5, 0.0, 0.0, 0.0), (1.0,) * 4)
-    with pytest.raises(MecanumError, match=r"^slip:"):
+    with pytest.raises(MecanumError, match=r"^slip\.table: .* row 2 wheel 4 is 1$"):
         slip.table([[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.99, 0.0, 1.0]])
 
 
 def test_slip_profile_validation() -> None:
-    with pytest.raises(MecanumError, match=r"^slip\.times:.*non-decreasing"):
+    with pytest.raises(MecanumError, match=r"^slip\.table: expected non-decreasing times.*row 2"):
         slip.table([[1.0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0]])
+    with pytest.raises(MecanumError, match=r"^slip\.times:.*non-decreasing"):
+        SlipProfile(np.array([1.0, 0.5]), np.zeros((2, 4)), np.zeros(4), np.ones(4), np.zeros(4))
     with pytest.raises(MecanumError, match=r"^slip\.table:"):
         slip.table([[0.0, 0.0, 0.0, 0.0]])
     with pytest.raises(MecanumError, match=r"^slip\.values:"):

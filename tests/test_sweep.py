@@ -390,7 +390,7 @@ def test_an_empty_range_exits_2_naming_the_axis(
     out = tmp_path / "out"
     assert cli.main(["sweep", str(scenario), "--set", spec, "--out", str(out)]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith(f"mecanum: error: --set '{spec}': an empty range")
+    assert len(err) == 1 and err[0].startswith("mecanum: error: --set vision.seed: an empty range")
     assert not out.exists() and counter.names == []
 
 
