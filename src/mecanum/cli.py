@@ -231,8 +231,11 @@ def _lazy(module: str, command: str) -> Callable[..., Path]:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     run = _lazy("reproduce", "reproduce")
-    report = run(args.out, quick=args.quick, progress=_progress)
+    extra = {} if args.docs is None else {"docs": args.docs}
+    report = run(args.out, quick=args.quick, progress=_progress, **extra)
     print(f"report: {report}")
+    if args.docs is not None:
+        print(f"results page: {Path(args.docs) / 'results.md'}")
     return EXIT_OK
 
 
@@ -415,6 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the paper's scenarios and write figures, tables and a report.",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument(
+        "--docs",
+        metavar="DOCS_DIR",
+        help="also write DOCS_DIR/results.md (the generated results page) and copy the "
+        "figures it and the README embed into DOCS_DIR/img/ (other files there are kept)",
+    )
     p.add_argument(
         "--quick",
         action="store_true",
