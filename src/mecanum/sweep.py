@@ -52,6 +52,7 @@ import json
 import logging
 import os
 import shutil
+import threading
 import tomllib
 import uuid
 import warnings
@@ -80,7 +81,7 @@ _CONNECT_TIMEOUT_S = 10.0
 
 Axes = Sequence[tuple[str, Sequence[Any]]] | Mapping[str, Sequence[Any]]
 
-MAX_ROWS = 1_000_000
+MAX_ROWS = _checks.MAX_RUNS
 """Most rows of one sweep (the product of the axes' lengths): a grid beyond it is refused
 before anything is built."""
 
@@ -420,14 +421,16 @@ Outcome = tuple[dict[str, float], tuple[float, ...], dict[str, int]]
 
 
 class _Failed(NamedTuple):
-    """A row's :class:`MecanumError` (a diverged run, say), handed back as a value: raised
-    in a dask worker, each would be logged there as a task failure with its traceback."""
+    """A row's failure as a value: the :class:`MecanumError` of its run (a diverged run, say;
+    :func:`_run_row` returns it: raised in a dask worker, each would be logged there as a task
+    failure with its traceback), or whatever else its task raised."""
 
-    error: MecanumError
+    error: BaseException
 
 
 def _run_row(scenario: Any) -> Outcome | _Failed:
-    """:func:`run_one`, its :class:`MecanumError` returned (re-raised by :func:`_result`)."""
+    """:func:`run_one`, its :class:`MecanumError` returned (raised by
+    :func:`_raise_failures` once every other row has ended)."""
     try:
         return run_one(scenario)
     except MecanumError as exc:
@@ -505,61 +508,193 @@ def backend(scheduler: str | None, workers: int | None) -> Iterator[Execute]:
                 why = str(exc)[:160] or type(exc).__name__
                 raise MecanumError(f"--scheduler {scheduler}: cannot connect ({why})") from exc
             stack.enter_context(client)
-        yield lambda jobs, done: _execute_dask(client, scheduler, jobs, done)
+        try:
+            yield lambda jobs, done: _execute_dask(client, scheduler, jobs, done)
+        except BaseException as exc:
+            if isinstance(exc, Exception):
+                raise
+            # Ctrl-C or SIGTERM: closing waits for the rows running in the local cluster's
+            # threads (a compile can take a minute); close in the background instead
+            closing = stack.pop_all()
+            threading.Thread(target=closing.close, name="mecanum-close", daemon=True).start()
+            raise
 
 
-def _result(future: Any, scenario: Any) -> Outcome:
-    """A finished job's outcome; a :class:`MecanumError` of the run names its row."""
-    try:
-        out = future.result()
-        if isinstance(out, _Failed):
-            raise out.error
-        return out
-    except SimulationDiverged as exc:  # the row that diverged is named
-        raise SimulationDiverged(exc.t, exc.what, exc.t_max, run=scenario.name) from exc
-    except MecanumError as exc:
+TASK_RETRIES = 0
+"""dask's ``retries=`` for a row's task: how often a task that raised runs again. Never: a
+run is seeded and deterministic, so it would raise again. A worker lost while it holds a row is
+not counted here: the scheduler runs the row again on another worker, up to its
+``distributed.scheduler.allowed-failures`` (dask's default 3) lost workers per row, and then
+fails the row (see :func:`_execute_dask`)."""
+
+
+def _named(exc: BaseException, name: str) -> BaseException:
+    """A row's exception naming the row: a divergence as a :class:`SimulationDiverged` with
+    ``run=name``, another :class:`MecanumError` with every line prefixed ``<name>: ``, any
+    other exception itself (its traceback kept) with a note naming the row."""
+    if isinstance(exc, SimulationDiverged):
+        out: BaseException = SimulationDiverged(exc.t, exc.what, exc.t_max, run=name)
+    elif isinstance(exc, MecanumError):
         lines = str(exc).splitlines() or [type(exc).__name__]
-        raise MecanumError("\n".join(f"{scenario.name}: {ln}" for ln in lines)) from exc
+        out = MecanumError("\n".join(f"{name}: {ln}" for ln in lines))
+    else:
+        exc.add_note(f"(raised by the run of sweep row {name})")
+        return exc
+    out.__cause__ = exc
+    return out
+
+
+def _summary(exc: BaseException, name: str) -> list[str]:
+    """The lines that report a failed row (its :func:`_named` exception) among others."""
+    if isinstance(exc, MecanumError):
+        return str(exc).splitlines()
+    first = (str(exc).splitlines() or [""])[0][:160]
+    return [f"{name}: {type(exc).__name__}" + (f": {first}" if first else "")]
+
+
+def _raise_failures(failed: Sequence[tuple[int, str, BaseException]]) -> None:
+    """Raise the failures of a sweep's rows, ``(job position, row name, named exception)``,
+    once every other row has ended (and was saved): nothing when there are none. The first
+    failed row in grid order decides the exception, so the exit code: a
+    :class:`SimulationDiverged` (3), another :class:`MecanumError` (2, one line per line of
+    each failed row) or any other exception (raised as it is, with its traceback). The
+    other failed rows are named in its message (for an exception that is not a
+    :class:`MecanumError`: in a note), up to :data:`SHOWN_ROWS` of them, then
+    ``(and N more failed rows)``."""
+
+    def rows(n: int) -> str:
+        return f"{n} more failed row" + ("s" if n > 1 else "")
+
+    if not failed:
+        return
+    ordered = sorted(failed, key=lambda f: f[0])
+    _, _, first = ordered[0]
+    rest = ordered[1:]
+    if not rest:
+        raise first
+    others = [ln for _, name, exc in rest[:SHOWN_ROWS] for ln in _summary(exc, name)]
+    more = f" (and {rows(len(rest) - SHOWN_ROWS)})" if len(rest) > SHOWN_ROWS else ""
+    if isinstance(first, SimulationDiverged):  # one line: the command prints it as one
+        first.args = (f"{first}; {rows(len(rest))}: " + "; ".join(others) + more,)
+        raise first
+    if isinstance(first, MecanumError):
+        lines = [*str(first).splitlines(), *others]
+        lines[-1] += more
+        raise MecanumError("\n".join(lines)) from first
+    first.add_note(f"{rows(len(rest))} of the sweep: " + "; ".join(others) + more)
+    raise first
 
 
 def _execute_threads(jobs: Sequence[tuple[str, Any]], workers: int, done: Done) -> None:
+    """Run the jobs on a thread pool; the failures as :func:`_execute_dask`'s."""
     from concurrent.futures import ThreadPoolExecutor, as_completed
 
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="mecanum-sweep")
+    failed: list[tuple[int, str, BaseException]] = []
     try:
-        futures = {pool.submit(_run_row, sc): (key, sc) for key, sc in jobs}
+        futures = {pool.submit(_run_row, sc): (i, key, sc) for i, (key, sc) in enumerate(jobs)}
         for f in as_completed(futures):
-            key, sc = futures[f]
-            done(key, _result(f, sc))
+            i, key, sc = futures[f]
+            exc = f.exception()
+            out = _Failed(exc) if exc is not None else f.result()
+            if isinstance(out, _Failed):
+                failed.append((i, sc.name, _named(out.error, sc.name)))
+            else:
+                done(key, out)
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
+    _raise_failures(failed)
+
+
+def _dask_outcome(future: Any, where: str, name: str) -> Outcome | _Failed:
+    """A finished dask future's outcome, or the row's failure (:class:`_Failed`); raises a
+    :class:`MecanumError` for what is not the row's: the client lost the scheduler (the
+    future was cancelled, or its result could not be fetched), or a worker cannot import
+    mecanum (every row would fail so)."""
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker
+
+    try:
+        return future.result()
+    except CancelledError as exc:
+        reason = getattr(exc, "reason", None)
+        if reason in (None, "scheduler-connection-lost"):
+            why = "lost the connection to the scheduler"
+        else:
+            why = f"the task of {name} was cancelled ({reason})"
+        raise MecanumError(f"{where}: {why}; the rows not finished did not run") from exc
+    except Exception as exc:
+        if future.status != "error":  # the task did not fail: its result could not be fetched
+            detail = str(exc)[:160] or type(exc).__name__
+            raise MecanumError(
+                f"{where}: lost the connection to the scheduler ({detail}); the rows not "
+                "finished did not run"
+            ) from exc
+        if isinstance(exc, KilledWorker):
+            allowed = getattr(exc, "allowed_failures", None)
+            if allowed is None:
+                lost, limit = "its workers", "more often than the scheduler's allowed-failures"
+            else:
+                lost = "a worker" if allowed == 0 else f"{allowed + 1} workers"
+                limit = f"the scheduler's distributed.scheduler.allowed-failures is {allowed}"
+            return _Failed(
+                MecanumError(
+                    f"{lost} died while running it ({limit}): does the run crash its worker "
+                    "or run out of memory?"
+                )
+            )
+        if isinstance(exc, ImportError):
+            raise MecanumError(
+                f"a worker of {where} cannot import {getattr(exc, 'name', None) or exc}: "
+                "every worker needs the same mecanum installation"
+            ) from exc
+        return _Failed(exc)
 
 
 def _execute_dask(
     client: Any, scheduler: str | None, jobs: Sequence[tuple[str, Any]], done: Done
 ) -> None:
+    """Run the jobs on ``client``'s cluster, ``done`` called in this thread for each finished
+    row as its result arrives.
+
+    Faults: a worker lost (dead, or its connection) while it runs or holds rows costs
+    nothing: the scheduler runs them again elsewhere (up to ``allowed-failures`` lost workers
+    per row; then the row fails with its count) and the client fetches each row once. A row
+    whose run fails (its :class:`MecanumError`, or any exception its task raised; it is not
+    run again, :data:`TASK_RETRIES`) fails alone: every other row still runs to its end and
+    is handed to ``done``, then :func:`_raise_failures` raises. A lost connection to the
+    scheduler (its restart, say) ends the sweep at once with a :class:`MecanumError`: the
+    rows handed to ``done`` before are kept, the others did not run. Ctrl-C cancels every
+    task and re-raises."""
     from distributed import as_completed
 
+    where = f"--scheduler {scheduler}" if scheduler else "the local cluster"
     tag = uuid.uuid4().hex[:8]
     futures = {
-        client.submit(_run_row, sc, key=f"mecanum-row-{key[:16]}-{tag}", pure=False): (key, sc)
-        for key, sc in jobs
+        client.submit(
+            _run_row,
+            sc,
+            key=f"mecanum-row-{key[:16]}-{tag}",
+            pure=False,
+            retries=TASK_RETRIES,
+        ): (i, key, sc)
+        for i, (key, sc) in enumerate(jobs)
     }
+    failed: list[tuple[int, str, BaseException]] = []
     try:
         for f in as_completed(list(futures), loop=client.loop):
-            key, sc = futures[f]
-            try:
-                outcome = _result(f, sc)
-            except ImportError as exc:
-                raise MecanumError(
-                    f"a worker of {scheduler or 'the local cluster'} cannot import "
-                    f"{getattr(exc, 'name', None) or exc}: every worker needs the same "
-                    "mecanum installation"
-                ) from exc
-            done(key, outcome)
+            i, key, sc = futures[f]
+            out = _dask_outcome(f, where, sc.name)
+            if isinstance(out, _Failed):
+                failed.append((i, sc.name, _named(out.error, sc.name)))
+            else:
+                done(key, out)
     except BaseException:
-        client.cancel(list(futures))
+        if client.status == "running":  # else the client has dropped the futures itself
+            client.cancel(list(futures))
         raise
+    _raise_failures(failed)
 
 
 def _as_finished(resume: Any) -> dict[str, SweepRow]:
