@@ -1,6 +1,10 @@
 """Multi-rate sensors: wheel encoders (every millisecond) and an absolute pose fix (every few
 seconds, with latency, noise, dropouts and outliers). All randomness comes from a seeded
 ``numpy.random.Generator``.
+
+Also the encoders' plausibility check every consumer of wheel readings runs (the
+:class:`~mecanum.control.controller.Controller`, the simulator's controller and the robotpy
+drop-in): :func:`check_step`, a reading's step against the wheel's speed limit.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import numpy as np
 from . import _checks
 from ._jit import njit
 from .errors import MecanumError
+from .layout import record_dtype
 from .params import EncoderParams, FaultParams, VisionParams
 
 
@@ -31,6 +36,172 @@ def quantise(theta, counts_per_rev, out):
     (0 = ideal). theta may be longer (the plant state [theta; theta_dot])."""
     for i in range(4):
         out[i] = quantise_angle(theta[i], counts_per_rev)
+
+
+STEP_MARGIN = 10.0
+"""k of the step check: a wheel reading that moved more than k·ω_max·Δt + slack since the
+last accepted one (Δt the time between them) is implausible. ω_max is the wheel-speed limit
+(:attr:`~mecanum.params.VehicleParams.wheel_speed_limit`, a commanded limit the wheel may
+overshoot, slip or be pushed past), and k the margin the Controller already allows a
+reported wheel rate (a rate beyond 10·ω_max is bad): the step check is that rate bound on the
+readings' difference quotient."""
+
+STEP_SLACK_COUNTS = 4
+"""Encoder counts of slack in the step bound: a reading floored to whole counts moves up to
+one count more than the wheel, and a few spare cover a count's jitter at an edge."""
+
+STEP_SLACK_SIGMAS = 8.0
+"""Encoder noise standard deviations of slack in the step bound: the step of two readings
+with independent Gaussian noise σ has σ·√2, so 8σ is 5.7 of its standard deviations."""
+
+IDEAL_COUNTS_PER_REV = 4096
+"""The resolution the slack assumes for an ideal (unquantised) encoder, counts/rev."""
+
+REZERO_SAMPLES = 10
+"""Samples a wheel is held for after an implausible step that its later readings agree with
+(each within the step bound of the one before): the next such reading re-zeroes the wheel
+(the jump is taken as an encoder re-zero or wrap, not travel)."""
+
+STEP_CHECK_DTYPE = record_dtype(
+    [
+        ("rate_bound", np.float64),  # k·ω_max: the largest plausible |dθ/dt|, rad/s (or m/s)
+        ("slack", np.float64, (4,)),  # per wheel: counts and noise, rad (or m)
+        ("value_bound", np.float64),  # |reading| above this (or non-finite) is missing
+        ("rezero_samples", np.int64),  # REZERO_SAMPLES
+        ("ref", np.float64, (4,)),  # the last accepted reading, offset removed
+        ("ref_t", np.float64),  # its time, s (-inf: none yet, the next is taken as it is)
+        ("offset", np.float64, (4,)),  # subtracted from each reading (the re-zeros)
+        ("run", np.int64, (4,)),  # implausible readings in a row that agree with each other
+        ("run_base", np.float64, (4,)),  # the first of them (raw)
+        ("run_last", np.float64, (4,)),  # the last of them (raw)
+        ("run_t", np.float64),  # time of the last held sample, s
+        ("refused", np.int64),  # implausible readings so far (one per wheel and sample)
+        ("rezeros", np.int64),  # re-zeros so far
+    ]
+)
+"""State and bounds of :func:`check_step` (one record per set of four wheel encoders)."""
+
+
+def step_slack(counts_per_rev: tuple[int, ...], noise_rad: float) -> np.ndarray:
+    """The step bound's slack per wheel, rad: :data:`STEP_SLACK_COUNTS` counts of
+    2π/counts_per_rev (:data:`IDEAL_COUNTS_PER_REV` for an ideal encoder, 0) plus
+    :data:`STEP_SLACK_SIGMAS` noise standard deviations ``noise_rad``."""
+    cpr = np.array([c if c > 0 else IDEAL_COUNTS_PER_REV for c in counts_per_rev], float)
+    return STEP_SLACK_COUNTS * 2.0 * math.pi / cpr + STEP_SLACK_SIGMAS * float(noise_rad)
+
+
+def configure_step_check(
+    p, rate_bound: float, slack: object, value_bound: float, reference: object
+) -> None:
+    """Set up the :data:`STEP_CHECK_DTYPE` record element ``p`` (``rec[0]``): the bounds
+    (``rate_bound`` = k·ω_max, per-second units of the readings; ``slack`` (4,) or a number;
+    ``value_bound``) and a fresh state: ``reference`` (4,) the readings to start from, no
+    offset, and no time yet (the first sample is taken as it comes: how long ago the
+    reference was read is unknown)."""
+    p["rate_bound"] = rate_bound
+    p["slack"] = slack
+    p["value_bound"] = value_bound
+    p["rezero_samples"] = REZERO_SAMPLES
+    p["ref"] = reference
+    p["ref_t"] = -math.inf
+    p["offset"] = 0.0
+    p["run"] = 0
+    p["run_t"] = -math.inf
+
+
+@njit
+def _accept(p, t, raw, out):
+    for c in range(4):
+        v = raw[c] - p.offset[c]
+        p.ref[c] = v
+        p.run[c] = 0
+        out[c] = v
+    p.ref_t = t
+
+
+@njit
+def _plausible(p, c, v, dt, dt_run):
+    """Whether wheel c's raw reading v is plausible against the last accepted one (see
+    :func:`check_step`)."""
+    step = abs(v - p.offset[c] - p.ref[c])
+    if not step <= p.rate_bound * dt + p.slack[c]:
+        return False
+    if p.run[c] == 0:
+        return True
+    step_run = abs(v - p.run_last[c])
+    if not step_run <= p.rate_bound * dt_run + p.slack[c]:
+        return True
+    # both agree with it: the slower of the two motions is the reading's
+    return step * dt_run <= step_run * dt
+
+
+@njit
+def check_step(p, t, raw, out):
+    """The encoder sample ``raw`` (4,) taken at t (s), checked against the wheels' speed
+    limit; the readings to use into ``out`` (4,) (``raw`` itself may be ``out``). Returns
+    how many wheels' readings were implausible (0 when the sample is used).
+
+    With the last accepted sample ``ref`` at ``ref_t`` and ``offset`` the re-zeros so far,
+    wheel c's reading is implausible when
+
+        |raw_c - offset_c - ref_c| > rate_bound·(t - ref_t) + slack_c
+
+    (rate_bound = :data:`STEP_MARGIN`·ω_max; no bound before the first accepted sample).
+    A sample with any implausible wheel is held as a whole: ``out`` = ``ref`` (the caller
+    takes the wheels as not having moved, or drops the sample); ``ref_t`` stays, so the
+    next sample's bound covers the time since, and a one-sample glitch costs nothing once
+    the reading is back. An implausible reading starts a run; a later one that agrees with
+    the run's last (within rate_bound·(time since the last held sample) + slack_c) goes on
+    with it, and where it is plausible against ``ref`` as well, the slower of the two
+    motions decides (|step to ref| / its time against |step to the run| / its time: a
+    reading that came back, or one that goes on from a jump). A wheel whose run has held
+    :data:`REZERO_SAMPLES` samples is re-zeroed by the next reading that goes on with it:
+    offset_c is set so that the run's first reading maps to ``ref_c`` (the jump is not
+    travel, the motion read since it is) and the sample is used. A missing reading
+    (non-finite, or beyond ``value_bound``: the caller counts it) holds the sample without
+    counting.
+    """
+    for c in range(4):
+        if not abs(raw[c]) <= p.value_bound:  # NaN fails too
+            for j in range(4):
+                out[j] = p.ref[j]
+            return 0
+    dt = t - p.ref_t
+    dt_run = t - p.run_t
+    bad = 0
+    for c in range(4):
+        if not _plausible(p, c, raw[c], dt, dt_run):
+            bad += 1
+    if bad == 0:
+        _accept(p, t, raw, out)
+        return 0
+    settled = True  # every implausible wheel's run has held rezero_samples and goes on
+    for c in range(4):
+        v = raw[c]
+        if _plausible(p, c, v, dt, dt_run):
+            p.run[c] = 0
+            continue
+        goes_on = p.run[c] > 0 and abs(v - p.run_last[c]) <= p.rate_bound * dt_run + p.slack[c]
+        if not goes_on:
+            p.run[c] = 1
+            p.run_base[c] = v
+            settled = False
+        elif p.run[c] < p.rezero_samples:
+            p.run[c] += 1
+            settled = False
+        p.run_last[c] = v
+    p.run_t = t
+    if settled:
+        for c in range(4):
+            if p.run[c] > 0:
+                p.offset[c] = p.run_base[c] - p.ref[c]
+        p.rezeros += 1
+        _accept(p, t, raw, out)
+        return 0
+    p.refused += bad
+    for c in range(4):
+        out[c] = p.ref[c]
+    return bad
 
 
 class Encoders:

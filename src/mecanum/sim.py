@@ -627,7 +627,15 @@ def prepare(scenario: Scenario, keep_log: bool = True) -> Prepared:
     )
     if sc.calibration is not None:  # the warm start
         calibration.apply(est, sc.calibration)
-    ctl, gains = make_controller(sc.vehicle, timing, sc.servo, sc.position, est)
+    ctl, gains = make_controller(
+        sc.vehicle,
+        timing,
+        sc.servo,
+        sc.position,
+        est,
+        encoder_counts=encoder_counts(sc.faults, sc.encoder),
+        encoder_noise=sc.encoder.noise_rad,
+    )
     plan = fix_plan(plan_fixes(vis, duration, sc.faults), n_vis, n_lat, ts, n_ticks)
     sensors = Sensors(
         plan=plan,

@@ -117,6 +117,7 @@ from .estimation.wpilib import wpimath_modules
 from .kinematics import jacobian_pinv
 from .layout import record_dict
 from .params import KalmanParams, VehicleParams
+from .sensors import STEP_MARGIN
 
 _COMMON = {
     "kappa_common_std": 0.05,
@@ -187,6 +188,17 @@ FORGETTING = KalmanParams.model_forgetting
 count; :func:`~mecanum.estimation.kalman.score_fade`)."""
 
 
+MAX_WHEEL_SPEED = 15.0
+"""Default ``max_wheel_speed``, m/s of wheel surface: the vehicle's default wheel-speed
+limit (15 rad/s) at the drop-in's unit wheel radius, above any FRC robot's top speed; the
+step bound is :data:`~mecanum.sensors.STEP_MARGIN` (10) times it: 3 m per 20 ms loop."""
+
+STEP_SLACK_M = 0.01
+"""Slack of the wheels' step bound, m: a few counts of a coarse encoder (a 42-count-per-rev
+motor encoder through 8:1 gearing on a 0.0508 m wheel reads 2π·0.0508/336 = 0.95 mm a
+count)."""
+
+
 class SlipAwareMecanumDrivePoseEstimator:
     """WPILib's ``MecanumDrivePoseEstimator`` interface on a bank of slip-learning Kalman
     filters (:mod:`mecanum.estimation.bank`).
@@ -206,7 +218,10 @@ class SlipAwareMecanumDrivePoseEstimator:
     on). ``gyro_std`` (rad) is the gyro's; ``history_s`` how late a fix may arrive;
     ``smoothing_s`` (s, default 0: as WPILib's, the estimate takes each fix at once) the
     time constant over which a fix's correction, or a change of model, is handed out
-    instead (0.05 s: no jump for a closed loop to react to).
+    instead (0.05 s: no jump for a closed loop to react to). ``max_wheel_speed`` (m/s of
+    wheel surface, default :data:`MAX_WHEEL_SPEED`) bounds a wheel position's plausible
+    step: beyond 10 x ``max_wheel_speed`` x the time since the last accepted update, plus
+    :data:`STEP_SLACK_M`, the update is dropped (see :meth:`updateWithTime`).
     Without ``kalman`` the four models of :data:`MODELS` run and the most likely one is
     handed out (:attr:`model`; by a lead of :data:`MARGIN`); with it, that one filter.
 
@@ -227,6 +242,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         history_s: float = 1.5,
         kalman: KalmanParams | None = None,
         smoothing_s: float = 0.0,
+        max_wheel_speed: float = MAX_WHEEL_SPEED,
         warmup: bool = True,
     ) -> None:
         self._geo = wpimath_modules("SlipAwareMecanumDrivePoseEstimator")[1]
@@ -247,7 +263,10 @@ class SlipAwareMecanumDrivePoseEstimator:
         for name, m, sx, sy in corners:
             if abs(m.X() - sx * L) > 1e-9 or abs(m.Y() - sy * l) > 1e-9:
                 raise MecanumError(f"kinematics: {name}: expected a symmetric layout (±L, ±l)")
-        self._vehicle = VehicleParams(half_wheelbase=L, half_track=l, wheel_radius=1.0)
+        speed = _checks.bounded("max_wheel_speed", max_wheel_speed, 1e-3, 1e12, "m/s")
+        self._vehicle = VehicleParams(
+            half_wheelbase=L, half_track=l, wheel_radius=1.0, wheel_speed_limit=speed
+        )
         self._jp = jacobian_pinv(self._vehicle)  # R_w = 1: wheel positions are metres
         self._state_std = None if stateStdDevs is None else _std_devs("stateStdDevs", stateStdDevs)
         self._vision_std = _std_devs("visionMeasurementStdDevs", visionMeasurementStdDevs)
@@ -340,7 +359,7 @@ class SlipAwareMecanumDrivePoseEstimator:
         if old is not None:
             for m, f in enumerate(filters):
                 f.state[0]["x"][3:7] = old.models["state"][m]["x"][3:7]
-        bank = new_bank(filters)
+        bank = new_bank(filters, STEP_MARGIN * self._vehicle.wheel_speed_limit, STEP_SLACK_M)
         h = bank.head[0]
         if old is not None:
             oh = old.head[0]
@@ -375,7 +394,19 @@ class SlipAwareMecanumDrivePoseEstimator:
         dropped and counted (``bad_samples``); after :data:`REBASE_SAMPLES` such samples in a
         row the clock is taken as reset and the filter goes on from the new time base (one
         timestamp of 1e300 froze the estimate for good). A non-finite wheel position is a
-        dropped sample, a non-finite gyro a missing heading measurement (both counted)."""
+        dropped sample, a non-finite gyro a missing heading measurement (both counted).
+
+        A wheel position that moved more than the wheel can since the last update used,
+        |Δd| > 10·``max_wheel_speed``·Δt + :data:`STEP_SLACK_M` (Δt the time since that
+        update; :func:`mecanum.sensors.check_step`), drops the update as a non-finite one
+        does (counted in ``bad_samples``; the next update used carries the motion, so a
+        one-update glitch costs nothing once the reading is back: one 1e5 m glitch was
+        1e5 m of travel). A wheel that stays off by a jump, going on consistently from
+        there (an encoder re-zeroed or wrapped without :meth:`resetPosition`), drops
+        :data:`~mecanum.sensors.REZERO_SAMPLES` updates and is then re-zeroed: the jump is
+        dropped, the motion read since counts. Re-zero the encoders the WPILib way, with
+        :meth:`resetPosition` and the new readings: the update after a reset, as the
+        first after construction, is taken as it comes."""
         t = currentTime if type(currentTime) is float else _time("currentTime", currentTime)
         try:
             fl = float(wheelPositions.frontLeft)

@@ -6,7 +6,9 @@ angles, wheel rates and an optional fix in, torques out, all state kept inside.
 
 Schedule within tick i (t = i·T_s), all on integer tick counts:
 
-1. encoder sample (every ``n_enc`` ticks, i > 0): odometry and rectification;
+1. encoder sample (every ``n_enc`` ticks, i > 0): the step check
+   (:func:`mecanum.sensors.check_step`: a reading that moved more than the wheel-speed
+   limit allows since the last accepted one is held), then odometry and rectification;
 2. a fix that has arrived this tick (``has_fix``): rectification;
 3. estimate p_hat (the oracle: the true pose handed in);
 4. position loop (every ``n_pos`` ticks): wheel-rate references;
@@ -53,6 +55,7 @@ from ..params import (
     TimingParams,
     VehicleParams,
 )
+from ..sensors import STEP_CHECK_DTYPE, STEP_MARGIN, check_step, configure_step_check, step_slack
 from .cascade import position_gains
 from .position import position_record, position_step
 from .servo import ServoGains, design, servo_record, servo_step
@@ -73,6 +76,8 @@ CONTROLLER_STATE_DTYPE = record_dtype(
         ("wheel_ref", np.float64, (4,)),  # rad/s, held between position samples
         ("est", np.float64, (3,)),  # current estimate, world (m, m, rad)
         ("tau", np.float64, (4,)),  # last torques, N·m
+        ("theta", np.float64, (4,)),  # the encoder sample the estimator took, rad
+        ("encoders", STEP_CHECK_DTYPE),  # the step check (mecanum.sensors.check_step)
     ]
 )
 """State of the controller besides its estimator's."""
@@ -96,9 +101,16 @@ def make_controller(
     servo: ServoParams,
     position: PositionParams,
     estimator: EstimatorRecord,
+    encoder_counts: tuple[int, ...] = (0, 0, 0, 0),
+    encoder_noise: float = 0.0,
+    initial_angles: object = (0.0, 0.0, 0.0, 0.0),
 ) -> tuple[ControllerRecord, ServoGains]:
     """The controller record (at rest, no reference yet) around an estimator record, and the
-    servo design it uses."""
+    servo design it uses. ``encoder_counts`` (counts/rev per wheel, 0 ideal) and
+    ``encoder_noise`` (rad) set the step check's slack, ``initial_angles`` (4,) rad its
+    reference (:func:`mecanum.sensors.check_step`: a step beyond
+    :data:`~mecanum.sensors.STEP_MARGIN` x ``vehicle.wheel_speed_limit`` x the time since the
+    last accepted sample, plus the slack, is held)."""
     gains = design(vehicle, servo, timing.servo_period)
     sched = new_record(SCHEDULE_DTYPE)
     s = sched[0]
@@ -115,6 +127,13 @@ def make_controller(
         state=new_record(CONTROLLER_STATE_DTYPE),
         estimator=estimator,
     )
+    configure_step_check(
+        rec.state[0]["encoders"],
+        STEP_MARGIN * vehicle.wheel_speed_limit,
+        step_slack(encoder_counts, encoder_noise),
+        ANGLE_BOUND,
+        initial_angles,
+    )
     return rec, gains
 
 
@@ -126,13 +145,17 @@ def controller_tick(ctl, tick, theta_meas, rate_meas, fix, r, r_dot, given):
     encoder ticks); rate_meas (4,) rad/s: the drives' wheel rates; fix: the fix record
     (:class:`~mecanum.layout.Fix`); r, r_dot (3,): reference pose and rate (world, read on
     position ticks); given (3,): the pose handed in (GIVEN estimators). Torques land in
-    ``ctl.state[0].tau``.
+    ``ctl.state[0].tau``. Returns how many wheel readings the step check refused this tick
+    (:func:`mecanum.sensors.check_step`; the estimator took the held sample instead).
     """
     sched = ctl.schedule[0]
     cs = ctl.state[0]
     est = ctl.estimator
+    refused = 0
     if tick > 0 and tick % sched.n_enc == 0:
-        estimator_encoder(est, sched.jp_r, tick * sched.servo_period, theta_meas)
+        t = tick * sched.servo_period
+        refused = check_step(cs.encoders, t, theta_meas, cs.theta)
+        estimator_encoder(est, sched.jp_r, t, cs.theta)
     if fix[Fix.ARRIVED] > 0.5:
         estimator_fix(est, sched.jp_r, fix)
     estimator_estimate(est, given, cs.est)
@@ -140,6 +163,7 @@ def controller_tick(ctl, tick, theta_meas, rate_meas, fix, r, r_dot, given):
         kappa, k0 = estimator_kappa(est)
         position_step(ctl.position, kappa, k0, r, r_dot, cs.est, cs.wheel_ref)
     servo_step(ctl.servo, rate_meas, cs.wheel_ref, cs.z, cs.tau)
+    return refused
 
 
 GUARD_DTYPE = record_dtype(
@@ -151,6 +175,7 @@ GUARD_DTYPE = record_dtype(
         ("angle_bound", np.float64),  # |angle| above this is out of range, rad
         ("rate_bound", np.float64),  # |rate| above this is out of range, rad/s
         ("bad", np.int64),  # inputs replaced in the last tick
+        ("steps", np.int64),  # of which wheel readings refused by the step check
     ]
 )
 """The deployable tick's input guard: a non-finite or out-of-range value is replaced by the
@@ -211,18 +236,22 @@ def pack(rec: ControllerRecord) -> tuple[np.ndarray, ControllerRecord]:
 def controller_tick_packed(blob, theta_meas, rate_meas, r, r_dot):
     """:func:`controller_tick` on a packed controller (see :func:`pack`): the tick number,
     the fix record and the given pose are read from ``blob``; every input passes the guard
-    (a non-finite or out-of-range value is replaced by the last good one; the number
-    replaced is returned and kept in ``guard.bad``); afterwards the fix is marked consumed
-    and the tick counter advanced."""
+    (a non-finite or out-of-range value is replaced by the last good one), the wheel angles
+    the step check too (the tick takes them as read: the check holds a missing one without
+    counting it twice); the number replaced or refused is returned and kept in
+    ``guard.bad`` (the refused ones in ``guard.steps``); afterwards the fix is marked
+    consumed and the tick counter advanced."""
     b = blob[0]
     g = blob.guard[0]
     bad = _take(theta_meas, g.theta, g.angle_bound) + _take(rate_meas, g.rate, g.rate_bound)
     bad += _take(r, g.r, REFERENCE_BOUND) + _take(r_dot, g.r_dot, REFERENCE_BOUND)
-    g.bad = bad
     ctl = ControllerRecord(
         blob.schedule, blob.position, blob.servo, blob.state, estimator_from_blob(blob)
     )
-    controller_tick(ctl, b.tick, g.theta, g.rate, b.fix, g.r, g.r_dot, b.given)
+    steps = controller_tick(ctl, b.tick, theta_meas, g.rate, b.fix, g.r, g.r_dot, b.given)
+    g.steps = steps
+    bad += steps
+    g.bad = bad
     b.fix[Fix.ARRIVED] = 0.0
     b.tick += 1
     return bad
@@ -264,15 +293,27 @@ class Controller:
 
     Bad input never poisons the controller: a non-finite sensor value, an angle beyond
     ±1e9 rad, a rate beyond 10x the wheel-speed limit, a non-finite reference or pose makes
-    that value missing (the last good one is held) and is counted (``bad_samples``); after
-    ``max_bad_ticks`` ticks in a row with missing values (default 100: 0.1 s at 1 kHz), or at
-    once with ``on_bad_input="raise"``, :class:`MecanumError` names the input (a bad
-    ``pose=`` or ``slip=`` too). Values that are not numbers (strings, booleans, complex
-    numbers) are a :class:`MecanumError` at once. A non-finite
-    fix is dropped and counted (``bad_fixes``). ``initial_angles=None`` takes the first
+    that value missing (the last good one is held) and is counted (``bad_samples``); so does
+    a wheel angle that moved more than the wheel-speed limit allows since the last accepted
+    encoder sample: |Δθ| > 10·ω_max·Δt + slack (ω_max the vehicle's ``wheel_speed_limit``,
+    Δt the time since that sample, the slack 4 counts plus 8 noise standard deviations of
+    ``encoder``; :func:`mecanum.sensors.check_step`). The estimator then takes the whole
+    encoder sample as the last accepted one (the wheels stood still for a sample; the next
+    good reading carries the motion, so a one-sample glitch changes nothing once the
+    reading is back). A reading that stays off by a jump, reading consistently from there
+    (an encoder re-zeroed or wrapped), is held for 10 samples
+    (:data:`~mecanum.sensors.REZERO_SAMPLES`, each counted) and then re-zeroed: the jump is
+    dropped, the motion read since counts. The first encoder sample is taken as it comes
+    (``initial_angles`` are not a timed reading). After ``max_bad_ticks`` ticks in a row
+    with missing or refused values (default 100: 0.1 s at 1 kHz; at 10 or fewer, a re-zero
+    raises instead), or at once with ``on_bad_input="raise"``, :class:`MecanumError` names
+    the input (a bad ``pose=`` or ``slip=`` too). Values that are not numbers (strings,
+    booleans, complex numbers) are a :class:`MecanumError` at once. A non-finite fix is
+    dropped and counted (``bad_fixes``). ``initial_angles=None`` takes the first
     reading as the encoders' zero. ``encoder`` (:class:`~mecanum.params.EncoderParams`: its
-    ``counts_per_rev`` and ``noise_rad``) tells the skid test what the encoders alone can do
-    (default: ideal encoders; give it, or quantisation reads as skids). ``vision_period``
+    ``counts_per_rev`` and ``noise_rad``) tells the skid test and the step check what the
+    encoders alone can do (default: ideal encoders; give it, or quantisation reads as skids,
+    and a count coarser than the step bound as a jump). ``vision_period``
     (s, default 3): the nominal period of your fixes; with ``lowpass_time_constant`` unset
     in ``rectification``, T_f is the estimator's tuned law at that period
     (:func:`mecanum.estimation.registry.default_lowpass`), and the Kalman filter's change
@@ -355,6 +396,8 @@ class Controller:
                     f"bound), got {_checks.show(initial_angles.tolist())}"
                 )
         self._first_angles = initial_angles is None
+        counts = encoder_counts(FaultParams(), encoder or EncoderParams())
+        noise = encoder.noise_rad if encoder else 0.0
         est = make_estimator(
             spec,
             vehicle,
@@ -364,13 +407,20 @@ class Controller:
             history_s,
             initial_pose,
             (0.0, 0.0, 0.0, 0.0) if initial_angles is None else initial_angles,
-            encoder_counts=encoder_counts(FaultParams(), encoder or EncoderParams()),
-            encoder_noise=encoder.noise_rad if encoder else 0.0,
+            encoder_counts=counts,
+            encoder_noise=noise,
             vision_period=float(vision_period),
         )
         self.spec = spec
         rec, self.gains = make_controller(
-            vehicle, timing, servo or ServoParams(), position or PositionParams(), est
+            vehicle,
+            timing,
+            servo or ServoParams(),
+            position or PositionParams(),
+            est,
+            encoder_counts=counts,
+            encoder_noise=noise,
+            initial_angles=(0.0, 0.0, 0.0, 0.0) if initial_angles is None else initial_angles,
         )
         self._blob, self.record = pack(rec)
         """The controller's records: views into the one packed record the tick takes."""
@@ -529,6 +579,7 @@ class Controller:
                     if "prev_theta" in names:
                         part[0]["prev_theta"] = theta
                 self._blob["guard"][0]["theta"] = theta
+                self.record.state[0]["encoders"]["ref"] = theta
                 self._first_angles = False
         if fix is not None:
             self._take_fix(fix)
@@ -577,10 +628,12 @@ class Controller:
                         ("r_dot", r_dot, REFERENCE_BOUND),
                     )
                     if not (np.abs(v) <= bound).all()  # NaN fails too
+                    or (name == "wheel_angles" and g["steps"])
                 ] or ["wheel_angles/wheel_rates"]
+                what = ", out-of-range or implausible" if g["steps"] else " or out-of-range"
                 raise MecanumError(
-                    f"{', '.join(which)}: {self._bad_run} tick(s) in a row with non-finite or "
-                    "out-of-range values"
+                    f"{', '.join(which)}: {self._bad_run} tick(s) in a row with non-finite"
+                    f"{what} values"
                 )
         else:
             self._bad_run = 0

@@ -41,6 +41,7 @@ from .._checks import HEADING_BOUND, POSE_BOUND
 from .._jit import COMPILED, njit
 from ..geometry import wrap_angle
 from ..layout import COUNTERS_DTYPE, FIX_SIZE, Fix, new_record, new_records, record_dtype
+from ..sensors import STEP_CHECK_DTYPE, check_step, configure_step_check
 from .kalman import (
     FORGETTING_PERIOD_S,
     K_ROW_WIDTH,
@@ -102,6 +103,7 @@ HEAD_DTYPE = record_dtype(
         ("gyro_var", np.float64),  # rad²: the gyro's variance
         ("raw_gyro", np.float64),  # the last good raw gyro reading, rad
         ("raw_wheels", np.float64, (4,)),  # the last good wheel positions, m
+        ("encoders", STEP_CHECK_DTYPE),  # the wheels' step check (m, m/s)
         ("wheels", np.float64, (4,)),  # scratch: this sample's
         ("out", np.float64, (3,)),  # the estimate handed out (x m, y m, theta rad)
         ("bad_samples", np.int64),
@@ -179,8 +181,11 @@ def bank_update(models, ring_t, ring_v, ring_idx, head, jp, t, fl, fr, rl, rr, g
     status 0 used, 1 dropped (a non-finite or out-of-range time or wheel, or a time not
     after the last sample or more than ``max_step`` after it; after ``rebase_samples`` such
     samples in a row the clock is taken as reset and the bank goes on from the new time
-    base), counted in ``bad_samples``. A non-finite or out-of-range gyro leaves the
-    heading unmeasured (counted) while the wheels still count."""
+    base), counted in ``bad_samples``; so is a sample with a wheel that moved more than it
+    can since the last sample used (:func:`mecanum.sensors.check_step` on ``head.encoders``
+    over the bank clock; after ``REZERO_SAMPLES`` of a wheel that goes on consistently from
+    a jump, the wheel is re-zeroed and the sample used). A non-finite or out-of-range gyro
+    leaves the heading unmeasured (counted) while the wheels still count."""
     h = head[0]
     w = h.wheels
     w[0] = fl
@@ -190,16 +195,23 @@ def bank_update(models, ring_t, ring_v, ring_idx, head, jp, t, fl, fr, rl, rr, g
     if not (math.isfinite(t) and _wheels_ok(w, h.wheel_bound)):
         h.bad_samples += 1
         return 1, h.out[0], h.out[1], h.out[2]
+    t0 = h.t0 if h.started else t
+    counted = False
     if h.started and not (h.t < t <= h.t + h.max_step):
         h.off_clock += 1
         h.bad_samples += 1
         if h.off_clock < h.rebase_samples:
             return 1, h.out[0], h.out[1], h.out[2]
-        h.t0 += t - h.t - h.nominal_step  # the clock was reset: go on from here
+        t0 += t - h.t - h.nominal_step  # the clock was reset: go on from here
+        counted = True
+    tb = t - t0 + 1e-3
+    if check_step(h.encoders, tb, w, w) > 0:  # a wheel moved more than it can
+        if not counted:
+            h.bad_samples += 1
+        return 1, h.out[0], h.out[1], h.out[2]
     h.off_clock = 0
-    if not h.started:
-        h.t0 = t
-        h.started = True
+    h.t0 = t0
+    h.started = True
     h.t = t
     heading = gyro - h.gyro0
     gyro_ok = math.isfinite(heading) and abs(heading) <= HEADING_BOUND
@@ -208,8 +220,7 @@ def bank_update(models, ring_t, ring_v, ring_idx, head, jp, t, fl, fr, rl, rr, g
     else:
         h.bad_samples += 1
     for c in range(4):
-        h.raw_wheels[c] = w[c]
-    tb = t - h.t0 + 1e-3
+        h.raw_wheels[c] = w[c] + h.encoders.offset[c]  # as read (w: re-zeros taken out)
     for m in range(h.n_models):
         est = _model(models, ring_t, ring_v, ring_idx, m)
         kalman_encoder(est, jp, tb, w)
@@ -371,9 +382,14 @@ def bank_sample(ring_t, ring_v, ring_idx, head, ts):
     return True, row[KRow.X], row[KRow.X + 1], row[KRow.X + 2]
 
 
-def new_bank(filters: list[Kalman]) -> Bank:
+def new_bank(
+    filters: list[Kalman], step_rate_bound: float = math.inf, step_slack: float = 0.0
+) -> Bank:
     """A bank of the given filters (fresh from :func:`~mecanum.estimation.kalman.make_kalman`,
-    all with the same history length), the first handed out, its clock not started."""
+    all with the same history length), the first handed out, its clock not started; the
+    wheels' step check bounds a wheel's step at ``step_rate_bound`` (m/s) x the time since
+    its last accepted sample + ``step_slack`` (m) (default: no bound), from the first
+    filter's wheel readings."""
     n = len(filters)
     if not 1 <= n <= MAX_MODELS:
         raise ValueError(f"a bank holds 1 to {MAX_MODELS} models, got {n}")
@@ -389,6 +405,8 @@ def new_bank(filters: list[Kalman]) -> Bank:
     h = head[0]
     h["n_models"] = n
     h["last_fix_t"] = -math.inf
+    ref = filters[0].state[0]["prev_theta"]
+    configure_step_check(h["encoders"], step_rate_bound, step_slack, math.inf, ref)
     return bank
 
 
