@@ -70,7 +70,7 @@ def test_slip_refusals_name_the_key_of_the_file(
     path.write_text(f"{BASE}\n[slip]\n{slip}\n")
     with _no_warnings():
         line = _one_line(capsys, ["simulate", str(path), "--out", str(tmp_path / "o")])
-    assert line == f"mecanum: error: {path}: {needle}"
+    assert line.startswith("mecanum: error: /") and line.endswith(f".toml: {needle}"), line
     assert not (tmp_path / "o").exists()
 
 
@@ -93,16 +93,92 @@ def test_model_period_errors_name_the_option(capsys: pytest.CaptureFixture[str])
     assert line.startswith("mecanum: error: --period: no torque weight keeps every servo pole")
 
 
-def test_speedup_message_prints_bounded_numbers(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize(
+    ("speedup", "needle"),
+    [
+        # 0.3 s at 12 frames/s, 1e-3 simulated s per s: 0.3 / (1e-3 / 12) + 1 frames
+        ("1e-3", "--speedup 0.001 at --fps 12 needs 3,601 frames"),
+        ("1e-300", "--speedup: expected 0.001 to 1e+09"),  # printed 300 digits of frames
+        ("4.9e-324", "--speedup: expected 0.001 to 1e+09"),  # was a ZeroDivisionError
+    ],
+)
+def test_speedup_refusals_print_bounded_numbers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], speedup: str, needle: str
 ) -> None:
     pytest.importorskip("matplotlib")
     path = tmp_path / "s.toml"
     path.write_text(BASE)
     gif = tmp_path / "a.gif"
-    line = _one_line(capsys, ["animate", str(path), "--out", str(gif), "--speedup", "1e-300"])
-    # 0.3 s at 12 frames/s with 1e-300 s per 1/12 s of frames: ceil(0.3 / (1e-300/12)) + 1
-    assert "needs 3.6e+300 frames" in line and not gif.exists()
+    line = _one_line(capsys, ["animate", str(path), "--out", str(gif), "--speedup", speedup])
+    assert needle in line and not gif.exists()
+
+
+def test_fit_line_cuts_the_longest_word_first() -> None:
+    path = "/data/" + "d" * 400 + "/run.toml"
+    line = cli.fit_line(f"{path}: vision.period: expected a positive number, got -1")
+    assert len(line) == 200 and line.endswith(": vision.period: expected a positive number, got -1")
+    assert line.startswith("/data/ddd") and "...ddd" in line
+    assert cli.fit_line("x" * 10) == "x" * 10
+    many = " ".join(["abcdefgh"] * 40)  # no long word: the end is cut
+    assert cli.fit_line(many) == many[:197] + "..."
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "---out", "x" * 5000],  # argparse echoed unknown arguments whole
+        ["animate", "s.toml", "--out", "a.gif", "--max-frames", "9" * 5000],
+        ["model", "/tmp/" + "s" * 5000 + ".toml"],  # the file name as the error's prefix
+    ],
+)
+def test_usage_errors_and_long_paths_fit_one_line(
+    capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [ln for ln in err if "error:" in ln]
+    assert len(errors) == 1 and len(errors[0]) <= 200, errors
+    assert all(len(ln) <= 200 for ln in err)
+
+
+def test_an_existing_out_directory_that_cannot_be_replaced_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An existing --out whose entries cannot be replaced (an immutable directory: even root
+    is refused) is refused up front, not after the run."""
+    import tempfile
+
+    import mecanum.sim
+
+    out = tmp_path / "run"
+    out.mkdir()
+    real = tempfile.mkdtemp
+
+    def refuse_inside(*args: object, dir: object = None, **kwargs: object) -> str:
+        if dir is not None and Path(str(dir)) == out:
+            raise PermissionError(1, "Operation not permitted")
+        return real(*args, dir=dir, **kwargs)
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the run started")
+
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse_inside)
+    monkeypatch.setattr(mecanum.sim, "simulate", never)
+    line = _one_line(capsys, ["simulate", str(path), "--out", str(out)])
+    assert line.startswith("mecanum: error: --out: /") and line.endswith(
+        "/run: cannot replace the existing directory (Operation not permitted)"
+    ), line
+
+
+def test_a_sweep_without_axes_names_the_file_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(BASE + "\n[colour]\nred = 1\n")
+    line = _one_line(capsys, ["sweep", str(path), "--out", str(tmp_path / "o")])
+    assert line.startswith(f"mecanum: error: {path}: colour: unknown section"), line
 
 
 @pytest.mark.parametrize("parent", ["/proc", "/sys"])
@@ -139,9 +215,8 @@ def test_out_probe_asks_the_os(
     monkeypatch.setattr(mecanum.sim, "simulate", never)
     out = tmp_path / "ro" / "run"
     line = _one_line(capsys, ["simulate", str(path), "--out", str(out)])
-    assert (
-        line == f"mecanum: error: --out: {out}: cannot write in {tmp_path} (Read-only file system)"
-    )
+    assert line.startswith("mecanum: error: --out: /") and "/run: cannot write in /" in line
+    assert line.endswith(" (Read-only file system)"), line
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".mecanum-probe")]
 
 

@@ -83,6 +83,12 @@ def _positive(option: str, value: float | None, default: float) -> float:
     return v
 
 
+MIN_SPEEDUP = 1e-3
+"""Slowest animation: a thousandth of real time."""
+MAX_SPEEDUP = 1e9
+"""Fastest animation: a billion simulated seconds per second."""
+
+
 def check_gif_path(path: str | os.PathLike[str], option: str = "--out") -> Path:
     """The GIF's path, checked before anything runs: a ``.gif`` file name whose nearest
     existing ancestor is a directory we can write in, and not an existing directory."""
@@ -123,6 +129,11 @@ def frame_times(
         speed = max(1.0, duration * fps_v / (limit - 1))
     else:
         speed = _positive("--speedup", speedup, 1.0)
+        if not MIN_SPEEDUP <= speed <= MAX_SPEEDUP:
+            raise MecanumError(
+                f"--speedup: expected {MIN_SPEEDUP:g} to {MAX_SPEEDUP:g} (simulated seconds per "
+                f"second of animation), got {speed:.6g}"
+            )
     step = speed / fps_v
     n = math.ceil(duration / step - 1e-9) + 1
     if n > limit:

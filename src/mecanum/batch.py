@@ -162,7 +162,7 @@ def parse_axis(spec: str, option: str = "--set") -> tuple[str, list[object]]:
         return key, list(range(lo, hi))
     try:
         parsed = tomllib.loads(f"v = [{text}]")["v"]
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, ValueError) as exc:  # ValueError: an integer of 4300+ digits
         why = _checks.show(str(exc), 80)[1:-1]
         raise MecanumError(f"{where}: values are not TOML literals ({why})") from exc
     if len(parsed) > _checks.MAX_RUNS:

@@ -26,6 +26,7 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -81,8 +82,36 @@ def _check_out(args: argparse.Namespace) -> None:
         check_out_dir(args.out, "--out")
 
 
+MAX_LINE = 200
+"""Longest line an error or refusal prints (characters)."""
+
+
+def fit_line(line: str, limit: int = MAX_LINE) -> str:
+    """``line`` in at most ``limit`` characters: the longest word (a path, a value echoed
+    back) cut in its middle first, then the line's end."""
+    if len(line) <= limit:
+        return line
+    words = line.split(" ")
+    i = max(range(len(words)), key=lambda k: len(words[k]))
+    keep = len(words[i]) - (len(line) - limit) - 3
+    if keep >= 16:
+        w = words[i]
+        words[i] = f"{w[: keep // 2]}...{w[len(w) - (keep - keep // 2) :]}"
+        return " ".join(words)
+    return line[: limit - 3] + "..."
+
+
 def _err(line: str) -> None:
-    print(f"{_PREFIX}{line}", file=sys.stderr)
+    print(fit_line(f"{_PREFIX}{line}"), file=sys.stderr)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors in one line of at most :data:`MAX_LINE` characters (it
+    echoes an unknown argument or a bad value whole)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, fit_line(f"{self.prog}: error: {message}") + "\n")
 
 
 _progress: Reporter = Reporter()
@@ -344,7 +373,7 @@ def _cmd_animate(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``mecanum`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="mecanum",
         description="Model, control and simulate Mecanum-wheeled vehicles with position "
         "rectification.",

@@ -388,13 +388,14 @@ def check_writable_parent(out: Path, option: str, text: str) -> None:
         raise MecanumError(
             f"{option}: {shown}: cannot remove a probe in {_short_path(str(base))} ({why})"
         ) from exc
-    if out.is_dir():  # publish carries its entries over: they must be listable
+    if out.is_dir():  # replaced whole: its entries are listed, carried over and removed
         try:
             os.listdir(out)
+            os.rmdir(tempfile.mkdtemp(prefix=".mecanum-probe.", dir=out))
         except OSError as exc:
             why = exc.strerror or type(exc).__name__
             raise MecanumError(
-                f"{option}: {shown}: cannot list the existing directory ({why})"
+                f"{option}: {shown}: cannot replace the existing directory ({why})"
             ) from exc
 
 

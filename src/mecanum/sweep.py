@@ -161,9 +161,9 @@ def build(
     where: dict[str, list[str]] = {}
     scenarios = []
     for values, d in row_cells:
-        label = str(dict(values))
+        label = f" {dict(values)}" if values else ""  # a sweep without axes: the file alone
         try:
-            scenarios.append(from_dict(d, f"{source} {label}"))
+            scenarios.append(from_dict(d, f"{source}{label}"))
         except ScenarioError as exc:
             for line in exc.problems:
                 where.setdefault(line, []).append(label)
@@ -173,7 +173,7 @@ def build(
             if len(labels) == len(row_cells) and len(labels) > 1:
                 lines.append(f"{source}: {problem} (every row)")
                 continue
-            lines += [f"{source} {label}: {problem}" for label in labels[:SHOWN_ROWS]]
+            lines += [f"{source}{label}: {problem}" for label in labels[:SHOWN_ROWS]]
             if len(labels) > SHOWN_ROWS:
                 lines[-1] += f" (and {len(labels) - SHOWN_ROWS} more rows)"
         raise ScenarioError(lines)
