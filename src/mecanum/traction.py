@@ -20,18 +20,32 @@ is braked. Modelling choices (also in docs/plants.md):
   with a physical meaning (the creep speed below which sticking is smooth rather than
   discontinuous), and because it reaches exactly μ·N when the wheel spins: the limits of the
   design reference (μ·g/√2 forward, μ·m·g·(L + l)/(√2·J_z) in yaw) follow from it.
-- **Loads.** N_i = m·g/4 − m·h·a_x·sgn(x_i)/(4L) − m·h·a_y·sgn(y_i)/(4l) (≥ 0): static loads
-  plus the longitudinal and lateral transfer of a centre of gravity at height h
-  (``cog_height``; 0 = static), a_x, a_y the chassis' body-frame acceleration of the previous
-  sub-step.
+- **Loads.** The centre of pressure of a centre of gravity at height h (``cog_height``;
+  0 = static loads) under the chassis' body-frame acceleration (a_x, a_y) of the previous
+  sub-step, in units of the half wheelbase and half track: ξ = −h·a_x/(g·L),
+  η = −h·a_y/(g·l). The rigid chassis' symmetric distribution
+  N_i = m·g·(1 + sgn(x_i)·ξ + sgn(y_i)·η)/4 (static loads plus the longitudinal and lateral
+  transfer); where it would make one wheel's load negative (|ξ| + |η| > 1) that wheel lifts
+  and the other three carry the vehicle (Σ N_i = m·g and both moments kept). Beyond
+  |ξ| = 1 or |η| = 1 (an acceleration above g·L/h forward or g·l/h sideways) the vehicle
+  tips over, which a plant without pitch and roll cannot continue: it marks itself
+  ``tipped`` and its state turns NaN (the simulator reports the run diverged at that time;
+  :class:`TractionPlant` raises). The loads lag the acceleration by one sub-step: the loop
+  load → force → acceleration → load has a gain of at most μ·h·(1/L + 1/l)/√2 (no contact
+  force changes by more than μ times its load), below 1 wherever μ·h·(1/L + 1/l) < √2;
+  beyond, large contact forces of a tall vehicle (a turn's yaw couple) can make it
+  oscillate until the centre of pressure leaves the wheels, which ends the run the same way.
 - **Equations.** Wheel: J_w·θ̈_i = τ_i − D_θ·θ̇_i − R_w·F_i/√2 (the floor's reaction on the
   wheel). Chassis, body frame: m·(v̇_x − ω·v_y) = Σ F_i/√2, m·(v̇_y + ω·v_x) = Σ σ_i·F_i/√2,
   J_z·ω̇ = Σ (x_i·σ_i − y_i)·F_i/√2 (the generalised force Σ J_iᵀ·F_i/√2).
-- **Integration.** Sub-steps of the servo period: semi-implicit Euler; each wheel's rate is
-  integrated implicitly in its own friction and damping (the stiff part when J_w is small),
-  the chassis explicitly; the pose advances by the SE(2) exponential map of each sub-step's
-  twist. The number of sub-steps follows the chassis' friction stiffness:
-  n = ⌈T_s·λ/0.3⌉ with λ = (2·μ·m·g/4/ε)·4·(1/(2m) + (L + l)²/(2·J_z)).
+- **Integration.** Sub-steps of the servo period, each backward Euler in the friction and
+  the damping, wheels and chassis together (the stiff part: the friction's slope μ·N_i/ε
+  at rest; loads, torques and the Coriolis terms held at the sub-step's start), solved by
+  Newton's method on the step's convex potential (:func:`traction_step`); the wheel angles
+  and the pose then advance with the mean of the sub-step's start and end rates (the pose
+  by the SE(2) exponential map). Stable for any step, so the number of sub-steps is an
+  accuracy choice: n = ⌈T_s·min(λ/0.3, 1/h_min)⌉ with the chassis' friction stiffness
+  λ = (2·μ·m·g/4/ε)·4·(1/(2m) + (L + l)²/(2·J_z)) and h_min = 250 µs.
 - **Measured slip** of wheel i: s_i = 1 − (J·V)_i/(R_w·θ̇_i) (the kinematic plant's
   definition), 0 while |R_w·θ̇_i| < 1 mm/s.
 """
@@ -86,6 +100,11 @@ TRACTION_STATE_DTYPE = record_dtype(
         ("accel", np.float64, (2,)),  # body-frame acceleration (m/s²) of the last sub-step
         ("force", np.float64, (4,)),  # F_i along each roller axis, N (last sub-step)
         ("normal", np.float64, (4,)),  # N_i, N (last sub-step)
+        ("tipped", np.float64),  # 1.0 once the vehicle tipped over (state then NaN), else 0
+        # the friction solve's scratch, per wheel (no meaning between steps): rows 0 rates,
+        # 1 their step, 2 residual, 3 and 4 the elimination's factors, 5 u_i, 6 trial rates,
+        # 7 the friction slope used
+        ("work", np.float64, (8, 4)),
     ]
 )
 """State of the traction plant (``q`` and ``pose`` as the kinematic plant's)."""
@@ -98,11 +117,29 @@ class TractionPlantRecord(NamedTuple):
     state: np.ndarray
 
 
+SUBSTEP_FLOOR_S = 250e-6
+"""Shortest sub-step, s: the implicit friction update is stable for any step, so the
+chassis' friction stiffness sets the sub-steps only while they are longer than this."""
+
+MAX_SUBSTEPS = 10_000
+"""Most sub-steps per period (a long period, say 1 s, with a stiff floor)."""
+
+NEWTON_ITERATIONS = 60
+"""Most iterations of one sub-step's friction solve (see :func:`traction_step`)."""
+
+TOLERANCE = 1e-6
+"""The friction solve stops after a Newton step whose contact forces are exact to this
+fraction of their friction limits μ·N_i (the bound of :func:`_remainder`)."""
+
+
 def substeps(vehicle: VehicleParams, friction: float, creep_speed: float, period_s: float) -> int:
-    """Sub-steps per period that keep the explicit chassis update stable (see the module)."""
+    """Sub-steps per period: n = ⌈T_s·min(λ/0.3, 1/h_min)⌉, at least 1 and at most
+    :data:`MAX_SUBSTEPS`, with λ = (2·μ·m·g/4/ε)·4·(1/(2m) + (L + l)²/(2·J_z)) (1/s) the
+    chassis' friction stiffness and h_min = :data:`SUBSTEP_FLOOR_S` (see the module)."""
     lam = (2.0 * friction * vehicle.mass * GRAVITY / 4.0 / creep_speed) * 4.0
     lam *= 1.0 / (2.0 * vehicle.mass) + vehicle.lever**2 / (2.0 * vehicle.yaw_inertia)
-    return max(1, min(10_000, math.ceil(period_s * lam / 0.3)))
+    rate = min(lam / 0.3, 1.0 / SUBSTEP_FLOOR_S)
+    return max(1, min(MAX_SUBSTEPS, math.ceil(period_s * rate * (1.0 - 1e-12))))
 
 
 def traction_record(
@@ -142,58 +179,254 @@ def traction_record(
 
 
 @njit
+def wheel_loads(cfg, accel, normal):
+    """The wheels' normal loads N_i (N) into ``normal`` (4,) for the body-frame acceleration
+    ``accel`` (a_x, a_y) m/s² of a centre of gravity ``cfg.cog_height`` h above the floor.
+    Returns False when the vehicle tips over (``normal`` then untouched), else True.
+
+    With ξ = −h·a_x/(g·L) and η = −h·a_y/(g·l) (the centre of pressure in units of the half
+    wheelbase and half track), the loads are N_i = m·g·w_i with the rigid chassis' symmetric
+    distribution w_i = (1 + sgn(x_i)·ξ + sgn(y_i)·η)/4; where that makes one wheel's w_k
+    negative (|ξ| + |η| > 1) the wheel k lifts and the other three carry the vehicle:
+    w_i − w_k·sgn(x_i·y_i·x_k·y_k) (adding the warp mode, which keeps Σ N_i = m·g and both
+    moments; within |ξ|, |η| ≤ 1 at most one wheel lifts, and the three loads are
+    nonnegative). The vehicle tips over where |ξ| > 1 or |η| > 1."""
+    g = GRAVITY
+    h = cfg.cog_height
+    xi = -h * accel[0] / (g * cfg.half_wheelbase)
+    eta = -h * accel[1] / (g * cfg.half_track)
+    if not (abs(xi) <= 1.0 and abs(eta) <= 1.0):  # a NaN acceleration too
+        return False
+    xy = cfg.wheel_xy
+    k = 0
+    wk = 1.0
+    for i in range(4):
+        sx = 1.0 if xy[i, 0] > 0.0 else -1.0
+        sy = 1.0 if xy[i, 1] > 0.0 else -1.0
+        w = 0.25 * (1.0 + sx * xi + sy * eta)
+        normal[i] = w
+        if w < wk:
+            wk = w
+            k = i
+    mg = cfg.mass * g
+    if wk < 0.0:
+        sk = (1.0 if xy[k, 0] > 0.0 else -1.0) * (1.0 if xy[k, 1] > 0.0 else -1.0)
+        for i in range(4):
+            si = (1.0 if xy[i, 0] > 0.0 else -1.0) * (1.0 if xy[i, 1] > 0.0 else -1.0)
+            normal[i] = mg * max(normal[i] - wk * si * sk, 0.0)
+    else:
+        for i in range(4):
+            normal[i] *= mg
+    return True
+
+
+@njit
+def _solve3(s00, s01, s02, s11, s12, s22, b0, b1, b2):
+    """x (3,) of the symmetric positive definite 3×3 system S·x = b (Cholesky)."""
+    l00 = math.sqrt(s00)
+    l10 = s01 / l00
+    l20 = s02 / l00
+    l11 = math.sqrt(s11 - l10 * l10)
+    l21 = (s12 - l20 * l10) / l11
+    l22 = math.sqrt(s22 - l20 * l20 - l21 * l21)
+    y0 = b0 / l00
+    y1 = (b1 - l10 * y0) / l11
+    y2 = (b2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return x0, x1, x2
+
+
+@njit
+def _objective(cfg, st, tau, locked, h, row, vx, vy, w):
+    """Φ of one sub-step's backward-Euler problem (see :func:`traction_step`) at the wheel
+    rates ``st.work[row]`` (4,) rad/s and the chassis twist (vx, vy, w), J."""
+    m, jz, jw, r = cfg.mass, cfg.yaw_inertia, cfg.wheel_inertia, cfg.wheel_radius
+    mu, eps, d, j = cfg.friction, cfg.creep_speed, cfg.damping, cfg.j
+    q, twist, normal, rates = st.q, st.twist, st.normal, st.work[row]
+    vx0, vy0, w0 = twist[0], twist[1], twist[2]
+    phi = 0.5 * m * ((vx - vx0) ** 2 + (vy - vy0) ** 2) + 0.5 * jz * (w - w0) ** 2
+    phi -= h * m * w0 * (vy0 * vx - vx0 * vy)
+    s2 = math.sqrt(2.0)
+    for i in range(4):
+        rate = rates[i]
+        u = (j[i, 0] * vx + j[i, 1] * vy + j[i, 2] * w - r * rate) / s2
+        phi += h * mu * normal[i] * math.sqrt(u * u + eps * eps)
+        if locked[i] <= 0.5:
+            dr = rate - q[4 + i]
+            phi += 0.5 * jw * dr * dr + h * (0.5 * d * rate * rate - tau[i] * rate)
+    return phi
+
+
+@njit
+def _direction(cfg, st, tau, locked, h, vx, vy, w, secant):
+    """One step δ = −H⁻¹·∇Φ of the sub-step's problem from the wheel rates ``st.work[0]``
+    and the chassis twist (vx, vy, w); H is Φ's Hessian (``secant`` False: Newton) or, with
+    each contact's slope μ·N_i·ε²/ψ_i³ replaced by its secant μ·N_i/ψ_i (ψ_i = √(u_i² + ε²)),
+    the Hessian of a quadratic that majorises Φ (``secant`` True: a step that lowers Φ).
+    The wheels are eliminated (Schur complement on the chassis' 3×3 block). Writes δθ̇ into
+    ``st.work[1]`` and each contact's force at the step's end point, linearised,
+    F_i − k_i·δu_i (N, k_i the slope used), into ``st.force``.
+    Returns (Φ, ∇Φ·δ, δv_x, δv_y, δω, max_i |δu_i| over the loaded contacts)."""
+    m, jz, jw, r = cfg.mass, cfg.yaw_inertia, cfg.wheel_inertia, cfg.wheel_radius
+    mu, eps, d, j = cfg.friction, cfg.creep_speed, cfg.damping, cfg.j
+    q, twist, normal, force, work = st.q, st.twist, st.normal, st.force, st.work
+    s2 = math.sqrt(2.0)
+    vx0, vy0, w0 = twist[0], twist[1], twist[2]
+    # chassis residual: inertia and the Coriolis terms (explicit), then the contacts
+    rx = m * (vx - vx0) - h * m * w0 * vy0
+    ry = m * (vy - vy0) + h * m * w0 * vx0
+    rz = jz * (w - w0)
+    phi = 0.5 * m * ((vx - vx0) ** 2 + (vy - vy0) ** 2) + 0.5 * jz * (w - w0) ** 2
+    phi -= h * m * w0 * (vy0 * vx - vx0 * vy)
+    s00, s01, s02, s11, s12, s22 = m, 0.0, 0.0, m, 0.0, jz
+    bx, by, bz = 0.0, 0.0, 0.0  # the wheels' residuals carried to the chassis
+    for i in range(4):
+        rate = work[0, i]
+        u = (j[i, 0] * vx + j[i, 1] * vy + j[i, 2] * w - r * rate) / s2
+        psi = math.sqrt(u * u + eps * eps)
+        mun = mu * normal[i]
+        f = -mun * u / psi
+        force[i] = f
+        work[5, i] = u
+        phi += h * mun * psi
+        k = mun / psi if secant else mun * eps * eps / (psi * psi * psi)
+        work[7, i] = k
+        hk = h * k
+        rx -= h * f * j[i, 0] / s2
+        ry -= h * f * j[i, 1] / s2
+        rz -= h * f * j[i, 2] / s2
+        if locked[i] > 0.5:  # rate held at zero: the contact acts on the chassis alone
+            beta = 0.5 * hk
+            work[2, i] = 0.0
+            work[3, i] = 0.0
+            work[4, i] = 1.0
+        else:
+            dr = rate - q[4 + i]
+            res = jw * dr + h * (d * rate - tau[i]) + h * r * f / s2
+            phi += 0.5 * jw * dr * dr + h * (0.5 * d * rate * rate - tau[i] * rate)
+            a = jw + h * d + 0.5 * hk * r * r
+            gam = 0.5 * hk * r / a
+            beta = 0.5 * hk * (jw + h * d) / a
+            bx += gam * res * j[i, 0]
+            by += gam * res * j[i, 1]
+            bz += gam * res * j[i, 2]
+            work[2, i] = res
+            work[3, i] = gam
+            work[4, i] = a
+        s00 += beta * j[i, 0] * j[i, 0]
+        s01 += beta * j[i, 0] * j[i, 1]
+        s02 += beta * j[i, 0] * j[i, 2]
+        s11 += beta * j[i, 1] * j[i, 1]
+        s12 += beta * j[i, 1] * j[i, 2]
+        s22 += beta * j[i, 2] * j[i, 2]
+    dvx, dvy, dw = _solve3(s00, s01, s02, s11, s12, s22, -rx - bx, -ry - by, -rz - bz)
+    slope = rx * dvx + ry * dvy + rz * dw
+    err = 0.0
+    for i in range(4):
+        jdv = j[i, 0] * dvx + j[i, 1] * dvy + j[i, 2] * dw
+        if locked[i] > 0.5:
+            dr = 0.0
+        else:  # the wheel's row: a·δθ̇_i − (h·k·R_w/2)·J_i·δV = −res
+            dr = -work[2, i] / work[4, i] + work[3, i] * jdv
+            slope += work[2, i] * dr
+        work[1, i] = dr
+        du = (jdv - r * dr) / s2
+        force[i] -= work[7, i] * du  # the linearised force at the step's end point
+        if normal[i] > 0.0:
+            err = max(err, _remainder(work[5, i], du, eps))
+    return phi, slope, dvx, dvy, dw, err
+
+
+@njit
+def _remainder(u, du, eps):
+    """Bound of the Taylor remainder of F(u) = −μ·N·u/√(u² + ε²) over the step from u to
+    u + du (m/s), in units of μ·N: max |F''|·du²/2 on that segment, |F''|/(μ·N) =
+    3·ε²·|u|/(u² + ε²)^(5/2), which rises to 0.859/ε² at |u| = ε/2 and falls beyond."""
+    u1 = u + du
+    lo = 0.0 if u * u1 <= 0.0 else min(abs(u), abs(u1))
+    hi = max(abs(u), abs(u1))
+    t = 0.5 * eps if lo <= 0.5 * eps <= hi else (hi if hi < 0.5 * eps else lo)
+    p = t * t + eps * eps
+    return 1.5 * eps * eps * t / (p * p * math.sqrt(p)) * du * du
+
+
+@njit
 def traction_step(plant, tau, locked):
     """Advance the traction plant one period with torques ``tau`` (4,) N·m held over it;
-    a wheel with ``locked[i]`` = 1 is braked (its rate held at zero: it slides)."""
+    a wheel with ``locked[i]`` = 1 is braked (its rate held at zero: it slides).
+
+    Each of the ``cfg.n_sub`` sub-steps of length h: the loads from the previous sub-step's
+    acceleration (:func:`wheel_loads`), then the wheel rates θ̇ and the chassis twist V by
+    backward Euler in the friction and the damping (torques, loads and the Coriolis terms
+    held at the sub-step's start). That step is the minimum of the strictly convex
+    Φ = Σ_i [J_w·(θ̇_i − θ̇_i⁰)²/2 + h·(D_θ·θ̇_i²/2 − τ_i·θ̇_i)] + (V − V⁰)ᵀ·M_c·(V − V⁰)/2
+    − h·cᵀ·V + h·Σ_i μ·N_i·√(u_i² + ε²), M_c = diag(m, m, J_z), c = m·(ω⁰·v_y⁰, −ω⁰·v_x⁰, 0)
+    the Coriolis force (∇Φ is the backward-Euler residual: −F_i is the derivative of
+    μ·N_i·√(u_i² + ε²)). Newton steps from the start point, each kept when it lowers Φ
+    (Armijo), else replaced by a majorise-minimise step (:func:`_direction`), until a Newton
+    step leaves every loaded contact's force exact to :data:`TOLERANCE`·μ·N_i. Then θ_i and
+    the pose advance by h times the mean of the start and end rates (the pose by the SE(2)
+    map). When the vehicle tips over, ``tipped`` is set and the wheel state, pose, twist
+    and slip turn NaN (later calls return at once)."""
     cfg = plant.cfg[0]
     st = plant.state[0]
-    q, twist, accel, force, normal = st.q, st.twist, st.accel, st.force, st.normal
+    q, twist, accel, force, work = st.q, st.twist, st.accel, st.force, st.work
+    if st.tipped > 0.0:
+        return
     n_sub = cfg.n_sub
     h = cfg.period / n_sub
-    m, jz, jw, r = cfg.mass, cfg.yaw_inertia, cfg.wheel_inertia, cfg.wheel_radius
-    mu, eps, d = cfg.friction, cfg.creep_speed, cfg.damping
-    j, sigma, xy = cfg.j, cfg.sigma, cfg.wheel_xy
-    g4 = m * GRAVITY / 4.0
-    hx = m * cfg.cog_height / (4.0 * cfg.half_wheelbase)
-    hy = m * cfg.cog_height / (4.0 * cfg.half_track)
+    m = cfg.mass
+    j = cfg.j
     s2 = math.sqrt(2.0)
     for _ in range(n_sub):
+        if not wheel_loads(cfg, accel, st.normal):
+            st.tipped = 1.0
+            for i in range(8):
+                q[i] = np.nan
+            for i in range(4):
+                st.slip[i] = np.nan
+            for i in range(3):
+                st.pose[i] = np.nan
+                twist[i] = np.nan
+            return
+        for i in range(4):
+            work[0, i] = 0.0 if locked[i] > 0.5 else q[4 + i]
         vx, vy, w = twist[0], twist[1], twist[2]
+        for _it in range(NEWTON_ITERATIONS):
+            phi, slope, dvx, dvy, dw, err = _direction(cfg, st, tau, locked, h, vx, vy, w, False)
+            if err > TOLERANCE:  # not yet the last step: keep it only if it lowers Φ
+                for i in range(4):
+                    work[6, i] = work[0, i] + work[1, i]
+                trial = _objective(cfg, st, tau, locked, h, 6, vx + dvx, vy + dvy, w + dw)
+                if not trial <= phi + 1e-4 * slope:  # a NaN trial too
+                    _, _, dvx, dvy, dw, _ = _direction(cfg, st, tau, locked, h, vx, vy, w, True)
+            vx += dvx
+            vy += dvy
+            w += dw
+            for i in range(4):
+                work[0, i] += work[1, i]
+            if err <= TOLERANCE:
+                break
         fx = 0.0
         fy = 0.0
-        mz = 0.0
         for i in range(4):
-            sx = 1.0 if xy[i, 0] > 0.0 else -1.0
-            sy = 1.0 if xy[i, 1] > 0.0 else -1.0
-            n_i = max(g4 - hx * accel[0] * sx - hy * accel[1] * sy, 0.0)
-            normal[i] = n_i
-            surf = j[i, 0] * vx + j[i, 1] * vy + j[i, 2] * w  # (J·V)_i, m/s
-            rate = q[4 + i]
-            u = (surf - r * rate) / s2
-            den = math.sqrt(u * u + eps * eps)
-            f = -mu * n_i * u / den
-            # wheel rate, implicit in its own friction and damping
-            dfdu = -mu * n_i * eps * eps / (den * den * den)  # <= 0
-            rhs = (tau[i] - d * rate - r * f / s2) / jw
-            drhs = (-d + r * r * dfdu / 2.0) / jw  # d rhs / d rate (u falls with the rate)
-            if locked[i] > 0.5:
-                q[4 + i] = 0.0
-            else:
-                q[4 + i] = rate + h * rhs / (1.0 - h * drhs)
-                q[i] += h * q[4 + i]
-            force[i] = f
-            fx += f / s2
-            fy += sigma[i] * f / s2
-            mz += (xy[i, 0] * sigma[i] - xy[i, 1]) * f / s2
-        ax = fx / m
-        ay = fy / m
-        accel[0] = ax
-        accel[1] = ay
-        twist[0] = vx + h * (ax + w * vy)
-        twist[1] = vy + h * (ay - w * vx)
-        twist[2] = w + h * mz / jz
-        advance(st.pose, 0, h * twist[0], h * twist[1], h * twist[2])
-    measured_slip(j, twist, r, q, 4, st.slip)
+            fx += force[i] * j[i, 0] / s2
+            fy += force[i] * j[i, 1] / s2
+            rate = 0.0 if locked[i] > 0.5 else work[0, i]
+            q[i] += 0.5 * h * (q[4 + i] + rate)
+            q[4 + i] = rate
+        accel[0] = fx / m
+        accel[1] = fy / m
+        mx = 0.5 * h * (twist[0] + vx)
+        my = 0.5 * h * (twist[1] + vy)
+        mw = 0.5 * h * (twist[2] + w)
+        advance(st.pose, 0, mx, my, mw)
+        twist[0] = vx
+        twist[1] = vy
+        twist[2] = w
+    measured_slip(j, twist, cfg.wheel_radius, q, 4, st.slip)
 
 
 @njit
@@ -213,7 +446,10 @@ class TractionPlant:
     ``friction`` mu, ``cog_height`` m (load transfer; 0 = static loads), ``creep_speed`` m/s
     (the friction law's regularisation). ``period_s`` is the only step it takes (its
     sub-steps are chosen for it). Besides the protocol: ``body_velocity`` (v_x, v_y, omega,
-    body frame) and ``wheel_slip`` (each wheel's measured slip).
+    body frame), ``wheel_slip`` (each wheel's measured slip), ``loads`` and ``tipped``. A step that
+    tips the vehicle over (an acceleration above g·L/h forward or g·l/h sideways, h the
+    ``cog_height``; or the lagged load transfer oscillating, see the module) raises
+    :class:`~mecanum.errors.MecanumError`, as does every later one.
     """
 
     def __init__(
@@ -244,6 +480,16 @@ class TractionPlant:
     def substeps(self) -> int:
         """Sub-steps per period."""
         return int(self._plant.cfg[0]["n_sub"])
+
+    @property
+    def loads(self) -> np.ndarray:
+        """Normal load N_i (4,) of each wheel in the last sub-step, N."""
+        return self._st["normal"].copy()
+
+    @property
+    def tipped(self) -> bool:
+        """Whether the vehicle tipped over (its state is then NaN)."""
+        return bool(self._st["tipped"] > 0.0)
 
     @property
     def time(self) -> float:
@@ -285,5 +531,15 @@ class TractionPlant:
         dt = _checks.positive("dt", dt)
         if abs(dt - self.period_s) > 1e-12 * self.period_s:
             raise MecanumError(f"dt: expected the plant period {self.period_s} s, got {dt} s")
-        traction_step(self._plant, _checks.array("torques", torques, (4,)), self._locked)
-        self._ticks += 1
+        if not self.tipped:
+            traction_step(self._plant, _checks.array("torques", torques, (4,)), self._locked)
+            self._ticks += 1
+        if self.tipped:
+            a = self._st["accel"]
+            raise MecanumError(
+                f"plant.cog_height: the vehicle tipped over by t = {self.time:.6g} s (the "
+                f"acceleration ({a[0]:.3g}, {a[1]:.3g}) m/s² moved the centre of pressure of "
+                f"a centre of gravity {self._plant.cfg[0]['cog_height']:g} m high outside the "
+                f"wheels: past g·L/h forward, g·l/h sideways; or, a tall vehicle on a grippy "
+                f"floor, the lagged load transfer oscillated: docs/plants.md)"
+            )
