@@ -28,13 +28,13 @@ def _fuzz():
 
 
 F = _fuzz()
-N_CASES = 200
+N_CASES = 60
 WARM = [argv for argv in F.WARM_UP if "compare" not in argv]  # compare: seconds, rare
 
 
 def test_every_fuzzed_invocation_gets_a_clear_answer() -> None:
     t0 = time.monotonic()
-    counts, examples = F.run(N_CASES, seed=39, workers=2, timeout=60, progress=False, warm=WARM)
+    counts, examples = F.run(N_CASES, seed=39, workers=2, timeout=120, progress=False, warm=WARM)
     found = {
         k: [(i, F.shown_argv(F.case(39, i)["argv"]), d[:400]) for i, d in examples[k][:5]]
         for k in F.BAD

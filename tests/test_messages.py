@@ -264,3 +264,27 @@ def test_short_int_bounds_its_digits() -> None:
     assert _checks.short_int(10**20) == "1.0e+20"
     assert _checks.short_int(10**400) == "more than 1e308"
     assert len(_checks.short_int(-(10**400))) <= 24
+
+
+@pytest.mark.parametrize("docs", ["x" * 5000, "/proc/mecanum-docs"])
+def test_reproduce_docs_directory_is_checked_before_the_run(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    docs: str,
+) -> None:
+    """A name the file system refuses (it ran the whole benchmark, then exited 1 with "File
+    name too long") or a directory the OS does not let us write in: refused up front."""
+    if docs.startswith("/proc") and not Path("/proc").is_dir():
+        pytest.skip("no /proc here")
+    pytest.importorskip("matplotlib")
+    import mecanum.sim
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(mecanum.sim, "simulate", never)
+    monkeypatch.chdir(tmp_path)
+    line = _one_line(capsys, ["reproduce", "--out", str(tmp_path / "r"), "--docs", docs])
+    assert line.startswith("mecanum: error: --docs: ")
+    assert not (tmp_path / "r").exists()

@@ -334,15 +334,7 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
     if text == "":
         raise MecanumError(f"{option}: expected a directory path, got an empty string")
     out = Path(os.path.abspath(text))
-    # the temporary sibling adds ~40 bytes to the name (building): a name the file system
-    # refuses would fail only after the run
-    if any(len(part.encode("utf-8", "replace")) > 200 for part in out.parts) or (
-        len(os.fsencode(str(out))) > 3800
-    ):
-        raise MecanumError(
-            f"{option}: {text[:60]}...: too long a path (a name of at most 200 bytes, a "
-            "path of at most 3800)"
-        )
+    check_path_length(out, option, text)
     try:
         if out.is_symlink():
             out = Path(os.path.realpath(out))
@@ -360,6 +352,19 @@ def check_out_dir(out_dir: str | os.PathLike[str], option: str = "--out") -> Pat
     return out
 
 
+def check_path_length(path: Path, option: str, text: str) -> None:
+    """Refuse a path with a name of more than 200 bytes or more than 3800 bytes in all: the
+    temporary sibling adds ~40 bytes to the name (:func:`building`), and a name the file
+    system refuses would fail only after the run."""
+    if any(len(part.encode("utf-8", "replace")) > 200 for part in path.parts) or (
+        len(os.fsencode(str(path))) > 3800
+    ):
+        raise MecanumError(
+            f"{option}: {text[:60]}...: too long a path (a name of at most 200 bytes, a "
+            "path of at most 3800)"
+        )
+
+
 def check_writable_parent(out: Path, option: str, text: str) -> None:
     """Refuse (naming ``option`` and the path as given, ``text``) an absolute output path
     whose nearest existing ancestor is a file, or a directory we cannot write in: what the
@@ -374,6 +379,21 @@ def check_writable_parent(out: Path, option: str, text: str) -> None:
         raise MecanumError(
             f"{option}: {shown}: {_short_path(str(base))} is a file, not a directory"
         )
+    probe_writable(base, option, shown)
+    if out.is_dir():  # replaced whole: its entries are listed, carried over and removed
+        try:
+            os.listdir(out)
+            os.rmdir(tempfile.mkdtemp(prefix=".mecanum-probe.", dir=out))
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+            raise MecanumError(
+                f"{option}: {shown}: cannot replace the existing directory ({why})"
+            ) from exc
+
+
+def probe_writable(base: Path, option: str, shown: str) -> None:
+    """Refuse, naming ``option`` and ``shown`` (the path as given), a directory ``base``
+    in which the operating system does not let us create and remove a directory."""
     try:
         probe = tempfile.mkdtemp(prefix=".mecanum-probe.", dir=base)
     except OSError as exc:
@@ -388,15 +408,6 @@ def check_writable_parent(out: Path, option: str, text: str) -> None:
         raise MecanumError(
             f"{option}: {shown}: cannot remove a probe in {_short_path(str(base))} ({why})"
         ) from exc
-    if out.is_dir():  # replaced whole: its entries are listed, carried over and removed
-        try:
-            os.listdir(out)
-            os.rmdir(tempfile.mkdtemp(prefix=".mecanum-probe.", dir=out))
-        except OSError as exc:
-            why = exc.strerror or type(exc).__name__
-            raise MecanumError(
-                f"{option}: {shown}: cannot replace the existing directory ({why})"
-            ) from exc
 
 
 def _short_path(text: str, limit: int = 70) -> str:

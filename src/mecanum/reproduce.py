@@ -41,7 +41,15 @@ from .compare import IDEAL_VISION
 from .errors import MecanumError
 from .estimation import registry
 from .estimation.registry import BOTH, BOTH_PAPER, ODOMETRY, RECTIFIED, SYMPTOMATIC
-from .output import atomic_write_bytes, atomic_write_text, building, print_progress, write_text
+from .output import (
+    atomic_write_bytes,
+    atomic_write_text,
+    building,
+    check_path_length,
+    print_progress,
+    probe_writable,
+    write_text,
+)
 from .progress import Reporter, as_reporter, compiling_notice
 from .report import figures, tables
 from .report import results as results_page
@@ -826,14 +834,16 @@ def check_docs_dir(docs_dir: str | os.PathLike[str], option: str = "--docs") -> 
     if text == "":
         raise MecanumError(f"{option}: expected a directory path, got an empty string")
     path = Path(os.path.abspath(text))
+    check_path_length(path / "img", option, text)
     if path.exists() and not path.is_dir():
         raise MecanumError(f"{option}: {text} is an existing file, expected a directory")
     img = path / "img"
     if img.exists() and not img.is_dir():
         raise MecanumError(f"{option}: {text}/img is an existing file, expected a directory")
     base = next((p for p in (img, path, *path.parents) if p.exists()), None)
-    if base is None or not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):
+    if base is None or not base.is_dir():
         raise MecanumError(f"{option}: cannot write in {base if base else text}")
+    probe_writable(base, option, text)  # what the OS says, not the mode bits
     return path
 
 
