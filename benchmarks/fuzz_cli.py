@@ -771,6 +771,8 @@ def names_something(body: str, argv: Sequence[str]) -> bool:
         _NAMES = known_names()
     strings, positional = _NAMES
     words = set(argv)
+    if body.startswith("unrecognized arguments: "):  # argparse names what it was given
+        return True
     for tok in re.findall(r"(?<![\w-])(--?[A-Za-z][\w-]*)", body):
         if tok in strings or tok in words or any(w.startswith(tok + "=") for w in words):
             return True

@@ -288,3 +288,14 @@ def test_reproduce_docs_directory_is_checked_before_the_run(
     line = _one_line(capsys, ["reproduce", "--out", str(tmp_path / "r"), "--docs", docs])
     assert line.startswith("mecanum: error: --docs: ")
     assert not (tmp_path / "r").exists()
+
+
+def test_precompile_refuses_a_bad_scenario_before_compiling(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It printed its cache and every Controller it compiled before the refusal."""
+    assert cli.main(["precompile", str(tmp_path / "missing.toml")]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.strip().endswith("missing.toml: no such scenario file")
+    assert len(captured.err.strip().splitlines()) == 1

@@ -9,11 +9,7 @@ odometry 10 km off for good."""
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -382,25 +378,9 @@ print(json.dumps(out))
 def test_both_backends_hold_the_jump(tmp_path: Path) -> None:
     """The same check on the Python backend (numba hidden by an import hook, as
     tests/test_pure_python.py does) and compiled: counted once, the torques as without it."""
-    from test_pure_python import BLOCK_NUMBA
+    from test_pure_python import run_backend
 
-    root = Path(__file__).resolve().parents[1]
-    results = {}
-    for mode in ("compiled", "hidden"):
-        env = dict(os.environ)
-        env.pop("MECANUM_BACKEND", None)
-        paths = [str(root / "src"), str(root / "tests"), env.get("PYTHONPATH", "")]
-        if mode == "hidden":
-            hook = tmp_path / "hide"
-            hook.mkdir()
-            (hook / "sitecustomize.py").write_text(BLOCK_NUMBA, encoding="utf-8")
-            paths.insert(0, str(hook))
-        env["PYTHONPATH"] = os.pathsep.join(paths)
-        done = subprocess.run(
-            [sys.executable, "-c", CODE], env=env, capture_output=True, text=True, timeout=900
-        )
-        assert done.returncode == 0, done.stderr[-2000:]
-        results[mode] = json.loads(done.stdout.strip().splitlines()[-1])
+    results = {mode: run_backend(tmp_path, mode, CODE) for mode in ("compiled", "hidden")}
     assert results["hidden"]["backend"] == "python"
     for res in results.values():
         clean, glitched = (np.array(res[k][0]) for k in ("False", "True"))

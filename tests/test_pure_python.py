@@ -65,27 +65,34 @@ CODE = textwrap.dedent(
 )
 
 
-def _run(tmp_path: Path, mode: str) -> dict:
+def run_backend(tmp_path: Path, mode: str, code: str, *, timeout: float = 900) -> dict:
+    """Run ``code`` (which prints one JSON document as its last line) in a fresh Python:
+    ``compiled``, ``disabled`` (NUMBA_DISABLE_JIT) or ``hidden`` (numba unimportable, by
+    the :data:`BLOCK_NUMBA` import hook); ``tests/`` is importable."""
     env = dict(os.environ)
-    paths = [str(ROOT / "src"), env.get("PYTHONPATH", "")]
+    paths = [str(ROOT / "src"), str(ROOT / "tests"), env.get("PYTHONPATH", "")]
     env.pop("MECANUM_BACKEND", None)
     env["NUMBA_DISABLE_JIT"] = "1" if mode == "disabled" else "0"
     if mode == "hidden":
         hook = tmp_path / "hide"
-        hook.mkdir()
+        hook.mkdir(exist_ok=True)
         (hook / "sitecustomize.py").write_text(BLOCK_NUMBA, encoding="utf-8")
         paths.insert(0, str(hook))
     env["PYTHONPATH"] = os.pathsep.join(paths)
     done = subprocess.run(
-        [sys.executable, "-c", CODE],
+        [sys.executable, "-c", code],
         check=False,
         env=env,
         capture_output=True,
         text=True,
-        timeout=900,
+        timeout=timeout,
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    return json.loads(done.stdout)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _run(tmp_path: Path, mode: str) -> dict:
+    return run_backend(tmp_path, mode, CODE)
 
 
 @pytest.mark.slow

@@ -28,7 +28,9 @@ def precompile(
     from .control.controller import Controller
     from .estimation import registry
     from .params import VehicleParams
+    from .scenario import load
 
+    loaded = [(path, load(path)) for path in scenarios]  # a bad file: refused before any work
     times: dict[str, float] = {}
     if not _jit.COMPILED:
         say(f"nothing to compile: the kernels run as Python ({_jit.backend_description()})")
@@ -49,10 +51,7 @@ def precompile(
         say("drop-in: skipped (robotpy-wpimath is not installed: pip install 'mecanum[wpilib]')")
     else:
         part("SlipAwareMecanumDrivePoseEstimator", _dropin)
-    for path in scenarios:
-        from .scenario import load
-
-        sc = load(path)
+    for path, sc in loaded:
         part(f"{path}: Controller", lambda sc=sc: _scenario_controller(sc))
         part(f"{path}: simulate", lambda sc=sc: _simulate_briefly(sc))
     if simulator:
