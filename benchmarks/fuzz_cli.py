@@ -1016,7 +1016,9 @@ class _Slot:
         self.start()
 
     def start(self) -> None:
-        ctx = mp.get_context("fork")
+        # spawn, not fork: a fork of a process with threads (a pytest worker that ran a
+        # dask cluster, numba's compiler) can deadlock in the child on a lock held at the fork
+        ctx = mp.get_context("spawn")
         self.conn, child = ctx.Pipe()
         args = (child, self.seed, self.fix, self.run_dir, self.main, self.warm)
         self.proc = ctx.Process(target=_worker, args=args, daemon=True)
@@ -1050,6 +1052,9 @@ def run(
     detail), ...]}: up to 50 examples of each class). ``warm``: the invocations a worker
     runs when it starts; ``main``: what the workers call instead of
     ``mecanum.cli.main`` (the tests' fakes)."""
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:  # the spawned workers import this module by name
+        sys.path.insert(0, here)
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     os.environ.setdefault("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "2s")
     os.environ.setdefault("MPLBACKEND", "Agg")
