@@ -87,17 +87,20 @@ MAX_LINE = 200
 
 
 def fit_line(line: str, limit: int = MAX_LINE) -> str:
-    """``line`` in at most ``limit`` characters: the longest word (a path, a value echoed
-    back) cut in its middle first, then the line's end."""
-    if len(line) <= limit:
+    """``line`` in at most ``limit`` characters: cut in the middle of its longest word (a
+    path, a value echoed back), else of its longest ``": "``-separated part (a sweep row's
+    values), else at its end."""
+    excess = len(line) - limit
+    if excess <= 0:
         return line
-    words = line.split(" ")
-    i = max(range(len(words)), key=lambda k: len(words[k]))
-    keep = len(words[i]) - (len(line) - limit) - 3
-    if keep >= 16:
-        w = words[i]
-        words[i] = f"{w[: keep // 2]}...{w[len(w) - (keep - keep // 2) :]}"
-        return " ".join(words)
+    for sep in (" ", ": "):
+        parts = line.split(sep)
+        i = max(range(len(parts)), key=lambda k: len(parts[k]))
+        keep = len(parts[i]) - excess - 3
+        if keep >= 16:
+            w = parts[i]
+            parts[i] = f"{w[: keep // 2]}...{w[len(w) - (keep - keep // 2) :]}"
+            return sep.join(parts)
     return line[: limit - 3] + "..."
 
 
