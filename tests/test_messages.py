@@ -119,8 +119,13 @@ def test_fit_line_cuts_the_longest_word_first() -> None:
     assert len(line) == 200 and line.endswith(": vision.period: expected a positive number, got -1")
     assert line.startswith("/data/ddd") and "...ddd" in line
     assert cli.fit_line("x" * 10) == "x" * 10
-    many = " ".join(["abcdefgh"] * 40)  # no long word: the end is cut
-    assert cli.fit_line(many) == many[:197] + "..."
+    many = " ".join(["abcdefgh"] * 40)  # no long word nor part: the middle is cut
+    cut = cli.fit_line(many)
+    assert len(cut) == 200 and cut == many[:98] + "..." + many[-99:]
+    row = "tune {'file': 'short', 'estimator': 'symptomatic', 'vision.period': 2.0, 'a.b': 1.0}"
+    line = f"{row}: a.b: unknown key (one of the 27 keys of [a] in docs/scenario.md) " + "x " * 40
+    cut = cli.fit_line(line + "(and 1 more rows)")  # the row's values are cut, not the end
+    assert len(cut) <= 200 and cut.endswith("(and 1 more rows)") and ": a.b: unknown key" in cut
 
 
 @pytest.mark.parametrize(
