@@ -499,10 +499,12 @@ def test_several_failed_rows_are_reported_together(
     )
     out = tmp_path / "out"
     assert cli.main(_argv(scenario, out, "--workers", "2")) == 3
-    assert _errors(capsys.readouterr().err) == [
-        f"mecanum: error: {scenario}: sw-3: diverged at t = 1.5 s (the pose became non-finite);"
+    (line,) = _errors(capsys.readouterr().err)  # a long temporary path is cut to fit 200
+    assert line.startswith("mecanum: error: /") and len(line) <= 200
+    assert line.endswith(
+        "sw.toml: sw-3: diverged at t = 1.5 s (the pose became non-finite);"
         " 1 more failed row: sw-6: diverged at t = 0.5 s (kappa became non-finite)"
-    ]
+    )
     fail.clear()
     fail.update({f"sw-{i}": MecanumError(f"problem {i}") for i in (1, 2, 4, 5, 7)})
     fail["sw-2"] = RuntimeError("a bug")

@@ -290,6 +290,7 @@ def test_a_diverged_run_exits_3_and_writes_nothing(
     out = tmp_path / "run"
     assert cli.main(["simulate", str(scenario), "--out", str(out)]) == 3
     err = capsys.readouterr().err.splitlines()
+    err = [ln for ln in err if not ln.startswith("compiling kernels")]  # an empty cache's notice
     assert len(err) == 1
     assert err[0] == (
         f"mecanum: error: {scenario}: diverged at t = 0.03 s "
