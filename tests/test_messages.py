@@ -304,3 +304,15 @@ def test_precompile_refuses_a_bad_scenario_before_compiling(
     assert captured.out == ""
     assert captured.err.strip().endswith("missing.toml: no such scenario file")
     assert len(captured.err.strip().splitlines()) == 1
+
+
+def test_a_gif_path_too_long_in_all_is_refused_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Short names, a path of 5000 characters: it ran, then exited 1 (File name too long)."""
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    gif = str(tmp_path) + "/d" * 2500 + "/a.gif"
+    line = _one_line(capsys, ["animate", str(path), "--out", gif])
+    assert line.startswith("mecanum: error: --out: ") and "too long a path" in line

@@ -43,7 +43,7 @@ from . import _checks
 from .errors import MecanumError, MecanumWarning
 from .estimation import registry
 from .kinematics import jacobian
-from .output import atomic_write_bytes, check_writable_parent
+from .output import atomic_write_bytes, check_path_length, check_writable_parent
 from .progress import Reporter, as_reporter, compiling_notice
 from .sim import SimResult, simulate
 
@@ -98,8 +98,7 @@ def check_gif_path(path: str | os.PathLike[str], option: str = "--out") -> Path:
     out = Path(os.path.abspath(text))
     if out.suffix.lower() != ".gif":
         raise MecanumError(f"{option}: {text}: expected a file name ending in .gif")
-    if len(out.name.encode("utf-8", "replace")) > 200:
-        raise MecanumError(f"{option}: {text[:60]}...: too long a file name (at most 200 bytes)")
+    check_path_length(out, option, text)  # a name of 200 bytes, a path of 3800 at most
     if out.is_dir():
         raise MecanumError(f"{option}: {text} is an existing directory, expected a .gif file")
     check_writable_parent(out, option, text)
