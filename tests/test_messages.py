@@ -316,3 +316,21 @@ def test_a_gif_path_too_long_in_all_is_refused_before_the_run(
     gif = str(tmp_path) + "/d" * 2500 + "/a.gif"
     line = _one_line(capsys, ["animate", str(path), "--out", gif])
     assert line.startswith("mecanum: error: --out: ") and "too long a path" in line
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "s.toml", "--out=--"],  # argparse handed over [] for "--": a TypeError
+        ["animate", "s.toml", "--out=--"],
+        ["sweep", "s.toml", "--set=--", "--out", "o"],
+        ["tune", "s.toml", "--param", "a.b=1", "--over", "c.d=1", "--set=--", "--out", "o"],
+    ],
+)
+def test_an_option_given_the_double_dash_is_a_usage_error(
+    capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].endswith("expected one value, got '--'"), err
+    assert "Traceback" not in "\n".join(err)

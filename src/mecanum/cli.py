@@ -620,6 +620,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     try:
         args = parser.parse_args(words)
+        _single_values(parser, args)
     except SystemExit as exc:  # --help, --version, usage errors
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
     args.words = words  # the command as given (global options included), for the reports
@@ -666,6 +667,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)  # type: ignore[arg-type]
         output.abort_with(None)
+
+
+def _single_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """A usage error for an option of one value that argparse handed over as a list: it
+    turns ``--out=--`` into ``[]`` (its "--" marker), which no command expects."""
+    parsers = [parser]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            parsers += [sub for name, sub in action.choices.items() if name == args.command]
+    for p in parsers:
+        for action in p._actions:
+            if action.nargs is not None or not action.option_strings:
+                continue
+            value = getattr(args, action.dest, None)
+            if isinstance(action, argparse._AppendAction) and isinstance(value, list):
+                bad = any(isinstance(v, list) for v in value)  # each given once: one value
+            else:
+                bad = isinstance(action, argparse._StoreAction) and isinstance(value, list)
+            if bad:
+                p.error(f"argument {action.option_strings[-1]}: expected one value, got '--'")
 
 
 def console() -> int:
