@@ -28,19 +28,23 @@ def _fuzz():
 
 
 F = _fuzz()
-N_CASES = 60
+CHUNK = 100
+"""Cases per test; three chunks (300 cases) so that pytest's workers share them."""
 WARM = [argv for argv in F.WARM_UP if "compare" not in argv]  # compare: seconds, rare
 
 
-def test_every_fuzzed_invocation_gets_a_clear_answer() -> None:
+@pytest.mark.parametrize("start", [0, CHUNK, 2 * CHUNK])
+def test_every_fuzzed_invocation_gets_a_clear_answer(start: int) -> None:
     t0 = time.monotonic()
-    counts, examples = F.run(N_CASES, seed=39, workers=2, timeout=120, progress=False, warm=WARM)
+    counts, examples = F.run(
+        CHUNK, seed=39, workers=1, timeout=120, progress=False, start=start, warm=WARM
+    )
     found = {
         k: [(i, F.shown_argv(F.case(39, i)["argv"]), d[:400]) for i, d in examples[k][:5]]
         for k in F.BAD
         if counts.get(k)
     }
-    assert sum(counts.values()) == N_CASES
+    assert sum(counts.values()) == CHUNK
     assert not found, f"{dict(counts)} in {time.monotonic() - t0:.0f} s: {found}"
 
 
