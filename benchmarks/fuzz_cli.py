@@ -58,7 +58,6 @@ import dataclasses
 import functools
 import io
 import json
-import multiprocessing as mp
 import os
 import random
 import re
@@ -1009,35 +1008,6 @@ def _vsize() -> int:
         return int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
 
 
-class _Slot:
-    def __init__(self, seed: int, root: Path, k: int, main: Callable | None, warm) -> None:
-        self.seed, self.fix, self.run_dir = seed, root / f"fix{k}", root / f"run{k}"
-        self.main, self.warm = main, warm
-        self.start()
-
-    def start(self) -> None:
-        # spawn, not fork: a fork of a process with threads (a pytest worker that ran a
-        # dask cluster, numba's compiler) can deadlock in the child on a lock held at the fork
-        ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe()
-        args = (child, self.seed, self.fix, self.run_dir, self.main, self.warm)
-        self.proc = ctx.Process(target=_worker, args=args, daemon=True)
-        self.proc.start()
-        if not self.conn.poll(1800) or self.conn.recv() != "ready":
-            raise RuntimeError("fuzz worker did not start")
-        self.index: int | None = None
-        self.t0 = 0.0
-
-    def submit(self, index: int) -> None:
-        self.index, self.t0 = index, time.monotonic()
-        self.conn.send(index)
-
-    def kill(self) -> None:
-        self.proc.kill()
-        self.proc.join()
-        self.start()
-
-
 def run(
     n: int,
     seed: int,
@@ -1061,11 +1031,16 @@ def run(
     root = Path(tempfile.mkdtemp(prefix="mecanum-fuzz-cli-"))
     counts: Counter[str] = Counter()
     examples: dict[str, list[tuple[int, str]]] = {}
-    slots: list[_Slot] = []
+    import _pool  # beside this file (on sys.path above)
+
+    slots: list[_pool.Slot] = []
     say = (lambda line: print(line, file=sys.stderr, flush=True)) if progress else None
     t_begin = time.monotonic()
     try:
-        slots = [_Slot(seed, root, k, main, warm) for k in range(max(1, workers))]
+        slots = [
+            _pool.Slot(_worker, (seed, root / f"fix{k}", root / f"run{k}", main, warm))
+            for k in range(max(1, workers))
+        ]
         if say is not None:
             say(f"{len(slots)} workers ready ({time.monotonic() - t_begin:.0f} s of warm-up)")
         todo = list(range(start, start + n))
@@ -1085,35 +1060,10 @@ def run(
                 rate = done / (time.monotonic() - t_start)
                 say(f"[{done}/{n}] {dict(counts)} ({rate:.2f} cases/s)")
 
-        while todo or any(s.index is not None for s in slots):
-            for s in slots:
-                if s.index is None and todo:
-                    s.submit(todo.pop(0))
-            for s in slots:
-                if s.index is None:
-                    continue
-                if s.conn.poll(0.01):
-                    try:
-                        outcome, detail = s.conn.recv()
-                    except EOFError:  # the worker died (a crash in compiled code)
-                        outcome, detail = "traceback", f"worker died (exit {s.proc.exitcode})"
-                        s.proc.join()
-                        s.start()
-                    record(s.index, outcome, detail)
-                    s.index = None
-                elif not s.proc.is_alive():
-                    record(s.index, "traceback", f"worker died (exit {s.proc.exitcode})")
-                    s.start()
-                elif time.monotonic() - s.t0 > timeout:
-                    record(s.index, "hang", f"no answer within {timeout:g} s")
-                    s.kill()
+        _pool.run_cases(slots, todo, timeout, record)
     finally:
         for s in slots:
-            with contextlib.suppress(Exception):
-                s.conn.send(None)
-                s.proc.join(timeout=5)
-            if s.proc.is_alive():
-                s.proc.kill()
+            s.close()
         for fix in root.glob("fix*"):
             unfreeze(fix)
         shutil.rmtree(root, ignore_errors=True)

@@ -36,7 +36,6 @@ import copy
 import io
 import json
 import math
-import multiprocessing as mp
 import os
 import random
 import re
@@ -512,37 +511,16 @@ def _worker(conn, seed: int) -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
-class _Slot:
-    def __init__(self, seed: int) -> None:
-        self.seed = seed
-        self.start()
-
-    def start(self) -> None:
-        ctx = mp.get_context("fork")
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker, args=(child, self.seed), daemon=True)
-        self.proc.start()
-        if not self.conn.poll(900) or self.conn.recv() != "ready":
-            raise RuntimeError("fuzz worker did not start")
-        self.index: int | None = None
-        self.t0 = 0.0
-
-    def submit(self, index: int) -> None:
-        self.index, self.t0 = index, time.monotonic()
-        self.conn.send(index)
-
-    def kill(self) -> None:
-        self.proc.kill()
-        self.proc.join()
-        self.start()
-
-
 def run(n: int, seed: int, workers: int, timeout: float, progress: bool = True):
     """Run cases 0..n-1; returns (Counter of outcomes, {outcome: (index, detail)})."""
+    here = str(Path(__file__).resolve().parent)
+    if here not in sys.path:  # the spawned workers import this module by name
+        sys.path.insert(0, here)
+    import _pool  # beside this file
+
     counts: Counter[str] = Counter()
     examples: dict[str, list[tuple[int, str]]] = {}
-    slots = [_Slot(seed) for _ in range(max(1, workers))]
-    todo = list(range(n))
+    slots = [_pool.Slot(_worker, (seed,)) for _ in range(max(1, workers))]
     done = 0
     t_start = time.monotonic()
 
@@ -556,31 +534,11 @@ def run(n: int, seed: int, workers: int, timeout: float, progress: bool = True):
             rate = done / (time.monotonic() - t_start)
             print(f"[{done}/{n}] {dict(counts)} ({rate:.1f} cases/s)", file=sys.stderr)
 
-    while todo or any(s.index is not None for s in slots):
+    try:
+        _pool.run_cases(slots, range(n), timeout, record)
+    finally:
         for s in slots:
-            if s.index is None and todo:
-                s.submit(todo.pop(0))
-        for s in slots:
-            if s.index is None:
-                continue
-            if s.conn.poll(0.01):
-                try:
-                    outcome, detail = s.conn.recv()
-                except EOFError:  # the worker died (a crash in compiled code)
-                    outcome, detail = "traceback", f"worker died (exit {s.proc.exitcode})"
-                    s.proc.join()
-                    s.start()
-                record(s.index, outcome, detail)
-                s.index = None
-            elif not s.proc.is_alive():
-                record(s.index, "traceback", f"worker died (exit {s.proc.exitcode})")
-                s.start()
-            elif time.monotonic() - s.t0 > timeout:
-                record(s.index, "hang", f"no answer within {timeout:g} s")
-                s.kill()
-    for s in slots:
-        s.conn.send(None)
-        s.proc.join(timeout=5)
+            s.close()
     return counts, examples
 
 
