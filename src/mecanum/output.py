@@ -383,31 +383,37 @@ def check_writable_parent(out: Path, option: str, text: str) -> None:
     if out.is_dir():  # replaced whole: its entries are listed, carried over and removed
         try:
             os.listdir(out)
-            os.rmdir(tempfile.mkdtemp(prefix=".mecanum-probe.", dir=out))
+            problem = _probe(out)
         except OSError as exc:
-            why = exc.strerror or type(exc).__name__
+            problem = ("", exc.strerror or type(exc).__name__)
+        if problem is not None:
             raise MecanumError(
-                f"{option}: {shown}: cannot replace the existing directory ({why})"
-            ) from exc
+                f"{option}: {shown}: cannot replace the existing directory ({problem[1]})"
+            )
 
 
 def probe_writable(base: Path, option: str, shown: str) -> None:
     """Refuse, naming ``option`` and ``shown`` (the path as given), a directory ``base``
     in which the operating system does not let us create and remove a directory."""
+    problem = _probe(base)
+    if problem is not None:
+        what, why = problem
+        raise MecanumError(f"{option}: {shown}: {what} {_short_path(str(base))} ({why})")
+
+
+def _probe(directory: Path) -> tuple[str, str] | None:
+    """Create a probe directory in ``directory`` and remove it: None when the operating
+    system allowed both, else ``(what, reason)``: ``"cannot write in"`` or ``"cannot
+    remove a probe in"``, and the system's reason."""
     try:
-        probe = tempfile.mkdtemp(prefix=".mecanum-probe.", dir=base)
+        probe = tempfile.mkdtemp(prefix=".mecanum-probe.", dir=directory)
     except OSError as exc:
-        why = exc.strerror or type(exc).__name__
-        raise MecanumError(
-            f"{option}: {shown}: cannot write in {_short_path(str(base))} ({why})"
-        ) from exc
+        return "cannot write in", exc.strerror or type(exc).__name__
     try:
         os.rmdir(probe)
     except OSError as exc:  # created but not removable: say so, leave nothing we can remove
-        why = exc.strerror or type(exc).__name__
-        raise MecanumError(
-            f"{option}: {shown}: cannot remove a probe in {_short_path(str(base))} ({why})"
-        ) from exc
+        return "cannot remove a probe in", exc.strerror or type(exc).__name__
+    return None
 
 
 def _short_path(text: str, limit: int = 70) -> str:
