@@ -218,10 +218,10 @@ def plan(files: Sequence[tuple[str, Mapping[str, Any]]], spec: TuneSpec) -> list
     """Every run of the tune, in a stable order: for each file, outer value and combination
     of the averaged axes, the reference run (if any), then each estimator's run per inner
     value. ``files`` are ``(name, scenario data)``; runs are named ``<file>-<index>``."""
-    check_size(spec, [len(spec.estimators or (_kind_of(f, b),)) for f, b in files])
+    estimators = [spec.estimators or (_kind_of(f, b),) for f, b in files]
+    check_size(spec, [len(e) for e in estimators])
     runs: list[Run] = []
-    for fname, base in files:
-        ests = spec.estimators or (_kind_of(fname, base),)
+    for (fname, base), ests in zip(files, estimators, strict=True):
         combos = list(itertools.product(*(v for _, v in spec.averaged)))
         for outer, combo in itertools.product(spec.over[1], combos):
             todo: list[tuple[str, Any]] = []
