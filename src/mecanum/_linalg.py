@@ -207,6 +207,52 @@ def add_scaled(x, g, a, n):
         x[r] += g[r] * a
 
 
+@njit
+def add_gain(x, gain, nu, n):
+    """x[:n] += gain[:n, :3] @ nu (a Kalman gain times a pose innovation nu (3,))."""
+    for r in range(n):
+        for c in range(3):
+            x[r] += gain[r, c] * nu[c]
+
+
+@njit
+def joseph(p, gain, rx, ry, rh, ikh, fp):
+    """The Joseph form P = (I - K H) P (I - K H)ᵀ + K diag(rx, ry, rh) Kᵀ in place for p
+    (n x n) and K = gain[:n, :3], H = [I3 0]; then symmetrised. ikh and fp (at least n x n)
+    are scratch."""
+    n = p.shape[0]
+    ik = ikh[:n, :n]
+    fpn = fp[:n, :n]
+    for r in range(n):
+        for c in range(n):
+            ik[r, c] = (1.0 if r == c else 0.0) - (gain[r, c] if c < 3 else 0.0)
+    matmul(ik, p, fpn)
+    matmul_bt(fpn, ik, p)
+    for r in range(n):
+        for c in range(n):
+            p[r, c] += rx * gain[r, 0] * gain[c, 0] + ry * gain[r, 1] * gain[c, 1]
+            p[r, c] += rh * gain[r, 2] * gain[c, 2]
+    symmetrize(p)
+
+
+@njit
+def scale_cols(a, v, out):
+    """out[r, c] = a[r, c] · v[c] (a times diag(v); out must not alias a)."""
+    n, m = a.shape
+    for r in range(n):
+        for c in range(m):
+            out[r, c] = a[r, c] * v[c]
+
+
+@njit
+def scale_row_col(p, i, a):
+    """Row i and column i of p times a (p[i, i] times a²): the covariance of a state
+    scaled by a."""
+    for r in range(p.shape[0]):
+        p[i, r] *= a
+        p[r, i] *= a
+
+
 if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same operations
 
     def matmul(a, b, out):
@@ -286,3 +332,31 @@ if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same op
     def add_scaled(x, g, a, n):
         """x[:n] += a · g[:n]."""
         x[:n] += g[:n] * a
+
+    def add_gain(x, gain, nu, n):
+        """x[:n] += gain[:n, :3] @ nu (a Kalman gain times a pose innovation nu (3,))."""
+        x[:n] += gain[:n, :3] @ nu[:3]
+
+    def joseph(p, gain, rx, ry, rh, ikh, fp):
+        """The Joseph form P = (I - K H) P (I - K H)ᵀ + K diag(rx, ry, rh) Kᵀ in place for
+        p (n x n) and K = gain[:n, :3], H = [I3 0]; then symmetrised. ikh and fp (at least
+        n x n) are scratch."""
+        n = p.shape[0]
+        k = gain[:n, :3]
+        ik = ikh[:n, :n]
+        np.copyto(ik, _EYES[n] if n < len(_EYES) else np.eye(n))
+        ik[:, :3] -= k
+        np.matmul(ik, p, out=fp[:n, :n])
+        np.matmul(fp[:n, :n], ik.T, out=p)
+        p += (k * np.array((rx, ry, rh))) @ k.T
+        p[...] = 0.5 * (p + p.T)
+
+    def scale_row_col(p, i, a):
+        """Row i and column i of p times a (p[i, i] times a²): the covariance of a state
+        scaled by a."""
+        p[i, :] *= a
+        p[:, i] *= a
+
+    def scale_cols(a, v, out):
+        """out[r, c] = a[r, c] · v[c] (a times diag(v); out must not alias a)."""
+        np.multiply(a, v[: a.shape[1]], out=out[: a.shape[0], : a.shape[1]])

@@ -107,6 +107,7 @@ import numpy as np
 from .. import _checks
 from .._jit import njit
 from .._linalg import (
+    add_gain,
     add_gram,
     add_scaled,
     column_over,
@@ -114,12 +115,14 @@ from .._linalg import (
     copy_vec,
     get_flat,
     inv3,
+    joseph,
     matmul,
-    matmul_bt,
     matmul_bt_identity_below,
     matmul_identity_below,
     minus_outer,
     put_flat,
+    scale_cols,
+    scale_row_col,
     set_identity,
     symmetrize,
 )
@@ -515,17 +518,19 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g, kbar):
     if full:
         f[0, LAT] = -sm * dy0
         f[1, LAT] = cm * dy0
-    for c in range(4):
-        dc = d[c]
-        bx = cm * jp_r[0, c] - sm * lam * jp_r[1, c]
-        by = sm * jp_r[0, c] + cm * lam * jp_r[1, c]
-        if full:
-            f[0, 3 + c] = bx * dc
-            f[1, 3 + c] = by * dc
-            f[2, 3 + c] = jp_r[2, c] * dc
-        g[0, c] = bx * x[3 + c]
-        g[1, c] = by * x[3 + c]
-        g[2, c] = jp_r[2, c] * x[3 + c]
+    # B = Rot(th_mid)·diag(1, lambda, 1)·R_w J^+ (3 x 4): the world pose's change per radian
+    # of each wheel (rot and b in fp, scratch until F P is formed below)
+    rot = fp[:3, :3]
+    b = fp[3:6, :4]
+    set_identity(rot, 3)
+    rot[0, 0] = cm
+    rot[0, 1] = -sm * lam
+    rot[1, 0] = sm
+    rot[1, 1] = cm * lam
+    matmul(rot, jp_r, b)
+    if full:
+        scale_cols(b, d, f[:3, 3:7])  # dF/dkappa: B·diag(d)
+    scale_cols(b, x[3:7], g[:3])  # the travel noise's input: B·diag(kappa)
     # P <- F P Fᵀ; F differs from the identity in the pose rows only
     matmul_identity_below(fn, p, fpn, 3)
     matmul_bt_identity_below(fpn, fn, p, 3)
@@ -550,9 +555,7 @@ def _kappa_step(cfg, x, p, c, travel, kbar):
     ell = cfg.kappa_length
     if ell > 0.0:
         a = math.exp(-travel / ell)
-        for r in range(p.shape[0]):
-            p[i, r] *= a
-            p[r, i] *= a
+        scale_row_col(p, i, a)
         x[i] = kbar + a * (x[i] - kbar)
         p[i, i] += 0.5 * cfg.q_kappa * ell * (1.0 - a * a)
     else:
@@ -873,22 +876,8 @@ def _gain(cfg, p, s, sinv, ph, gain):
 def _apply_gain(cfg, x, p, nu, gain, ikh, fp):
     """x += K nu and the Joseph form P = (I - K H) P (I - K H)ᵀ + K R Kᵀ, for p of size n
     (the filter's or the shadow's); ikh and fp are scratch."""
-    n = p.shape[0]
-    for r in range(n):
-        for c in range(3):
-            x[r] += gain[r, c] * nu[c]
-    ik = ikh[:n, :n]
-    fpn = fp[:n, :n]
-    for r in range(n):
-        for c in range(n):
-            ik[r, c] = (1.0 if r == c else 0.0) - (gain[r, c] if c < 3 else 0.0)
-    matmul(ik, p, fpn)
-    matmul_bt(fpn, ik, p)
-    for r in range(n):
-        for c in range(n):
-            p[r, c] += cfg.r_x * gain[r, 0] * gain[c, 0] + cfg.r_y * gain[r, 1] * gain[c, 1]
-            p[r, c] += cfg.r_heading * gain[r, 2] * gain[c, 2]
-    symmetrize(p)
+    add_gain(x, gain, nu, p.shape[0])
+    joseph(p, gain, cfg.r_x, cfg.r_y, cfg.r_heading, ikh, fp)
 
 
 @njit
