@@ -168,8 +168,12 @@ def test_compiled_modules_are_in_the_cache_key(module: str) -> None:
 
 def test_log_columns_and_units_come_from_one_layout() -> None:
     n_corr = len(layout.LOG_CORRECTION_COLUMNS)
-    assert layout.LOG_WIDTH == len(layout.LOG_COLUMNS) == 10 + 4 * len(layout.Wheel) + n_corr
+    n_enc = len(layout.LOG_ENCODER_COLUMNS)
+    assert (
+        layout.LOG_WIDTH == len(layout.LOG_COLUMNS) == 10 + 4 * len(layout.Wheel) + n_corr + n_enc
+    )
     assert layout.LOG_COLUMNS[layout.Log.C_X : layout.Log.C_THETA + 1] == ["c_x", "c_y", "c_theta"]
+    assert layout.LOG_COLUMNS[layout.Log.ENC :] == ["enc1", "enc2", "enc3", "enc4"]
     assert set(layout.LOG_UNITS) == set(layout.LOG_COLUMNS)
     assert layout.LOG_COLUMNS[layout.Log.X_EST] == "x_est"
     for c in range(4):

@@ -35,7 +35,7 @@ def test_benchmark_without_slip_tracks_to_millimetres(estimator):
 
 def test_log_has_the_documented_columns_and_period():
     r = bench("oracle", "none")
-    assert r.log.shape[1] == len(LOG_COLUMNS) == 33  # 10 pose, 4 x 5 wheel, 3 correction
+    assert r.log.shape[1] == len(LOG_COLUMNS) == 37  # 10 pose, 4 x 5 wheel, 3 correction, 4 encoder
     np.testing.assert_allclose(np.diff(r.column("t")), 0.01, atol=1e-12)
     assert r.metrics["servo_steps"] == round(r.metrics["duration_s"] / 1e-3)
 

@@ -339,28 +339,37 @@ LOG_CORRECTION_COLUMNS = (
 """The log's last columns (name, unit): the symptomatic correction c of the rectifier family
 (estimate = odometry pose + c, world frame); 0 for estimators without one."""
 
+LOG_ENCODER_COLUMNS = tuple((f"enc{i}", "rad") for i in range(1, 5))
+"""The log's encoder columns (name, unit), after the correction: each wheel's encoder reading
+as the controller was handed it at the sample (quantised, noisy, with the encoder faults;
+before its step check), FL, FR, RL, RR."""
+
 WHEEL_STRIDE = len(Wheel)
 """Columns per wheel group: wheel c's field f is column Log.WHEELS + WHEEL_STRIDE·c + f."""
 
 _CORRECTION_START = len(LOG_POSE_COLUMNS) + 4 * WHEEL_STRIDE
+_ENCODER_START = _CORRECTION_START + len(LOG_CORRECTION_COLUMNS)
 
 Log = IntEnum(
     "Log",
     [(name.upper(), i) for i, (name, _) in enumerate(LOG_POSE_COLUMNS)]
     + [("WHEELS", len(LOG_POSE_COLUMNS))]
-    + [(name.upper(), _CORRECTION_START + i) for i, (name, _) in enumerate(LOG_CORRECTION_COLUMNS)],
+    + [(name.upper(), _CORRECTION_START + i) for i, (name, _) in enumerate(LOG_CORRECTION_COLUMNS)]
+    + [("ENC", _ENCODER_START)],
 )
 """Column index of each leading log column; ``Log.WHEELS`` is where wheel 1's group starts;
-``Log.C_X`` .. ``Log.C_THETA`` the correction after the wheel groups."""
+``Log.C_X`` .. ``Log.C_THETA`` the correction after the wheel groups; ``Log.ENC`` wheel 1's
+encoder reading (wheel c's is ``Log.ENC + c``)."""
 Log.__doc__ = (
     "Column indices of the log (leading columns; wheel groups from ``WHEELS``; then the "
-    "correction ``C_X``, ``C_Y``, ``C_THETA``)."
+    "correction ``C_X``, ``C_Y``, ``C_THETA``; then the encoder readings from ``ENC``)."
 )
 
 LOG_COLUMNS: list[str] = (
     [n for n, _ in LOG_POSE_COLUMNS]
     + [_WHEEL_COLUMNS[f][0].format(i=i) for i in range(1, 5) for f in Wheel]
     + [n for n, _ in LOG_CORRECTION_COLUMNS]
+    + [n for n, _ in LOG_ENCODER_COLUMNS]
 )
 """Columns of log.csv, in order (SI units, world frame; wheels FL, FR, RL, RR)."""
 
@@ -368,6 +377,7 @@ LOG_UNITS: dict[str, str] = (
     dict(LOG_POSE_COLUMNS)
     | {_WHEEL_COLUMNS[f][0].format(i=i): _WHEEL_COLUMNS[f][1] for i in range(1, 5) for f in Wheel}
     | dict(LOG_CORRECTION_COLUMNS)
+    | dict(LOG_ENCODER_COLUMNS)
 )
 """Unit of every log column ("1": dimensionless)."""
 
@@ -409,6 +419,11 @@ LOG_MEANINGS: dict[str, str] = (
         f"c_{q}": f"symptomatic correction c, {q.replace('theta', 'heading')} (estimate = "
         "odometry + c; 0 for estimators without one)"
         for q in ("x", "y", "theta")
+    }
+    | {
+        f"enc{i}": f"wheel {i} ({_WHEEL_NAMES[i - 1]}) encoder reading as the controller took it "
+        "(quantised, noisy, with encoder faults; before its step check)"
+        for i in range(1, 5)
     }
 )
 """What every log column is (one line each; the unit is :data:`LOG_UNITS`)."""

@@ -370,6 +370,8 @@ def act(i, sim, given):
             out[b + Wheel.SLIP] = slip[c]
             out[b + Wheel.KAPPA] = kappa[k0 + c]
         out[Log.C_X], out[Log.C_Y], out[Log.C_THETA] = _correction(ctl.estimator)
+        for c in range(4):
+            out[Log.ENC + c] = ss.theta_meas[c]
         lst.next_row += 1
     if i < sim.n_ticks:
         drive_torques(sim.faults, i, cs.tau)
