@@ -180,9 +180,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 "a file name; give --out"
             )
         check_out_dir(out_dir, "--out (default out/<scenario name>)")
+    extra = None
+    if args.wpilog:
+        from .logs import simulated, wpilog
+
+        wpilog.require()  # the extra is missing: say so before the run
+        simulated.check_scenario(scenario)
+        extra = simulated.write_run_wpilog
     compiling_notice(_progress)
     try:
-        result, paths = simulate_to_dir(scenario, out_dir)
+        result, paths = simulate_to_dir(scenario, out_dir, extra)
     except ImportError as exc:
         raise _CommandUnavailable(
             f"estimator {scenario.estimator!r} is not available in this installation ({exc})"
@@ -397,6 +404,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
     p.add_argument("--out", metavar="DIR", help="output directory (default: out/<scenario name>)")
+    p.add_argument(
+        "--wpilog",
+        action="store_true",
+        help="also write DIR/run.wpilog: what a robot would log, the truth and the estimate "
+        "(robotpy-wpiutil: mecanum[wpilib]; entries: docs/logs.md)",
+    )
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(

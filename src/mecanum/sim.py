@@ -849,17 +849,25 @@ METRIC_NAMES: tuple[str, ...] = tuple(metrics_from(new_record(METRICS_DTYPE), 1.
 
 
 def simulate_to_dir(
-    scenario: Scenario, out_dir: str | os.PathLike[str]
+    scenario: Scenario,
+    out_dir: str | os.PathLike[str],
+    extra: Callable[[Path, SimResult, np.ndarray], list[str]] | None = None,
 ) -> tuple[SimResult, dict[str, Path]]:
     """Run ``scenario`` and write ``log.csv``, ``fixes.csv``, their sidecars
     ``log.units.csv`` and ``fixes.units.csv``, and ``metrics.json`` (:data:`RUN_FILES`; and,
     with ``[output] calibration``, the learned kappa under that name) into ``out_dir``,
     streaming the log to disk chunk by chunk (memory independent of the run's length).
 
+    ``extra(tmp, result, log)`` writes more files into the directory being built from the
+    run's log rows (N, LOG_WIDTH), which are then also kept in memory, and returns their
+    names (``mecanum simulate --wpilog``).
+
     The files are built with :func:`building`: they appear only after the run succeeded; an
     error or Ctrl-C leaves no file and no directory behind.
     """
     out = Path(out_dir)
+    kept: list[np.ndarray] = []
+    extra_names: list[str] = []
     with building(out) as tmp:
         log_path = tmp / LOG_NAME
         try:
@@ -869,6 +877,8 @@ def simulate_to_dir(
                 def sink(rows: np.ndarray) -> None:
                     check_finite_rows(rows)  # a diverged run stops here, writing nothing
                     np.savetxt(fh, rows, fmt="%.9g", delimiter=",", newline="\n")
+                    if extra is not None:
+                        kept.append(rows.copy())
 
                 result = simulate(scenario, log_sink=sink)
         except OSError as exc:  # a full disk, a file-size limit: name the file
@@ -881,7 +891,10 @@ def simulate_to_dir(
         write_text(tmp / METRICS_NAME, metrics_json(result))
         if scenario.calibration_out is not None and result.calibration is not None:
             write_text(tmp / scenario.calibration_out, result.calibration.to_json())
-    names = list(RUN_FILES)
+        if extra is not None:
+            rows = np.concatenate(kept) if kept else np.zeros((0, LOG_WIDTH))
+            extra_names = list(extra(tmp, result, rows))
+    names = list(RUN_FILES) + extra_names
     if scenario.calibration_out is not None:
         names.append(scenario.calibration_out)
     return result, {name: out / name for name in names}

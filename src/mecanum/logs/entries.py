@@ -12,13 +12,15 @@ from __future__ import annotations
 
 WHEEL_POSITIONS = "/Drive/WheelPositions"
 """struct:MecanumDriveWheelPositions, m: distance each wheel's rim has turned (R_w x angle,
-FL, FR, RL, RR), as WPILib's ``MecanumDriveWheelPositions``."""
+FL, FR, RL, RR), as WPILib's ``MecanumDriveWheelPositions`` (a ``double[4]`` is read too).
+Every record is one odometry sample."""
 
 GYRO = "/Drive/Gyro"
 """struct:Rotation2d: the gyro's heading (counter-clockwise positive)."""
 
 COMMANDS = "/Drive/WheelCommands"
-"""double[], rad/s: the four wheel-rate set-points the position loop commanded."""
+"""double[4], rad/s: the four wheel-rate set-points the position loop commanded (FL, FR, RL,
+RR)."""
 
 VISION_POSE = "/Vision/Pose"
 """struct:Pose2d: one vision fix, logged when it arrived."""
@@ -37,8 +39,9 @@ TRUE_SLIP = "/Sim/TrueSlip"
 """double[4], 1: the true slip rate s of each wheel (only a simulator knows it)."""
 
 VEHICLE = "/Mecanum/Vehicle"
-"""string (JSON): the vehicle's geometry, ``{"wheel_radius": m, "half_wheelbase": m,
-"half_track": m, ...}`` (the :class:`~mecanum.params.VehicleParams` fields), written once."""
+"""json (a string entry of type ``json``, as WPILib types JSON; ``string`` is read too): the
+vehicle's geometry, ``{"wheel_radius": m, "half_wheelbase": m, "half_track": m, ...}`` (the
+:class:`~mecanum.params.VehicleParams` fields), written once."""
 
 ESTIMATE_PREFIX = "/RealOutputs/Estimates/"
 """struct:Pose2d per estimator: ``/RealOutputs/Estimates/<estimator name>``."""
