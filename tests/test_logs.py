@@ -617,3 +617,23 @@ def test_docs_logs_md_lists_every_entry_and_column() -> None:
         assert f"| {shown} |" in text, cols
     for schema in wpilog.STRUCT_SCHEMAS.values():
         assert " ".join(schema.split()) in " ".join(text.split()), schema
+
+
+def test_simulate_wpilog_refuses_future_stamped_fixes_and_writes_nothing(tmp_path: Path) -> None:
+    path = _scenario(tmp_path, faults="future_fraction = 1.0\nfuture_offset = 0.2")
+    out = tmp_path / "run"
+    assert cli.main(["-q", "simulate", str(path), "--out", str(out), "--wpilog"]) == 2
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["short.toml"]
+
+
+def test_without_robotpy_wpiutil_a_wpilog_is_one_line_naming_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    monkeypatch.setitem(__import__("sys").modules, "wpiutil", None)  # import wpiutil fails
+    with pytest.raises(MecanumError) as exc:
+        logs.read(tmp_path / "d.wpilog")
+    _one_line(exc, "robotpy-wpiutil", "mecanum[wpilib]")
+    path = _scenario(tmp_path)
+    out = tmp_path / "run"
+    assert cli.main(["-q", "simulate", str(path), "--out", str(out), "--wpilog"]) == 2
+    assert "mecanum[wpilib]" in capsys.readouterr().err and not out.exists()
