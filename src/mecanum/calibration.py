@@ -8,6 +8,20 @@ A calibration is a small JSON object::
 ``kappa`` are the effective-radius factors (FL, FR, RL, RR; 1 = no slip); the covariance is
 their 4 x 4 block where the estimator keeps one (the Kalman filter's kappa states, the
 per-wheel learner's recursive-least-squares covariance). Files are written atomically.
+
+A calibration fitted from a drive (``mecanum calibrate``, :mod:`mecanum.calibrate`) adds,
+all optional (a file without them is read as before)::
+
+    "lateral_efficiency": eta, "lever_scale": lambda, "gyro_scale": g   (numbers or null),
+    "ci95": {"kappa_1": [low, high] or null, ..., "gyro_scale": [...], "kappa_mean": ...},
+    "undetermined": ["what the drive could not determine, and what was fixed", ...],
+    "residual_rms": {"fix_xy": m, "fix_heading": rad, "gyro": rad},
+    "source": "the log it came from",
+    "fit": {"method": "...", "fixes": n, "duration_s": s, ...}   (numbers and strings)
+
+``kappa_covariance`` of a fit is the fit's (with the Kalman filter's prior variance along a
+kappa combination the drive did not determine), so a warm-started filter starts as sure of
+kappa as the drive made it.
 """
 
 from __future__ import annotations
@@ -34,8 +48,66 @@ class Calibration:
     kappa: tuple[float, float, float, float]
     kappa_covariance: tuple[tuple[float, ...], ...] | None = None
     estimator: str = ""
+    lateral_efficiency: float | None = None
+    lever_scale: float | None = None
+    gyro_scale: float | None = None
+    ci95: dict[str, tuple[float, float] | None] | None = None
+    undetermined: tuple[str, ...] = ()
+    residual_rms: dict[str, float] | None = None
+    source: str = ""
+    fit: dict[str, float | int | str] | None = None
 
     def __post_init__(self) -> None:
+        self._check_fit_fields()
+        self._check_kappa()
+
+    def _check_fit_fields(self) -> None:
+        s = object.__setattr__
+        for name in ("lateral_efficiency", "lever_scale", "gyro_scale"):
+            v = getattr(self, name)
+            if v is not None:
+                if not _finite_number(v) or v <= 0:
+                    raise MecanumError(f"calibration.{name}: expected a positive number or null")
+                s(self, name, float(v))
+        if self.ci95 is not None:
+            if not isinstance(self.ci95, dict):
+                raise MecanumError("calibration.ci95: expected a table of [low, high] or null")
+            ci = {}
+            for k, v in self.ci95.items():
+                if v is not None and not (
+                    isinstance(v, list | tuple)
+                    and len(v) == 2
+                    and all(_finite_number(x) for x in v)
+                    and v[0] <= v[1]
+                ):
+                    raise MecanumError(
+                        f"calibration.ci95.{str(k)[:40]}: expected [low, high] (low <= high) "
+                        f"or null, got {str(v)[:60]}"
+                    )
+                ci[str(k)] = None if v is None else (float(v[0]), float(v[1]))
+            s(self, "ci95", ci)
+        if not isinstance(self.undetermined, list | tuple) or not all(
+            isinstance(v, str) for v in self.undetermined
+        ):
+            raise MecanumError("calibration.undetermined: expected a list of strings")
+        s(self, "undetermined", tuple(self.undetermined))
+        if self.residual_rms is not None:
+            if not isinstance(self.residual_rms, dict) or not all(
+                _finite_number(v) and v >= 0 for v in self.residual_rms.values()
+            ):
+                raise MecanumError(
+                    "calibration.residual_rms: expected a table of non-negative numbers"
+                )
+            s(self, "residual_rms", {str(k): float(v) for k, v in self.residual_rms.items()})
+        if not isinstance(self.source, str):
+            raise MecanumError("calibration.source: expected a string")
+        if self.fit is not None and not (
+            isinstance(self.fit, dict)
+            and all(isinstance(v, str) or _finite_number(v) for v in self.fit.values())
+        ):
+            raise MecanumError("calibration.fit: expected a table of numbers and strings")
+
+    def _check_kappa(self) -> None:
         try:
             k = np.asarray(self.kappa, dtype=float)
         except (TypeError, ValueError, OverflowError):
@@ -71,8 +143,42 @@ class Calibration:
             if self.kappa_covariance is None
             else [list(r) for r in self.kappa_covariance],
         }
+        if self.is_fitted:
+            data["lateral_efficiency"] = self.lateral_efficiency
+            data["lever_scale"] = self.lever_scale
+            data["gyro_scale"] = self.gyro_scale
+            data["ci95"] = (
+                None
+                if self.ci95 is None
+                else {k: None if v is None else list(v) for k, v in self.ci95.items()}
+            )
+            data["undetermined"] = list(self.undetermined)
+            data["residual_rms"] = self.residual_rms
+            data["source"] = self.source
+            data["fit"] = self.fit
         return json.dumps(data, indent=2) + "\n"
 
+    @property
+    def is_fitted(self) -> bool:
+        """Whether this holds a fit's fields (written only then: a learned calibration's file
+        stays the four keys it always was)."""
+        return any(
+            getattr(self, n) is not None
+            for n in ("lateral_efficiency", "lever_scale", "gyro_scale", "ci95", "fit")
+        ) or bool(self.undetermined or self.source or self.residual_rms)
+
+
+FIT_KEYS = (
+    "lateral_efficiency",
+    "lever_scale",
+    "gyro_scale",
+    "ci95",
+    "undetermined",
+    "residual_rms",
+    "source",
+    "fit",
+)
+"""The optional keys of a fitted calibration (module docstring)."""
 
 MAX_BYTES = 1 << 20
 """The largest calibration file read (a few hundred bytes is what one holds)."""
@@ -129,7 +235,7 @@ def load(path: str | os.PathLike[str]) -> Calibration:
     p = Path(shown)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise MecanumError(f"{p}: format: expected {FORMAT!r}")
-    unknown = set(data) - {"format", "estimator", "kappa", "kappa_covariance"}
+    unknown = set(data) - {"format", "estimator", "kappa", "kappa_covariance"} - set(FIT_KEYS)
     if unknown:
         raise MecanumError(f"{p}: {sorted(unknown)[0]}: unknown key")
     if "kappa" not in data:
@@ -148,8 +254,13 @@ def load(path: str | os.PathLike[str]) -> Calibration:
     est = data.get("estimator", "")
     if not isinstance(est, str):
         raise MecanumError(f"{p}: estimator: expected a string, got {str(est)[:80]}")
+    extra = {k: data[k] for k in FIT_KEYS if k in data}
+    if extra.get("undetermined") is None:
+        extra.pop("undetermined", None)
+    if extra.get("source") is None:
+        extra.pop("source", None)
     try:
-        return Calibration(tuple(kappa), cov, est)
+        return Calibration(tuple(kappa), cov, est, **extra)
     except MecanumError as exc:
         raise MecanumError(f"{p}: {str(exc)[:160]}") from None
 
