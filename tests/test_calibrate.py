@@ -263,3 +263,66 @@ def test_a_log_without_gyro_fits_the_rest_and_says_so() -> None:
     assert any(line.startswith("gyro_scale: no gyro") for line in fit.undetermined)
     assert fit.ci95["gyro_scale"] is None and fit.ci95["kappa_1"] is not None
     assert "gyro" not in fit.residual_rms
+
+
+def test_a_warm_started_kalman_run_beats_a_cold_one(tmp_path) -> None:
+    """Calibrate on one drive over a floor of uneven slip (s = 0.05, 0.08, 0.03, 0.06: kappa
+    = 1 - s), then run the benchmark locus with the Kalman filter on that slip, cold and
+    warm-started from the file through ``[estimator] calibration``: the warm run's
+    estimation error is smaller (the cold filter spends the first fixes learning kappa)."""
+    from mecanum import scenario, sim
+
+    s = np.array([0.05, 0.08, 0.03, 0.06])
+    truth = np.concatenate([1.0 - s, [1.0, 1.0, 1.0]])
+    fit = calibrate.fit(drive(7500, duration=60.0, truth=truth))
+    assert np.abs(fit.kappa - (1.0 - s)).max() < 0.01
+    path = calibration.save(calibrate.to_calibration(fit, "floor"), tmp_path / "cal.json")
+    base = (
+        '[trajectory]\nkind = "benchmark"\n[slip]\nkind = "constant"\n'
+        "values = [0.05, 0.08, 0.03, 0.06]\n[vision]\nperiod = 3.0\nseed = 7501\n"
+        "noise_xy = 0.01\n"
+    )
+    cold_f = tmp_path / "cold.toml"
+    cold_f.write_text(base + '[estimator]\nkind = "kalman"\n')
+    warm_f = tmp_path / "warm.toml"
+    warm_f.write_text(base + f'[estimator]\nkind = "kalman"\ncalibration = "{path}"\n')
+    cold = sim.simulate(scenario.load(cold_f)).metrics["estimation_position_rms_m"]
+    warm = sim.simulate(scenario.load(warm_f)).metrics["estimation_position_rms_m"]
+    assert warm < 0.8 * cold, (warm, cold)
+
+
+def test_the_cli_writes_the_file_and_prints_the_table(tmp_path, monkeypatch, capsys) -> None:
+    """``mecanum calibrate LOG --out CAL.json`` on a log the reader hands over (the reader
+    itself, mecanum.logs.read, is another module's: stood in for here)."""
+    import mecanum.logs
+    from mecanum import cli
+
+    log = drive(7600, duration=20.0, move_time=1.0)
+    seen = {}
+
+    def read(path, mapping=None):
+        seen["args"] = (path, mapping)
+        return log
+
+    monkeypatch.setattr(mecanum.logs, "read", read, raising=False)
+    out = tmp_path / "cal.json"
+    assert cli.main(["calibrate", "drive.wpilog", "--out", str(out), "--map", "m.toml"]) == 0
+    printed = capsys.readouterr().out
+    for name in calibrate.PARAMETERS:
+        assert name in printed
+    assert seen["args"] == ("drive.wpilog", "m.toml")
+    cal = calibration.load(out)
+    assert cal.source == "drive.wpilog" and cal.ci95["kappa_1"] is not None
+
+    # refused, exit 2, one line, nothing written
+    bare = DriveLog(t=log.t, wheel_positions=log.wheel_positions)
+    monkeypatch.setattr(mecanum.logs, "read", lambda path, mapping=None: bare, raising=False)
+    other = tmp_path / "none.json"
+    assert cli.main(["calibrate", "drive.wpilog", "--out", str(other)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("mecanum: error")]
+    assert len(err) == 1 and "cannot calibrate: no fixes" in err[0] and len(err[0]) <= 200
+    assert not other.exists()
+    assert cli.main(["calibrate", "drive.wpilog", "--out", str(tmp_path)]) == 2
+    assert "is an existing directory" in capsys.readouterr().err
+    assert cli.main(["calibrate", "drive.wpilog", "--out", str(out / "x.json")]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err

@@ -371,6 +371,43 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- calibrate
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from . import calibrate, calibration, output
+
+    text = os.fspath(args.cal_out)
+    if text == "":
+        raise MecanumError("--out: expected a calibration file name, got an empty string")
+    out = Path(os.path.abspath(text))
+    output.check_path_length(out, "--out", text)
+    if out.is_dir():
+        raise MecanumError(f"--out: {text} is an existing directory, expected a .json file")
+    output.check_writable_parent(out, "--out", text)
+    vehicle = None
+    if args.vehicle is not None:
+        from . import scenario
+
+        vehicle = scenario.load(args.vehicle).vehicle
+    try:
+        logs = importlib.import_module("mecanum.logs")
+        read = logs.read
+    except (ImportError, AttributeError) as exc:
+        raise _CommandUnavailable(
+            "the 'calibrate' command is not available (this installation has no log reader, "
+            "mecanum.logs.read)"
+        ) from exc
+    log = read(args.log, mapping=args.map)
+    _progress(f"calibrate: {log.duration:.1f} s of odometry, {log.fix_capture.size} fixes")
+    result = calibrate.fit(log, vehicle)
+    cal = calibrate.to_calibration(result, source=str(args.log))
+    calibration.save(cal, out)
+    print(calibrate.table(result))
+    print(f"wrote       {text}")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -580,6 +617,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="most frames (300)")
     p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="fit kappa, lateral efficiency, lever and gyro scale from one drive's log",
+        description="Fit, from one drive with vision fixes (a .wpilog or .csv log), each "
+        "wheel's effective-radius factor, the lateral efficiency, the lever scale and the "
+        "gyro scale with 95 %% intervals, by least squares over the whole log, and write "
+        "them as a calibration file ([estimator] calibration = CAL.json). What the drive "
+        "did not determine is said and left at its nominal value (docs/logs.md).",
+    )
+    p.add_argument("log", metavar="LOG", help="the drive's log (.wpilog or .csv)")
+    p.add_argument(
+        "--out", dest="cal_out", metavar="CAL.json", required=True, help="calibration to write"
+    )
+    p.add_argument("--map", metavar="MAP.toml", default=None, help="the log's entry names")
+    p.add_argument(
+        "--vehicle",
+        metavar="SCENARIO.toml",
+        default=None,
+        help="the nominal geometry (its [vehicle]; default: the log's, else the default vehicle)",
+    )
+    p.set_defaults(func=_cmd_calibrate)
     _quiet_everywhere(sub)
     return parser
 
