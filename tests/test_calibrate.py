@@ -326,3 +326,25 @@ def test_the_cli_writes_the_file_and_prints_the_table(tmp_path, monkeypatch, cap
     assert "is an existing directory" in capsys.readouterr().err
     assert cli.main(["calibrate", "drive.wpilog", "--out", str(out / "x.json")]) == 2
     assert "is a file, not a directory" in capsys.readouterr().err
+
+
+def test_a_log_whose_sensors_disagree_is_refused_in_one_line() -> None:
+    """A gyro that never moves while the fixes turn: the fitted gyro scale is 0, refused;
+    odometry of 1e300 m: non-finite, refused (never a traceback, never a partial file)."""
+    log = drive(7402, duration=10.0, move_time=1.0)
+    fields = {
+        "t": log.t,
+        "wheel_positions": log.wheel_positions,
+        "gyro": log.gyro,
+        "fix_arrival": log.fix_arrival,
+        "fix_capture": log.fix_capture,
+        "fix_pose": log.fix_pose,
+    }
+    cases = [
+        ({"gyro": np.zeros_like(log.gyro)}, "fitted gyro_scale is .*not positive"),
+        ({"wheel_positions": log.wheel_positions * 1e300}, "did not converge"),
+    ]
+    for change, why in cases:
+        with pytest.raises(MecanumError, match=f"cannot calibrate: .*{why}") as info:
+            calibrate.fit(DriveLog(**{**fields, **change}))
+        assert "\n" not in str(info.value) and len(str(info.value)) <= 200

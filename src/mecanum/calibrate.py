@@ -457,6 +457,26 @@ def fit(
     if not prob.has_gyro:
         notes.append("no gyro in the log: gyro_scale not fitted")
 
+    try:
+        with np.errstate(all="ignore"):
+            out = _fit(prob, log, max_std, notes)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        raise MecanumError(f"{where}cannot calibrate: the fit failed ({str(exc)[:80]})") from None
+    if not (np.isfinite(out.values).all() and np.isfinite(out.covariance).all()):
+        raise MecanumError(f"{where}cannot calibrate: the fit did not converge (non-finite)")
+    for i, name in enumerate(PARAMETERS):
+        if not out.values[i] > 0.0:
+            raise MecanumError(
+                f"{where}cannot calibrate: the fitted {name} is {out.values[i]:.3g}, not "
+                "positive (the log's odometry, gyro and fixes disagree)"
+            )
+    return out
+
+
+def _fit(prob: _Problem, log, max_std: float, notes: list[str]) -> Fit:
+    """:func:`fit` once the log is checked."""
+    from scipy.optimize import least_squares
+
     pose0 = _initial_pose(prob)
     tail = np.concatenate([pose0, [float(log.gyro[0]) - pose0[2]]]) if prob.has_gyro else pose0
     evals = 0
@@ -475,8 +495,6 @@ def fit(
         extra = np.zeros((nfr, zz.size))
         extra[np.arange(nfr), np.arange(nfr)] = 1.0 / prior
         return np.vstack([prob.jacobian(zz), extra])
-
-    from scipy.optimize import least_squares
 
     for _ in range(1):
         sol = least_squares(with_prior, z, jac=with_prior_jac, method="lm", xtol=1e-10, ftol=1e-10)
@@ -532,7 +550,8 @@ def fit(
     cov_u[np.ix_(idx, idx)] = cov_z[:nf, :nf]
     with np.errstate(divide="ignore", invalid="ignore"):  # the largest variance ratio
         ratio = np.diag(cov_z)[:nf] / np.diag(plain)[:nf]
-    inflation = float(np.nanmax(ratio)) if nf else 1.0
+    ratio = ratio[np.isfinite(ratio)]
+    inflation = float(ratio.max()) if ratio.size else 1.0
     u, pose0, _ = prob.unpack(z)
     t7 = _transform()
     values = parameters_of(u)
@@ -573,7 +592,7 @@ def fit(
         pose0=pose0,
         residual_rms=rms,
         inflation=float(inflation),
-        fixes_used=int(nfix),
+        fixes_used=int(prob.tc.size),
         duration_s=log.duration,
         evaluations=evals,
         notes=tuple(notes),
