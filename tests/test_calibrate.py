@@ -348,3 +348,17 @@ def test_a_log_whose_sensors_disagree_is_refused_in_one_line() -> None:
         with pytest.raises(MecanumError, match=f"cannot calibrate: .*{why}") as info:
             calibrate.fit(DriveLog(**{**fields, **change}))
         assert "\n" not in str(info.value) and len(str(info.value)) <= 200
+
+
+def test_the_controller_starts_from_a_fitted_file(tmp_path) -> None:
+    """Controller.load_calibration reads a fitted file: the Kalman filter's kappa and its
+    kappa covariance are the fit's."""
+    from mecanum.control.controller import Controller
+
+    fit = calibrate.fit(drive(7700, duration=20.0, move_time=1.0))
+    path = calibration.save(calibrate.to_calibration(fit, "x"), tmp_path / "cal.json")
+    ctl = Controller(VehicleParams(), estimator="kalman")
+    ctl.load_calibration(path)
+    got = ctl.calibration()
+    np.testing.assert_allclose(got.kappa, fit.kappa, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got.kappa_covariance, fit.kappa_covariance, rtol=1e-9)

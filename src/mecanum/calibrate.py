@@ -556,6 +556,7 @@ def _fit(prob: _Problem, log, max_std: float, notes: list[str]) -> Fit:
     t7 = _transform()
     values = parameters_of(u)
     cov = t7 @ cov_u @ t7.T
+    cov = 0.5 * (cov + cov.T)
     plain_u = np.zeros((7, 7))
     plain_u[np.ix_(idx, idx)] = plain[:nf, :nf]
     # a free coordinate that a plausible change of a fixed one (PLAUSIBLE) would move by
