@@ -362,3 +362,35 @@ def test_the_controller_starts_from_a_fitted_file(tmp_path) -> None:
     got = ctl.calibration()
     np.testing.assert_allclose(got.kappa, fit.kappa, rtol=0, atol=1e-15)
     np.testing.assert_allclose(got.kappa_covariance, fit.kappa_covariance, rtol=1e-9)
+
+
+def test_the_dropin_starts_from_a_fitted_file(tmp_path) -> None:
+    """SlipAwareMecanumDrivePoseEstimator.load_calibration: every slip-learning model starts
+    from the file's kappa and covariance; the nominal model holds the kappa, its own (tiny)
+    covariance kept; the factors handed out are the file's."""
+    pytest.importorskip("wpimath")
+    from wpimath.geometry import Pose2d, Rotation2d, Translation2d
+    from wpimath.kinematics import MecanumDriveKinematics, MecanumDriveWheelPositions
+
+    from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
+
+    vp = VehicleParams()
+    L, l = vp.half_wheelbase, vp.half_track
+    kin = MecanumDriveKinematics(
+        Translation2d(L, l), Translation2d(L, -l), Translation2d(-L, l), Translation2d(-L, -l)
+    )
+    est = SlipAwareMecanumDrivePoseEstimator(
+        kin, Rotation2d(0.0), MecanumDriveWheelPositions(), Pose2d()
+    )
+    nominal_p = est._models["nominal"].state[0]["P"][3:7, 3:7].copy()
+    fit = calibrate.fit(drive(7800, duration=20.0, move_time=1.0))
+    path = calibration.save(calibrate.to_calibration(fit, "x"), tmp_path / "cal.json")
+    est.load_calibration(path)
+    np.testing.assert_allclose(est.kappa, fit.kappa, rtol=0, atol=1e-15)
+    for name, model in est._models.items():
+        st = model.state[0]
+        np.testing.assert_allclose(st["x"][3:7], fit.kappa, rtol=0, atol=1e-15)
+        want = nominal_p if name == "nominal" else fit.kappa_covariance
+        np.testing.assert_allclose(st["P"][3:7, 3:7], want, rtol=1e-9, atol=1e-30)
+    with pytest.raises(MecanumError, match="no such calibration file"):
+        est.load_calibration(tmp_path / "missing.json")

@@ -515,6 +515,20 @@ class SlipAwareMecanumDrivePoseEstimator:
         """The learned effective-radius factor of each wheel (FL, FR, RL, RR)."""
         return self._est.state[0]["x"][3:7].copy()
 
+    def load_calibration(self, path) -> None:
+        """Start from a calibration file (:mod:`mecanum.calibration`: ``mecanum calibrate``'s
+        fit or a run's learned kappa): every slip-learning model takes its kappa and, where
+        the file has one, its kappa covariance as the start of its own; the nominal model
+        holds its kappa (the nominal factors, as it holds 1 without one). Learned since is
+        replaced; the pose is left alone. A bad file is a MecanumError naming the field."""
+        from . import calibration
+
+        cal = calibration.load(path)
+        held = replace(cal, kappa_covariance=None)
+        for m, name in enumerate(self._names):
+            calibration.apply(model_view(self._bank, m), held if name == "nominal" else cal)
+        bank_hand_out(*self._arrays)
+
     @property
     def counters(self) -> dict[str, int]:
         """Fixes used, refused by the gate, too late for the history, ... (of the model
