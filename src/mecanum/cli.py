@@ -623,9 +623,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="fit kappa, lateral efficiency, lever and gyro scale from one drive's log",
         description="Fit, from one drive with vision fixes (a .wpilog or .csv log), each "
         "wheel's effective-radius factor, the lateral efficiency, the lever scale and the "
-        "gyro scale with 95 %% intervals, by least squares over the whole log, and write "
+        "gyro scale with 95 % intervals, by least squares over the whole log, and write "
         "them as a calibration file ([estimator] calibration = CAL.json). What the drive "
-        "did not determine is said and left at its nominal value (docs/logs.md).",
+        "did not determine is said and left at its nominal value (docs/calibrate.md).",
     )
     p.add_argument("log", metavar="LOG", help="the drive's log (.wpilog or .csv)")
     p.add_argument(
