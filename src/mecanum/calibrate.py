@@ -454,8 +454,6 @@ def fit(
         notes.append(
             f"{prob.dropped} fixes captured outside the odometry's time span were left out"
         )
-    if not prob.has_gyro:
-        notes.append("no gyro in the log: gyro_scale not fitted")
 
     try:
         with np.errstate(all="ignore"):
