@@ -1,0 +1,107 @@
+"""The autonomous routine on a floor where the wheels slip: the drop-in's estimate stays
+within :data:`WITHIN_M` of the simulated truth over the whole routine, WPILib's
+``MecanumDrivePoseEstimator`` (fed the same sensors and camera fixes) does not; and the
+robot's .wpilog holds the entries ``mecanum replay`` reads, under the names and types of
+``mecanum.logs.entries``."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import drivetrain
+import logread
+import numpy as np
+import pytest
+import wpilib
+
+from mecanum.logs import entries
+
+AUTO_S = 15.0
+"""An FRC autonomous period, s."""
+
+WITHIN_M = 0.16
+"""The bound on the drop-in's position error over the routine, m. Measured over camera
+seeds 0-7 (README.md): the drop-in's largest error 0.046-0.126 m, WPILib's 0.215-0.288."""
+
+SEEDS = (0, 1, 2)
+"""Camera seeds the test runs (2: the drop-in's largest error of seeds 0-7)."""
+
+
+def run_autonomous(control, log_path, seed: int) -> dict:
+    """Disabled 0.4 s, autonomous 15 s, disabled 0.4 s; the log read back."""
+    os.environ["MECANUM_ROBOT_LOG"] = str(log_path)
+    os.environ["MECANUM_SIM_SEED"] = str(seed)
+    with control.run_robot():
+        control.step_timing(seconds=0.4, autonomous=True, enabled=False)
+        control.step_timing(seconds=AUTO_S, autonomous=True, enabled=True)
+        control.step_timing(seconds=0.4, autonomous=True, enabled=False)
+    wpilib.DataLogManager.getLog().flush()
+    time.sleep(1.0)  # the log's writer thread writes in the background
+    wpilib.DataLogManager.stop()
+    return logread.read(log_path)
+
+
+def position_errors(log: dict, name: str) -> np.ndarray:
+    """Distance (m) between estimate ``name`` and the simulated truth logged at the same
+    time stamp, at every loop."""
+    _, t_est, est = log[entries.ESTIMATE_PREFIX + name]
+    _, t_true, true = log[entries.TRUE_POSE]
+    truth = dict(zip(np.round(t_true * 1e6).astype(int).tolist(), true, strict=True))
+    keys = np.round(t_est * 1e6).astype(int).tolist()
+    pairs = [(e, truth[k]) for k, e in zip(keys, est, strict=True) if k in truth]
+    assert len(pairs) >= 0.95 * len(est), "the estimates and the truth are not on one clock"
+    e, t = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    return np.hypot(e[:, 0] - t[:, 0], e[:, 1] - t[:, 1])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_autonomous_estimate(control, tmp_path, seed):
+    log = run_autonomous(control, tmp_path / "auto.wpilog", seed)
+    ours, theirs = position_errors(log, "SlipAware"), position_errors(log, "WPILib")
+    print(
+        f"seed {seed}: largest error SlipAware {ours.max():.4f} m, WPILib {theirs.max():.4f} m;"
+        f" rms {np.sqrt(np.mean(ours**2)):.4f} / {np.sqrt(np.mean(theirs**2)):.4f} m"
+    )
+    # the routine was driven: the truth went round the path and came back
+    _, _, true = log[entries.TRUE_POSE]
+    xy = np.array(true)[:, :2]
+    assert xy[:, 0].max() > 2.5 and xy[:, 1].max() > 2.5
+    assert np.hypot(*xy[-1]) < WITHIN_M
+    assert ours.max() < WITHIN_M
+    assert theirs.max() > WITHIN_M
+
+
+def test_log_entries(control, tmp_path):
+    """Every entry the project reads, of its type, one sample a loop; fixes with their
+    capture times before their arrival."""
+    log = run_autonomous(control, tmp_path / "auto.wpilog", 0)
+    want = {
+        entries.WHEEL_POSITIONS: "struct:MecanumDriveWheelPositions",
+        entries.GYRO: "struct:Rotation2d",
+        entries.COMMANDS: "double[]",
+        entries.VISION_POSE: "struct:Pose2d",
+        entries.VISION_CAPTURE: "double",
+        entries.VISION_STD_DEVS: "double[]",
+        entries.TRUE_POSE: "struct:Pose2d",
+        entries.TRUE_SLIP: "double[]",
+        entries.VEHICLE: "string",
+        entries.ESTIMATE_PREFIX + "SlipAware": "struct:Pose2d",
+        entries.ESTIMATE_PREFIX + "WPILib": "struct:Pose2d",
+    }
+    for name, typ in want.items():
+        assert name in log, name
+        assert log[name][0] == typ, name
+    n = (AUTO_S + 0.8) / 0.02
+    _, t, wheels = log[entries.WHEEL_POSITIONS]
+    assert len(t) > 0.9 * n and all(len(w) == 4 for w in wheels)
+    assert (np.diff(t) > 0).all()
+    _, t_fix, fixes = log[entries.VISION_POSE]
+    _, t_cap, capture = log[entries.VISION_CAPTURE]
+    assert len(fixes) > 20 and np.array_equal(t_fix, t_cap)
+    assert (np.array(capture) < t_fix).all() and (np.array(capture) > t_fix - 0.1).all()
+    _, _, vehicle = log[entries.VEHICLE]
+    assert json.loads(vehicle[0])["wheel_radius"] == drivetrain.WHEEL_RADIUS
+    # the schemas AdvantageScope and the reader decode the structs with
+    assert "/.schema/struct:Pose2d" in log and "/.schema/struct:MecanumDriveWheelPositions" in log
