@@ -15,7 +15,9 @@ Time: the robot program reads its sensors at loop time t, sets its motors, and t
 engine runs; so the voltages set at t drive the plant over [t, t + T] (T the loop
 period) and the sensors it leaves are the plant's at t + T, when the program next reads
 them. The true pose and slip are logged (``/Sim/TruePose``, ``/Sim/TrueSlip``) at that
-time, the robot's own entries at its loop time: the same clock.
+time, the robot's own entries at its loop time: the same clock. The logged slip of wheel
+i is what its odometry sees, 1 - (1 - s_plant)·(1 - s_i): the traction plant's measured
+slip (0 while the wheel is nearly still) combined with :data:`WHEEL_SLIP`.
 
 Environment (read when the simulation starts): ``MECANUM_SIM_SEED`` (default 0) seeds the
 camera's noise; ``MECANUM_SIM_FRICTION`` (default :data:`FLOOR_FRICTION`) is the floor's
@@ -154,4 +156,6 @@ class PhysicsEngine:
         self.physics_controller.field.setRobotPose(x, y, Rotation2d(th))
         us = round(self.t * 1e6)
         self.log_pose.append((x, y, th), us)
-        self.log_slip.append([float(s) for s in self.plant.wheel_slip], us)
+        # what the odometry sees: contact travel / counted travel = (1 - s_plant)·(1 - s_i)
+        slip = 1.0 - (1.0 - self.plant.wheel_slip) * (1.0 - np.array(WHEEL_SLIP))
+        self.log_slip.append([float(s) for s in slip], us)

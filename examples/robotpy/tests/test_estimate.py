@@ -13,10 +13,12 @@ import time
 import drivetrain
 import logread
 import numpy as np
+import physics
 import pytest
 import wpilib
 
-from mecanum.logs import entries
+from mecanum.logs import DriveLog, entries
+from mecanum.params import VehicleParams
 
 AUTO_S = 15.0
 """An FRC autonomous period, s."""
@@ -105,3 +107,42 @@ def test_log_entries(control, tmp_path):
     assert json.loads(vehicle[0])["wheel_radius"] == drivetrain.WHEEL_RADIUS
     # the schemas AdvantageScope and the reader decode the structs with
     assert "/.schema/struct:Pose2d" in log and "/.schema/struct:MecanumDriveWheelPositions" in log
+
+
+def test_log_is_a_drive_log(control, tmp_path):
+    """The log's samples make a :class:`mecanum.logs.DriveLog` (the form ``mecanum replay``
+    and ``mecanum calibrate`` take; its checks: increasing times, fixes captured before they
+    arrived, finite values), the odometry and the truth on one clock, and the logged slip
+    the wheels' steady slip while the robot stands."""
+    log = run_autonomous(control, tmp_path / "auto.wpilog", 1)
+    _, t, wheels = log[entries.WHEEL_POSITIONS]
+    _, t_gyro, gyro = log[entries.GYRO]
+    _, t_cmd, commands = log[entries.COMMANDS]
+    assert np.array_equal(t, t_gyro) and np.array_equal(t, t_cmd)
+    _, t_true, true = log[entries.TRUE_POSE]
+    _, _, slip = log[entries.TRUE_SLIP]
+    at = {k: i for i, k in enumerate(np.round(t_true * 1e6).astype(int).tolist())}
+    rows = [(i, at[k]) for i, k in enumerate(np.round(t * 1e6).astype(int).tolist()) if k in at]
+    assert len(rows) >= 0.95 * len(t)
+    odo, sim = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    t_fix, fixes = log[entries.VISION_POSE][1:]
+    drive = DriveLog(
+        t=t[odo],
+        wheel_positions=np.array(wheels)[odo],
+        gyro=np.array(gyro)[odo, 0],
+        commands=np.array(commands)[odo],
+        fix_arrival=t_fix,
+        fix_capture=log[entries.VISION_CAPTURE][2],
+        fix_pose=np.array(fixes),
+        fix_std=np.array(log[entries.VISION_STD_DEVS][2]),
+        true_pose=np.array(true)[sim],
+        true_slip=np.array(slip)[sim],
+        vehicle=VehicleParams(**json.loads(log[entries.VEHICLE][2][0])),
+    )
+    assert drive.has_truth and drive.duration > AUTO_S
+    assert drive.vehicle == drivetrain.VEHICLE
+    # standing still before autonomous: no spin, the slip is the wheels' own
+    np.testing.assert_allclose(drive.true_slip[:5], [physics.WHEEL_SLIP] * 5, atol=1e-9)
+    cam = physics.CAMERA
+    want = [[cam.noise_xy, cam.noise_xy, cam.noise_heading]] * len(drive.fix_std)
+    np.testing.assert_allclose(drive.fix_std, want)
