@@ -38,7 +38,10 @@ from mecanum.logs import entries
 from mecanum.wpilib import SlipAwareMecanumDrivePoseEstimator
 
 STATE_STD_DEVS = (0.1, 0.1, 0.1)
-"""Both estimators' trust in the odometry (x m, y m, heading rad): WPILib's defaults."""
+"""WPILib's estimator's trust in the odometry (x m, y m, heading rad): WPILib's defaults.
+The drop-in is given ``None`` instead, its own odometry model (which grows with each
+wheel's travel and learns the wheels' slip; docs/wpilib.md): given these, it makes
+WPILib's corrections and hardly learned the slip on this routine (README.md)."""
 
 FEEDFORWARD_V = 12.0 / 5.36
 """V per m/s of wheel surface: a NEO's free speed at 12 V through the gearbox."""
@@ -71,9 +74,8 @@ class MecanumRobot(wpilib.TimedRobot):
             Translation2d(L, l), Translation2d(L, -l), Translation2d(-L, l), Translation2d(-L, -l)
         )
         start = Pose2d()
-        # the same arguments to both: the drop-in is a drop-in
         args = (self.kinematics, self.gyro.getRotation2d(), self.wheel_positions(), start)
-        # the std devs of a fix are the camera's, given with each fix
+        # (1, 1, 1): a placeholder; each fix comes with the camera's own std devs
         self.estimators = {
             "SlipAware": SlipAwareMecanumDrivePoseEstimator(*args, None, (1, 1, 1)),
             "WPILib": MecanumDrivePoseEstimator(*args, STATE_STD_DEVS, (1, 1, 1)),

@@ -39,10 +39,23 @@ def run_autonomous(control, log_path, seed: int) -> dict:
         control.step_timing(seconds=0.4, autonomous=True, enabled=False)
         control.step_timing(seconds=AUTO_S, autonomous=True, enabled=True)
         control.step_timing(seconds=0.4, autonomous=True, enabled=False)
+        end = wpilib.Timer.getFPGATimestamp() - 0.1  # about the last loop the robot ran
     wpilib.DataLogManager.getLog().flush()
-    time.sleep(1.0)  # the log's writer thread writes in the background
+    # the log's writer thread writes in the background (and stop() drops what it has not
+    # written): wait until the file holds the run's last loops
+    deadline = time.monotonic() + 60.0
+    while True:
+        time.sleep(0.25)
+        try:
+            log = logread.read(log_path)
+        except ValueError:  # not even the header yet
+            log = {}
+        done = entries.TRUE_POSE in log and log[entries.TRUE_POSE][1][-1] >= end
+        if done or time.monotonic() > deadline:
+            break
     wpilib.DataLogManager.stop()
-    return logread.read(log_path)
+    assert done, f"{log_path}: the log was not written to its end within 60 s"
+    return log
 
 
 def position_errors(log: dict, name: str) -> np.ndarray:
