@@ -21,27 +21,27 @@ is braked. Modelling choices (also in docs/plants.md):
   discontinuous), and because it reaches exactly μ·N when the wheel spins: the limits of the
   design reference (μ·g/√2 forward, μ·m·g·(L + l)/(√2·J_z) in yaw) follow from it.
 - **Loads.** The centre of pressure of a centre of gravity at height h (``cog_height``;
-  0 = static loads) under the chassis' body-frame acceleration (a_x, a_y) of the previous
-  sub-step, in units of the half wheelbase and half track: ξ = −h·a_x/(g·L),
-  η = −h·a_y/(g·l). The rigid chassis' symmetric distribution
-  N_i = m·g·(1 + sgn(x_i)·ξ + sgn(y_i)·η)/4 (static loads plus the longitudinal and lateral
-  transfer); where it would make one wheel's load negative (|ξ| + |η| > 1) that wheel lifts
-  and the other three carry the vehicle (Σ N_i = m·g and both moments kept). Beyond
-  |ξ| = 1 or |η| = 1 (an acceleration above g·L/h forward or g·l/h sideways) the vehicle
-  tips over, which a plant without pitch and roll cannot continue: it marks itself
+  0 = static loads) under the chassis' body-frame acceleration (a_x, a_y), in units of the
+  half wheelbase and half track: ξ = −h·a_x/(g·L), η = −h·a_y/(g·l). The rigid chassis'
+  symmetric distribution N_i = m·g·(1 + sgn(x_i)·ξ + sgn(y_i)·η)/4 (static loads plus the
+  longitudinal and lateral transfer); where it would make one wheel's load negative
+  (|ξ| + |η| > 1) that wheel lifts and the other three carry the vehicle (Σ N_i = m·g and
+  both moments kept). The acceleration is the sub-step's own (the end of its backward-Euler
+  step): loads and friction are solved together, the centre of pressure p a fixed point of
+  the acceleration its loads produce (:func:`_solve_loads`: Newton's method on the two
+  numbers of p around the friction solve). Beyond |ξ| = 1 or |η| = 1 (an acceleration
+  above g·L/h forward or g·l/h sideways, with the loads at the edge of the wheels) the
+  vehicle tips over, which a plant without pitch and roll cannot continue: it marks itself
   ``tipped`` and its state turns NaN (the simulator reports the run diverged at that time;
-  :class:`TractionPlant` raises). The loads lag the acceleration by one sub-step: the loop
-  load → force → acceleration → load has a gain of at most μ·h·(1/L + 1/l)/√2 (no contact
-  force changes by more than μ times its load), below 1 wherever μ·h·(1/L + 1/l) < √2;
-  beyond, large contact forces of a tall vehicle (a turn's yaw couple) can make it
-  oscillate until the centre of pressure leaves the wheels, which ends the run the same way.
+  :class:`TractionPlant` raises).
 - **Equations.** Wheel: J_w·θ̈_i = τ_i − D_θ·θ̇_i − R_w·F_i/√2 (the floor's reaction on the
   wheel). Chassis, body frame: m·(v̇_x − ω·v_y) = Σ F_i/√2, m·(v̇_y + ω·v_x) = Σ σ_i·F_i/√2,
   J_z·ω̇ = Σ (x_i·σ_i − y_i)·F_i/√2 (the generalised force Σ J_iᵀ·F_i/√2).
 - **Integration.** Sub-steps of the servo period, each backward Euler in the friction and
   the damping, wheels and chassis together (the stiff part: the friction's slope μ·N_i/ε
-  at rest; loads, torques and the Coriolis terms held at the sub-step's start), solved by
-  Newton's method on the step's convex potential (:func:`traction_step`); the wheel angles
+  at rest; torques and the Coriolis terms held at the sub-step's start), for given loads
+  solved by Newton's method on the step's convex potential (:func:`traction_step`), the
+  loads then solved around it (above); the wheel angles
   and the pose then advance with the mean of the sub-step's start and end rates (the pose
   by the SE(2) exponential map). Stable for any step, so the number of sub-steps is an
   accuracy choice: n = ⌈T_s·min(λ/0.3, 1/h_min)⌉ with the chassis' friction stiffness
@@ -103,8 +103,9 @@ TRACTION_STATE_DTYPE = record_dtype(
         ("tipped", np.float64),  # 1.0 once the vehicle tipped over (state then NaN), else 0
         # the friction solve's scratch, per wheel (no meaning between steps): rows 0 rates,
         # 1 their step, 2 residual, 3 and 4 the elimination's factors, 5 u_i, 6 trial rates,
-        # 7 the friction slope used
-        ("work", np.float64, (8, 4)),
+        # 7 the friction slope used, 8 and 9 the loads' slopes ∂N/∂ξ and ∂N/∂η
+        ("work", np.float64, (10, 4)),
+        ("load_residual", np.float64),  # the loads' largest residual in the last step
     ]
 )
 """State of the traction plant (``q`` and ``pose`` as the kinematic plant's)."""
@@ -126,6 +127,9 @@ MAX_SUBSTEPS = 10_000
 
 NEWTON_ITERATIONS = 60
 """Most iterations of one sub-step's friction solve (see :func:`traction_step`)."""
+
+LOAD_ITERATIONS = 20
+"""Most iterations of one sub-step's load solve (see :func:`_solve_loads`)."""
 
 TOLERANCE = 1e-6
 """The friction solve stops after a Newton step whose contact forces are exact to this
@@ -178,8 +182,7 @@ def traction_record(
     return TractionPlantRecord(cfg, st)
 
 
-@njit
-def wheel_loads(cfg, accel, normal):
+def wheel_loads(cfg, accel, normal) -> bool:
     """The wheels' normal loads N_i (N) into ``normal`` (4,) for the body-frame acceleration
     ``accel`` (a_x, a_y) m/s² of a centre of gravity ``cfg.cog_height`` h above the floor.
     Returns False when the vehicle tips over (``normal`` then untouched), else True.
@@ -191,12 +194,28 @@ def wheel_loads(cfg, accel, normal):
     w_i − w_k·sgn(x_i·y_i·x_k·y_k) (adding the warp mode, which keeps Σ N_i = m·g and both
     moments; within |ξ|, |η| ≤ 1 at most one wheel lifts, and the three loads are
     nonnegative). The vehicle tips over where |ξ| > 1 or |η| > 1."""
-    g = GRAVITY
-    h = cfg.cog_height
-    xi = -h * accel[0] / (g * cfg.half_wheelbase)
-    eta = -h * accel[1] / (g * cfg.half_track)
+    xi, eta = centre_of_pressure(cfg, accel[0], accel[1])
     if not (abs(xi) <= 1.0 and abs(eta) <= 1.0):  # a NaN acceleration too
         return False
+    load_shares(cfg, xi, eta, normal, np.empty((2, 4)))
+    return True
+
+
+@njit
+def centre_of_pressure(cfg, ax, ay):
+    """(ξ, η) = (−h·a_x/(g·L), −h·a_y/(g·l)): the centre of pressure of the body-frame
+    acceleration (a_x, a_y) m/s² in units of the half wheelbase L and half track l."""
+    h = cfg.cog_height
+    return -h * ax / (GRAVITY * cfg.half_wheelbase), -h * ay / (GRAVITY * cfg.half_track)
+
+
+@njit
+def load_shares(cfg, xi, eta, normal, slopes):
+    """The loads of :func:`wheel_loads` at the centre of pressure (ξ, η) with |ξ|, |η| ≤ 1
+    into ``normal`` (4,) N, and their slopes ∂N_i/∂ξ, ∂N_i/∂η (N) into ``slopes`` (2, 4).
+    Piecewise linear: m·g·(sgn(x_i), sgn(y_i))/4 while four wheels carry the vehicle; with
+    wheel k lifted m·g·(sgn(x_i), sgn(y_i))/4 − m·g·sgn(x_i·y_i·x_k·y_k)·(sgn(x_k), sgn(y_k))/4
+    (zero for k itself)."""
     xy = cfg.wheel_xy
     k = 0
     wk = 1.0
@@ -205,19 +224,32 @@ def wheel_loads(cfg, accel, normal):
         sy = 1.0 if xy[i, 1] > 0.0 else -1.0
         w = 0.25 * (1.0 + sx * xi + sy * eta)
         normal[i] = w
+        slopes[0, i] = 0.25 * sx
+        slopes[1, i] = 0.25 * sy
         if w < wk:
             wk = w
             k = i
-    mg = cfg.mass * g
+    mg = cfg.mass * GRAVITY
     if wk < 0.0:
-        sk = (1.0 if xy[k, 0] > 0.0 else -1.0) * (1.0 if xy[k, 1] > 0.0 else -1.0)
+        sxk = 1.0 if xy[k, 0] > 0.0 else -1.0
+        syk = 1.0 if xy[k, 1] > 0.0 else -1.0
+        sk = sxk * syk
         for i in range(4):
             si = (1.0 if xy[i, 0] > 0.0 else -1.0) * (1.0 if xy[i, 1] > 0.0 else -1.0)
-            normal[i] = mg * max(normal[i] - wk * si * sk, 0.0)
+            w = normal[i] - wk * si * sk
+            if w > 0.0 and i != k:
+                normal[i] = mg * w
+                slopes[0, i] = mg * (slopes[0, i] - 0.25 * sxk * si * sk)
+                slopes[1, i] = mg * (slopes[1, i] - 0.25 * syk * si * sk)
+            else:
+                normal[i] = 0.0
+                slopes[0, i] = 0.0
+                slopes[1, i] = 0.0
     else:
         for i in range(4):
             normal[i] *= mg
-    return True
+            slopes[0, i] *= mg
+            slopes[1, i] *= mg
 
 
 @njit
@@ -353,35 +385,207 @@ def _remainder(u, du, eps):
 
 
 @njit
+def _friction_solve(cfg, st, tau, locked, h, vx, vy, w):
+    """The sub-step's backward-Euler friction problem for the loads in ``st.normal``: the
+    minimum of Φ (see :func:`traction_step`) from the wheel rates ``st.work[0]`` and the
+    chassis twist (vx, vy, w). Newton steps, each kept when it lowers Φ (Armijo), else
+    replaced by a majorise-minimise step (:func:`_direction`), until a Newton step leaves
+    every loaded contact's force exact to :data:`TOLERANCE`·μ·N_i. Leaves the rates in
+    ``st.work[0]`` and the contact forces in ``st.force``; returns the twist."""
+    work = st.work
+    for _it in range(NEWTON_ITERATIONS):
+        phi, slope, dvx, dvy, dw, err = _direction(cfg, st, tau, locked, h, vx, vy, w, False)
+        if err > TOLERANCE:  # not yet the last step: keep it only if it lowers Φ
+            for i in range(4):
+                work[6, i] = work[0, i] + work[1, i]
+            trial = _objective(cfg, st, tau, locked, h, 6, vx + dvx, vy + dvy, w + dw)
+            if not trial <= phi + 1e-4 * slope:  # a NaN trial too
+                _, _, dvx, dvy, dw, _ = _direction(cfg, st, tau, locked, h, vx, vy, w, True)
+        vx += dvx
+        vy += dvy
+        w += dw
+        for i in range(4):
+            work[0, i] += work[1, i]
+        if err <= TOLERANCE:
+            break
+    return vx, vy, w
+
+
+@njit
+def _acceleration(cfg, force):
+    """The chassis' body-frame acceleration (a_x, a_y) m/s² under the contact forces
+    ``force`` (4,) N: Σ F_i·a_i/m (the chassis equations' translation without ω × v)."""
+    j = cfg.j
+    s2 = math.sqrt(2.0)
+    fx = 0.0
+    fy = 0.0
+    for i in range(4):
+        fx += force[i] * j[i, 0] / s2
+        fy += force[i] * j[i, 1] / s2
+    return fx / cfg.mass, fy / cfg.mass
+
+
+@njit
+def _load_response(cfg, st, locked, h, vx, vy, w):
+    """∂a/∂ξ and ∂a/∂η (m/s² per unit of the centre of pressure; four numbers a_x/ξ, a_y/ξ,
+    a_x/η, a_y/η): how the solution of the sub-step's friction problem at the wheel rates
+    ``st.work[0]`` and twist (vx, vy, w) moves when the loads move along their slopes
+    ``st.work[8]`` (∂N/∂ξ) and ``st.work[9]`` (∂N/∂η). The implicit function theorem on the
+    backward-Euler residual R (Φ's gradient): H·δz = −(∂R/∂N)·δN with H Φ's Hessian (the
+    Newton slopes k_i = μ·N_i·ε²/ψ_i³), ∂F_i/∂N_i = −μ·u_i/ψ_i, and a = (V − V⁰)/h less
+    the Coriolis terms held, so δa = δV/h. The wheels are eliminated as in
+    :func:`_direction`."""
+    m, jz, jw, r = cfg.mass, cfg.yaw_inertia, cfg.wheel_inertia, cfg.wheel_radius
+    mu, eps, d, j = cfg.friction, cfg.creep_speed, cfg.damping, cfg.j
+    normal, work = st.normal, st.work
+    s2 = math.sqrt(2.0)
+    s00, s01, s02, s11, s12, s22 = m, 0.0, 0.0, m, 0.0, jz
+    b0x, b0y, b0z, b1x, b1y, b1z = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(4):
+        u = (j[i, 0] * vx + j[i, 1] * vy + j[i, 2] * w - r * work[0, i]) / s2
+        psi = math.sqrt(u * u + eps * eps)
+        dfdn = -mu * u / psi
+        hk = h * mu * normal[i] * eps * eps / (psi * psi * psi)
+        if locked[i] > 0.5:
+            beta = 0.5 * hk
+            gam = 0.0
+        else:
+            a = jw + h * d + 0.5 * hk * r * r
+            gam = 0.5 * hk * r / a
+            beta = 0.5 * hk * (jw + h * d) / a
+        s00 += beta * j[i, 0] * j[i, 0]
+        s01 += beta * j[i, 0] * j[i, 1]
+        s02 += beta * j[i, 0] * j[i, 2]
+        s11 += beta * j[i, 1] * j[i, 1]
+        s12 += beta * j[i, 1] * j[i, 2]
+        s22 += beta * j[i, 2] * j[i, 2]
+        # −∂R_V/∂N_i − γ_i·∂R_i/∂N_i·J_iᵀ per unit load: h·(1 − γ_i·R_w)·(∂F_i/∂N_i)·J_iᵀ/√2
+        c = h * (1.0 - gam * r) * dfdn / s2
+        b0x += c * work[8, i] * j[i, 0]
+        b0y += c * work[8, i] * j[i, 1]
+        b0z += c * work[8, i] * j[i, 2]
+        b1x += c * work[9, i] * j[i, 0]
+        b1y += c * work[9, i] * j[i, 1]
+        b1z += c * work[9, i] * j[i, 2]
+    x0, y0, _ = _solve3(s00, s01, s02, s11, s12, s22, b0x, b0y, b0z)
+    x1, y1, _ = _solve3(s00, s01, s02, s11, s12, s22, b1x, b1y, b1z)
+    return x0 / h, y0 / h, x1 / h, y1 / h
+
+
+@njit
+def _solve_loads(cfg, st, tau, locked, h):
+    """One sub-step's friction and loads solved together: the centre of pressure p = (ξ, η)
+    with p = P(a(p)), a(p) the acceleration :func:`_friction_solve` gives with the loads of
+    p (:func:`load_shares`, p clamped to the wheels' box |ξ|, |η| ≤ 1) and P the map
+    :func:`centre_of_pressure`. Newton's method on G(p) = p − P(a(p)) from the previous
+    sub-step's acceleration, with G's Jacobian I − P·∂a/∂p (:func:`_load_response`) and
+    halved steps while |G|_∞ does not fall below its least so far, until
+    |G|_∞ ≤ :data:`TOLERANCE`·(1 + 2·μ·h_cg/min(L, l)) (the accuracy of the friction solve's
+    forces, TOLERANCE·μ·N_i, carried to the centre of pressure) or after
+    :data:`LOAD_ITERATIONS`, when the point of least |G|_∞ is taken. Each friction solve
+    starts from the previous one's solution. Returns (vx, vy, w, |G|_∞): the twist and the
+    loads' residual; ``st.normal`` and ``st.force`` hold the loads and forces of that
+    point."""
+    work, twist = st.work, st.twist
+    gx = GRAVITY * cfg.half_wheelbase / cfg.cog_height
+    gy = GRAVITY * cfg.half_track / cfg.cog_height
+    tol = TOLERANCE * (
+        1.0 + 2.0 * cfg.friction * cfg.cog_height / min(cfg.half_wheelbase, cfg.half_track)
+    )
+    xi, eta = centre_of_pressure(cfg, st.accel[0], st.accel[1])
+    vx, vy, w = twist[0], twist[1], twist[2]
+    base_xi, base_eta, step_xi, step_eta = xi, eta, 0.0, 0.0
+    best = np.inf
+    res = np.inf
+    last_best = False
+    for it in range(LOAD_ITERATIONS + 1):
+        if it == LOAD_ITERATIONS:  # not converged: back to the point of least |G|
+            if last_best or not math.isfinite(best):
+                break
+            xi, eta = base_xi, base_eta
+        cx = min(max(xi, -1.0), 1.0)
+        ce = min(max(eta, -1.0), 1.0)
+        load_shares(cfg, cx, ce, st.normal, work[8:10])
+        if cx != xi:
+            for i in range(4):
+                work[8, i] = 0.0
+        if ce != eta:
+            for i in range(4):
+                work[9, i] = 0.0
+        vx, vy, w = _friction_solve(cfg, st, tau, locked, h, vx, vy, w)
+        ax, ay = _acceleration(cfg, st.force)
+        rxi = xi + ax / gx  # G(p) = p − P(a(p)), P(a) = (−a_x/gx, −a_y/gy)
+        reta = eta + ay / gy
+        res = max(abs(rxi), abs(reta))
+        if res <= tol or not math.isfinite(res) or it == LOAD_ITERATIONS:
+            break
+        last_best = res < best
+        if last_best:  # a new Newton step from here
+            best = res
+            t00, t10, t01, t11 = _load_response(cfg, st, locked, h, vx, vy, w)
+            # G' = I − P·∂a/∂p: rows ξ and η
+            g00 = 1.0 + t00 / gx
+            g01 = t01 / gx
+            g10 = t10 / gy
+            g11 = 1.0 + t11 / gy
+            det = g00 * g11 - g01 * g10
+            base_xi, base_eta = xi, eta
+            if det != 0.0 and math.isfinite(det):
+                step_xi = -(g11 * rxi - g01 * reta) / det
+                step_eta = -(g00 * reta - g10 * rxi) / det
+            else:  # the fixed-point step
+                step_xi, step_eta = -rxi, -reta
+        else:  # no decrease: back towards the point of least |G|
+            step_xi *= 0.5
+            step_eta *= 0.5
+        xi = base_xi + step_xi
+        eta = base_eta + step_eta
+    return vx, vy, w, res
+
+
+@njit
 def traction_step(plant, tau, locked):
     """Advance the traction plant one period with torques ``tau`` (4,) N·m held over it;
     a wheel with ``locked[i]`` = 1 is braked (its rate held at zero: it slides).
 
-    Each of the ``cfg.n_sub`` sub-steps of length h: the loads from the previous sub-step's
-    acceleration (:func:`wheel_loads`), then the wheel rates θ̇ and the chassis twist V by
-    backward Euler in the friction and the damping (torques, loads and the Coriolis terms
-    held at the sub-step's start). That step is the minimum of the strictly convex
+    Each of the ``cfg.n_sub`` sub-steps of length h: the wheel rates θ̇ and the chassis
+    twist V by backward Euler in the friction, the damping and the loads (torques and the
+    Coriolis terms held at the sub-step's start). With the loads N fixed that step is the
+    minimum of the strictly convex
     Φ = Σ_i [J_w·(θ̇_i − θ̇_i⁰)²/2 + h·(D_θ·θ̇_i²/2 − τ_i·θ̇_i)] + (V − V⁰)ᵀ·M_c·(V − V⁰)/2
     − h·cᵀ·V + h·Σ_i μ·N_i·√(u_i² + ε²), M_c = diag(m, m, J_z), c = m·(ω⁰·v_y⁰, −ω⁰·v_x⁰, 0)
     the Coriolis force (∇Φ is the backward-Euler residual: −F_i is the derivative of
-    μ·N_i·√(u_i² + ε²)). Newton steps from the start point, each kept when it lowers Φ
-    (Armijo), else replaced by a majorise-minimise step (:func:`_direction`), until a Newton
-    step leaves every loaded contact's force exact to :data:`TOLERANCE`·μ·N_i. Then θ_i and
-    the pose advance by h times the mean of the start and end rates (the pose by the SE(2)
-    map). When the vehicle tips over, ``tipped`` is set and the wheel state, pose, twist
-    and slip turn NaN (later calls return at once)."""
+    μ·N_i·√(u_i² + ε²)), found by :func:`_friction_solve`. The loads are those of the step's
+    own end acceleration (:func:`wheel_loads`), found by :func:`_solve_loads` (with h = 0
+    they are m·g/4 and one friction solve is the step). The vehicle tips over when that
+    acceleration's centre of pressure lies outside the wheels (the loads then at their
+    edge): ``tipped`` is set, the wheel
+    state, pose, twist and slip turn NaN (later calls return at once) and ``accel`` holds
+    the acceleration that tipped it. Then θ_i and the pose advance by h times the mean of
+    the start and end rates (the pose by the SE(2) map). ``load_residual`` is the largest
+    residual |G|_∞ of the step's loads (:func:`_solve_loads`; 0 with h = 0)."""
     cfg = plant.cfg[0]
     st = plant.state[0]
-    q, twist, accel, force, work = st.q, st.twist, st.accel, st.force, st.work
+    q, twist, accel, work = st.q, st.twist, st.accel, st.work
     if st.tipped > 0.0:
         return
     n_sub = cfg.n_sub
     h = cfg.period / n_sub
-    m = cfg.mass
-    j = cfg.j
-    s2 = math.sqrt(2.0)
+    st.load_residual = 0.0
     for _ in range(n_sub):
-        if not wheel_loads(cfg, accel, st.normal):
+        for i in range(4):
+            work[0, i] = 0.0 if locked[i] > 0.5 else q[4 + i]
+        if cfg.cog_height > 0.0:
+            vx, vy, w, res = _solve_loads(cfg, st, tau, locked, h)
+            st.load_residual = max(st.load_residual, res)
+        else:
+            load_shares(cfg, 0.0, 0.0, st.normal, work[8:10])
+            vx, vy, w = _friction_solve(cfg, st, tau, locked, h, twist[0], twist[1], twist[2])
+        ax, ay = _acceleration(cfg, st.force)
+        accel[0] = ax
+        accel[1] = ay
+        xi, eta = centre_of_pressure(cfg, ax, ay)
+        if not (abs(xi) <= 1.0 and abs(eta) <= 1.0):  # a NaN too
             st.tipped = 1.0
             for i in range(8):
                 q[i] = np.nan
@@ -392,33 +596,9 @@ def traction_step(plant, tau, locked):
                 twist[i] = np.nan
             return
         for i in range(4):
-            work[0, i] = 0.0 if locked[i] > 0.5 else q[4 + i]
-        vx, vy, w = twist[0], twist[1], twist[2]
-        for _it in range(NEWTON_ITERATIONS):
-            phi, slope, dvx, dvy, dw, err = _direction(cfg, st, tau, locked, h, vx, vy, w, False)
-            if err > TOLERANCE:  # not yet the last step: keep it only if it lowers Φ
-                for i in range(4):
-                    work[6, i] = work[0, i] + work[1, i]
-                trial = _objective(cfg, st, tau, locked, h, 6, vx + dvx, vy + dvy, w + dw)
-                if not trial <= phi + 1e-4 * slope:  # a NaN trial too
-                    _, _, dvx, dvy, dw, _ = _direction(cfg, st, tau, locked, h, vx, vy, w, True)
-            vx += dvx
-            vy += dvy
-            w += dw
-            for i in range(4):
-                work[0, i] += work[1, i]
-            if err <= TOLERANCE:
-                break
-        fx = 0.0
-        fy = 0.0
-        for i in range(4):
-            fx += force[i] * j[i, 0] / s2
-            fy += force[i] * j[i, 1] / s2
             rate = 0.0 if locked[i] > 0.5 else work[0, i]
             q[i] += 0.5 * h * (q[4 + i] + rate)
             q[4 + i] = rate
-        accel[0] = fx / m
-        accel[1] = fy / m
         mx = 0.5 * h * (twist[0] + vx)
         my = 0.5 * h * (twist[1] + vy)
         mw = 0.5 * h * (twist[2] + w)
@@ -426,7 +606,7 @@ def traction_step(plant, tau, locked):
         twist[0] = vx
         twist[1] = vy
         twist[2] = w
-    measured_slip(j, twist, cfg.wheel_radius, q, 4, st.slip)
+    measured_slip(cfg.j, twist, cfg.wheel_radius, q, 4, st.slip)
 
 
 @njit
@@ -448,7 +628,7 @@ class TractionPlant:
     sub-steps are chosen for it). Besides the protocol: ``body_velocity`` (v_x, v_y, omega,
     body frame), ``wheel_slip`` (each wheel's measured slip), ``loads`` and ``tipped``. A step that
     tips the vehicle over (an acceleration above g·L/h forward or g·l/h sideways, h the
-    ``cog_height``; or the lagged load transfer oscillating, see the module) raises
+    ``cog_height``) raises
     :class:`~mecanum.errors.MecanumError`, as does every later one.
     """
 
@@ -485,6 +665,12 @@ class TractionPlant:
     def loads(self) -> np.ndarray:
         """Normal load N_i (4,) of each wheel in the last sub-step, N."""
         return self._st["normal"].copy()
+
+    @property
+    def load_residual(self) -> float:
+        """How far the last step's loads were from its own acceleration's (the largest
+        |G|_∞ of the load solve, centre of pressure in units of L and l; 0 at h = 0)."""
+        return float(self._st["load_residual"])
 
     @property
     def tipped(self) -> bool:
@@ -540,6 +726,5 @@ class TractionPlant:
                 f"plant.cog_height: the vehicle tipped over by t = {self.time:.6g} s (the "
                 f"acceleration ({a[0]:.3g}, {a[1]:.3g}) m/s² moved the centre of pressure of "
                 f"a centre of gravity {self._plant.cfg[0]['cog_height']:g} m high outside the "
-                f"wheels: past g·L/h forward, g·l/h sideways; or, a tall vehicle on a grippy "
-                f"floor, the lagged load transfer oscillated: docs/plants.md)"
+                f"wheels: past g·L/h forward, g·l/h sideways)"
             )
