@@ -127,8 +127,13 @@ def test_every_corner_of_the_ranges_runs_and_obeys_friction(
         ref_rms = ideal.metrics["tracking_position_rms_m"]
         lag = abs(r.metrics["tracking_position_rms_m"] - ref_rms)
         assert lag <= 1e-5 + 0.2 * creep_speed
-        creep = np.abs(slips * surface)[moving]
-        assert creep.max() <= math.sqrt(2.0) * creep_speed * 0.9 / math.sqrt(1.0 - 0.81)
+        # the creep bound needs every wheel below 0.9 of its limit, the least loaded too:
+        # at the acceleration peak its load falls to (1 - cop) of m*g/4, cop = h*|a|/(g*l)
+        # (at h = 10 m, mu = 0.1 the front wheels reach their limit and slide a little)
+        cop = cog_height * acc.max() / (GRAVITY * min(V.half_wheelbase, V.half_track))
+        if friction * GRAVITY / math.sqrt(2.0) * (1.0 - cop) > 2.0 * acc.max():
+            creep = np.abs(slips * surface)[moving]
+            assert creep.max() <= math.sqrt(2.0) * creep_speed * 0.9 / math.sqrt(1.0 - 0.81)
     elif friction * GRAVITY < 0.1:
         # a slippery floor: the wheels spin ahead of the chassis (0 < s < 1 while it
         # accelerates from rest); where the law grips (small creep) the chassis accelerates
@@ -306,6 +311,14 @@ BACKEND_CODE = textwrap.dedent(
             p.step(s * np.array([40.0, 25.0, -10.0, 35.0]), 1e-3)
         out.append(np.concatenate([p.wheel_angles, p.wheel_rates, p.pose, p.body_velocity,
                                    p.wheel_slip]).tolist())
+    # tall vehicles turning and speeding up (the loads solved with the friction)
+    for mu, h, eps in [(1.0, 5.0, 0.01), (1.5, 3.0, 1e-6)]:
+        p = TractionPlant(VehicleParams(), friction=mu, cog_height=h, creep_speed=eps)
+        for k in range(150):
+            s = 1.0 if (k // 40) % 2 == 0 else -1.0
+            p.step(s * np.array([-8.0, 8.0, -8.0, 8.0]) + 0.3 + 0.004 * k, 1e-3)
+        out.append(np.concatenate([p.wheel_angles, p.wheel_rates, p.pose, p.body_velocity,
+                                   p.wheel_slip, p.loads]).tolist())
     print(json.dumps(out))
     """
 )
@@ -313,7 +326,7 @@ BACKEND_CODE = textwrap.dedent(
 
 @pytest.mark.skipif(not COMPILED, reason="numba not available: only the Python backend runs")
 def test_the_python_backend_computes_what_the_kernels_compute() -> None:
-    def run(backend: str) -> np.ndarray:
+    def run(backend: str) -> list[np.ndarray]:
         env = {**os.environ, "MECANUM_BACKEND": backend}
         res = subprocess.run(
             [sys.executable, "-c", BACKEND_CODE],
@@ -323,8 +336,182 @@ def test_the_python_backend_computes_what_the_kernels_compute() -> None:
             check=True,
             timeout=300,
         )
-        return np.array(json.loads(res.stdout))
+        return [np.array(row) for row in json.loads(res.stdout)]
 
     compiled, python = run("numba"), run("python")
-    assert np.all(np.isfinite(compiled))
-    np.testing.assert_allclose(python, compiled, rtol=1e-9, atol=1e-12)
+    for c, p in zip(compiled, python, strict=True):
+        assert np.all(np.isfinite(c))
+        np.testing.assert_allclose(p, c, rtol=1e-9, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- tall vehicles
+#
+# The loads are solved together with the friction in each sub-step (the centre of pressure
+# a fixed point of its own acceleration): nothing lags, so a tall vehicle on a grippy floor
+# runs wherever physics lets it. The lagged scheme (loads from the previous sub-step's
+# acceleration, a loop gain of up to mu*h*(1/L + 1/l)/sqrt(2)) stopped the benchmark's
+# turn at h = 5 m, mu = 0.3 and 1 with a tip that statics rules out.
+
+TALL = list(itertools.product((1.0, 3.0, 5.0), (0.3, 1.0, 1.5), (1e-6, 0.01)))
+TALL_DURATION = 11.0
+"""Seconds of the benchmark each tall vehicle runs: the line, then the arc of 1 m radius
+from 6 s to 9.9 s, entered and left with a step of the yaw rate (0.4 rad/s: the yaw couple
+that made the lagged loads oscillate)."""
+
+
+def _benchmark_run(plant: dict, duration: float | None):
+    timing = {} if duration is None else {"timing": {"duration": duration}}
+    return simulate(
+        from_dict(
+            {
+                "trajectory": {"kind": "benchmark"},
+                "estimator": {"kind": "oracle"},
+                "plant": plant,
+                **timing,
+            }
+        )
+    )
+
+
+def _body_frame_acceleration(t, x, y, theta) -> np.ndarray:
+    """(a_x, a_y) (n - 2, 2), m/s², in the body frame: second differences of the world
+    position rotated by the heading (the body frame's v' - omega x v)."""
+    dt = t[1] - t[0]
+    ax = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / dt**2
+    ay = (y[2:] - 2.0 * y[1:-1] + y[:-2]) / dt**2
+    c, s = np.cos(theta[1:-1]), np.sin(theta[1:-1])
+    return np.column_stack([c * ax + s * ay, -s * ax + c * ay])
+
+
+def _tip_ratio(acc: np.ndarray, h: float) -> float:
+    """The largest |centre of pressure| the body accelerations ``acc`` ask of a centre of
+    gravity h high: max(h*|a_x|/(g*L), h*|a_y|/(g*l)); above 1 the vehicle tips."""
+    return float(
+        max(
+            np.max(np.abs(acc[:, 0])) * h / (GRAVITY * V.half_wheelbase),
+            np.max(np.abs(acc[:, 1])) * h / (GRAVITY * V.half_track),
+        )
+    )
+
+
+@pytest.fixture(scope="module")
+def benchmark_tip_accel() -> np.ndarray:
+    """The benchmark reference's body-frame acceleration (1 ms second differences of the
+    trajectory itself, not of any plant)."""
+    from mecanum import trajectory
+
+    t = np.arange(0.0, TALL_DURATION, 1e-3)
+    r, _ = trajectory.benchmark().sample(t)
+    return _body_frame_acceleration(t, r[:, 0], r[:, 1], r[:, 2])
+
+
+@pytest.mark.parametrize(("cog_height", "friction", "creep_speed"), TALL, ids=lambda v: f"{v:g}")
+def test_a_tall_vehicle_runs_the_benchmark_turn_without_a_spurious_tip(
+    benchmark_tip_accel, cog_height: float, friction: float, creep_speed: float
+) -> None:
+    # statics, independently of the plant: the reference asks at most this much of the
+    # centre of pressure (the loop's feedback adds little), so no run may tip
+    need = _tip_ratio(benchmark_tip_accel, cog_height)
+    assert need < 0.8
+    plant = {
+        "kind": "traction",
+        "friction": friction,
+        "cog_height": cog_height,
+        "creep_speed": creep_speed,
+    }
+    r = _benchmark_run(plant, TALL_DURATION)  # SimulationDiverged (a tip) fails the test
+    assert r.metrics["duration_s"] == pytest.approx(TALL_DURATION)
+    cols = [r.column(c) for c in ("t", "x_true", "y_true", "theta_true")]
+    assert all(np.all(np.isfinite(c)) for c in cols)
+    # what the run did stays as far inside the wheels as the reference asks (within 10 %
+    # of the wheelbase: the loop's corrections), and it tracks as a rigid floor allows
+    assert _tip_ratio(_body_frame_acceleration(*cols), cog_height) <= need + 0.1
+    assert r.metrics["tracking_position_max_m"] < 0.02
+
+
+def _load_tolerance(friction: float, cog_height: float) -> float:
+    """The load solve's documented tolerance on the centre of pressure (docs/plants.md):
+    1e-6*(1 + 2*mu*h/min(L, l))."""
+    return 1e-6 * (1.0 + 2.0 * friction * cog_height / min(V.half_wheelbase, V.half_track))
+
+
+def _turn_torques(k: int, n: int, couple: float, drive: float) -> np.ndarray:
+    """A yaw couple (N·m per wheel) reversed every ``n`` steps over a forward drive, N·m."""
+    s = 1.0 if (k // n) % 2 == 0 else -1.0
+    return s * couple * np.array([-1.0, 1.0, -1.0, 1.0]) + drive
+
+
+@pytest.mark.parametrize(
+    ("cog_height", "friction", "couple", "drive"),
+    [(1.0, 1.0, 8.0, 1.0), (3.0, 0.3, 4.0, 0.3), (5.0, 0.3, 2.0, 0.2)],
+)
+def test_the_loads_are_the_statics_of_the_steps_own_acceleration(
+    cog_height: float, friction: float, couple: float, drive: float
+) -> None:
+    """With one sub-step per period (250 µs), the step's acceleration is the backward-Euler
+    difference of the twist, a = (V - V0)/T - omega0 x v0 (body frame); the loads must be
+    that acceleration's statics: Σ N_i = m*g, Σ N_i*x_i = -m*h*a_x, Σ N_i*y_i = -m*h*a_y.
+    The lagged scheme's loads missed by the change of a over one sub-step (2-6 % of m*g*L
+    in these runs)."""
+    period = 250e-6
+    p = TractionPlant(V, friction=friction, cog_height=cog_height, period_s=period)
+    assert p.substeps == 1
+    xy = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * [V.half_wheelbase, V.half_track]
+    mg = V.mass * GRAVITY
+    worst = 0.0
+    for k in range(800):
+        v0 = p.body_velocity
+        p.step(_turn_torques(k, 80, couple, drive), period)
+        v1 = p.body_velocity
+        ax = (v1[0] - v0[0]) / period - v0[2] * v0[1]
+        ay = (v1[1] - v0[1]) / period + v0[2] * v0[0]
+        n = p.loads
+        assert np.all(n >= 0.0)
+        assert n.sum() == pytest.approx(mg, rel=1e-12)
+        worst = max(
+            worst,
+            abs(n @ xy[:, 0] + V.mass * cog_height * ax) / (mg * V.half_wheelbase),
+            abs(n @ xy[:, 1] + V.mass * cog_height * ay) / (mg * V.half_track),
+        )
+    assert abs(p.body_velocity[2]) > 0.01  # it turned
+    # the load solve's tolerance (the friction forces' 1e-6 of mu*N_i carried to the centre
+    # of pressure), and round-off of the finite differences
+    assert worst < _load_tolerance(friction, cog_height) + 1e-9
+
+
+def test_a_tall_vehicles_loads_follow_the_turn_without_oscillating() -> None:
+    """h = 5 m, mu = 1 (the lagged scheme's failure case) under the deployable controller
+    through the benchmark's arc (5.5-11 s): the loads' total variation stays
+    within a small multiple of that of the reference's statics (N_i from the reference's
+    own body acceleration, computed here), where an oscillation from sub-step to sub-step
+    would add about m*g per millisecond."""
+    from mecanum import trajectory
+    from mecanum.control.controller import Controller
+
+    h = 5.0
+    plant = TractionPlant(V, friction=1.0, cog_height=h, creep_speed=0.01)
+    ctl = Controller(V, estimator="oracle")
+    t = np.arange(0.0, TALL_DURATION, T)
+    r, rd = trajectory.benchmark().sample(t)
+    loads = np.empty((t.size, 4))
+    for i in range(t.size):
+        tau = ctl.tick(plant.wheel_angles, plant.wheel_rates, r[i], rd[i], pose=plant.pose)
+        plant.step(tau, T)
+        loads[i] = plant.loads
+    turn = t >= 5.5
+    seconds = t[turn][-1] - t[turn][0]
+    tv = np.abs(np.diff(loads[turn], axis=0)).sum() / seconds  # N/s
+    # the reference's statics: N_i = m*g*(1 + sgn(x_i)*xi + sgn(y_i)*eta)/4 (never a wheel
+    # lifted here: |xi| + |eta| < 1 is checked)
+    acc = _body_frame_acceleration(t, r[:, 0], r[:, 1], r[:, 2])[turn[1:-1]]
+    xi = -h * acc[:, 0] / (GRAVITY * V.half_wheelbase)
+    eta = -h * acc[:, 1] / (GRAVITY * V.half_track)
+    assert np.max(np.abs(xi) + np.abs(eta)) < 1.0
+    sx, sy = np.array([1, 1, -1, -1]), np.array([1, -1, 1, -1])
+    ref = V.mass * GRAVITY * (1.0 + np.outer(xi, sx) + np.outer(eta, sy)) / 4.0
+    tv_ref = np.abs(np.diff(ref, axis=0)).sum() / seconds
+    assert tv_ref > 10.0  # the turn moves the loads
+    print(f"loads' total variation {tv:.1f} N/s, the reference's statics {tv_ref:.1f} N/s")
+    assert tv < 5.0 * tv_ref
+    assert np.all(np.isfinite(loads)) and not plant.tipped
+    assert plant.load_residual <= _load_tolerance(1.0, h)
