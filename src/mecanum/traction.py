@@ -556,14 +556,14 @@ def traction_step(plant, tau, locked):
     − h·cᵀ·V + h·Σ_i μ·N_i·√(u_i² + ε²), M_c = diag(m, m, J_z), c = m·(ω⁰·v_y⁰, −ω⁰·v_x⁰, 0)
     the Coriolis force (∇Φ is the backward-Euler residual: −F_i is the derivative of
     μ·N_i·√(u_i² + ε²)), found by :func:`_friction_solve`. The loads are those of the step's
-    own end acceleration (:func:`wheel_loads`), found by :func:`_solve_loads` (with h = 0
-    they are m·g/4 and one friction solve is the step). The vehicle tips over when that
-    acceleration's centre of pressure lies outside the wheels (the loads then at their
-    edge): ``tipped`` is set, the wheel
-    state, pose, twist and slip turn NaN (later calls return at once) and ``accel`` holds
-    the acceleration that tipped it. Then θ_i and the pose advance by h times the mean of
-    the start and end rates (the pose by the SE(2) map). ``load_residual`` is the largest
-    residual |G|_∞ of the step's loads (:func:`_solve_loads`; 0 with h = 0)."""
+    own end acceleration (:func:`wheel_loads`), found by :func:`_solve_loads` (with
+    ``cog_height`` 0 they are m·g/4 and one friction solve is the step). The vehicle tips
+    over when that acceleration's centre of pressure lies outside the wheels (the loads
+    then at their edge): ``tipped`` is set, the wheel state, pose, twist and slip turn NaN
+    (later calls return at once) and ``accel`` holds the acceleration that tipped it.
+    Otherwise θ_i and the pose advance by h times the mean of the start and end rates (the
+    pose by the SE(2) map). ``load_residual`` is the largest
+    residual |G|_∞ of the step's loads (:func:`_solve_loads`; 0 with ``cog_height`` 0)."""
     cfg = plant.cfg[0]
     st = plant.state[0]
     q, twist, accel, work = st.q, st.twist, st.accel, st.work
@@ -669,7 +669,8 @@ class TractionPlant:
     @property
     def load_residual(self) -> float:
         """How far the last step's loads were from its own acceleration's (the largest
-        |G|_∞ of the load solve, centre of pressure in units of L and l; 0 at h = 0)."""
+        |G|_∞ of the load solve, centre of pressure in units of L and l; 0 at
+        ``cog_height`` 0)."""
         return float(self._st["load_residual"])
 
     @property
