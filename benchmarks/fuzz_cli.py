@@ -135,13 +135,67 @@ BROKEN = {  # scenario files that must be refused
 }
 
 
+LOGS = ("drive.csv", "drive.wpilog", "nofix.csv")
+"""Valid drive logs (``replay`` and ``calibrate``), written by :func:`make_fixtures`."""
+BROKEN_LOGS = ("cut.wpilog", "nan.csv", "drive.txt")
+"""Drive logs that must be refused: truncated, a NaN reading, an unknown suffix."""
+_MAP = '[entries]\nwheel_positions = "/Drive/WheelPositions"\n[vehicle]\nwheel_radius = 0.1\n'
+
+
+def _drive(fixes: bool):
+    """A 3 s drive forward and sideways at 50 Hz, a fix every 0.5 s (or none)."""
+    import numpy as np
+
+    from mecanum.kinematics import jacobian
+    from mecanum.logs import DriveLog
+    from mecanum.params import VehicleParams
+
+    v = VehicleParams()
+    t = np.arange(1, 151) * 0.02
+    twist = np.column_stack([0.3 + 0 * t, 0.1 * np.sin(t), 0.05 + 0 * t])
+    rim = np.cumsum(twist @ (v.wheel_radius * jacobian(v)).T * 0.02 / v.wheel_radius, axis=0)
+    pose = np.zeros((t.size, 3))
+    pose[:, 2] = np.cumsum(twist[:, 2]) * 0.02
+    pose[:, 0] = (
+        np.cumsum(np.cos(pose[:, 2]) * twist[:, 0] - np.sin(pose[:, 2]) * twist[:, 1]) * 0.02
+    )
+    pose[:, 1] = (
+        np.cumsum(np.sin(pose[:, 2]) * twist[:, 0] + np.cos(pose[:, 2]) * twist[:, 1]) * 0.02
+    )
+    k = np.arange(24, t.size, 25) if fixes else np.zeros(0, dtype=int)
+    return DriveLog(
+        t=t,
+        wheel_positions=rim,
+        fix_arrival=t[k] + 0.01,
+        fix_capture=t[k],
+        fix_pose=pose[k],
+        fix_std=np.tile([0.01, 0.01, 0.01], (k.size, 1)),
+        vehicle=v,
+    )
+
+
 def make_fixtures(fix: Path) -> None:
-    """The scenario files and odd paths of the cases, in ``fix`` (made anew)."""
+    """The scenario files, drive logs and odd paths of the cases, in ``fix`` (made anew)."""
+    from mecanum.errors import MecanumError
+    from mecanum.logs import csvlog, wpilog
+
     unfreeze(fix)
     shutil.rmtree(fix, ignore_errors=True)
     fix.mkdir(parents=True)
     for name, text in {**SCENARIOS, **BROKEN}.items():
         (fix / name).write_text(text, encoding="utf-8")
+    drive = _drive(fixes=True)
+    csvlog.write(fix / "drive.csv", drive)
+    csvlog.write(fix / "nofix.csv", _drive(fixes=False))
+    (fix / "drive.txt").write_text("t,fl\n")
+    with contextlib.suppress(ImportError, MecanumError):  # without robotpy-wpiutil
+        wpilog.write(fix / "drive.wpilog", drive)
+        data = (fix / "drive.wpilog").read_bytes()
+        (fix / "cut.wpilog").write_bytes(data[: len(data) // 2 + 3])
+    text = (fix / "drive.csv").read_text().splitlines()
+    text[5] = ",".join(["nan", *text[5].split(",")[1:]])
+    (fix / "nan.csv").write_text("\n".join(text) + "\n")
+    (fix / "map.toml").write_text(_MAP)
     (fix / "latin1.toml").write_bytes(b'name = "caf\xe9"\n')
     (fix / "binary.toml").write_bytes(bytes(range(256)))
     (fix / "adir.toml").mkdir()
@@ -356,6 +410,12 @@ def good_value(cmd: str, opt: Opt, rng: random.Random) -> str:
         return f"{RUN}/out"
     if d == "gif":
         return f"{RUN}/anim.gif"
+    if d == "cal_out":
+        return f"{RUN}/cal.json"
+    if d == "map":
+        return f"{FIX}/map.toml"
+    if d == "vehicle":
+        return f"{FIX}/tiny.toml"
     table: dict[str, list[str]] = {
         "period": ["0.001", "0.002", "0.01"],
         "param": ["rectification.lowpass_time_constant=0.5,2"],
@@ -386,8 +446,15 @@ def good_value(cmd: str, opt: Opt, rng: random.Random) -> str:
 
 
 def scenario_path(cmd: str, rng: random.Random) -> str:
+    if cmd in LOG_COMMANDS:
+        return f"{FIX}/{rng.choice(LOGS)}"
     names = TUNABLE if cmd == "tune" else tuple(SCENARIOS)
     return f"{FIX}/{rng.choice(names)}"
+
+
+FILE_OUT_DESTS = ("gif", "cal_out")
+"""Options naming an output file (the others name a directory)."""
+OUT_DESTS = ("out", *FILE_OUT_DESTS)
 
 
 def bad_path(rng: random.Random, is_file: bool) -> str:
@@ -419,9 +486,18 @@ def bad_path(rng: random.Random, is_file: bool) -> str:
     )
 
 
-def bad_scenario(rng: random.Random) -> str:
+LOG_COMMANDS = ("replay", "calibrate")
+"""Commands whose positional is a drive log, not a scenario file."""
+
+
+def bad_scenario(rng: random.Random, cmd: str = "") -> str:
+    """An input file that must be refused: a scenario file, or for ``replay`` and
+    ``calibrate`` a drive log (a scenario file among them)."""
+    logs = [f"{FIX}/tiny.toml"] if cmd in LOG_COMMANDS else []
     return rng.choice(
         [
+            *logs,
+            *(f"{FIX}/{name}" for name in BROKEN_LOGS),
             f"{FIX}/missing.toml",
             f"{FIX}/adir.toml",
             f"{FIX}/afile",
@@ -537,7 +613,7 @@ def mutate(rng: random.Random, cmd: str, opts: Sequence[Opt], items: list[Item],
         items.append(Item(o, [value], rng.choice(o.strings)))
 
     if op == "number":
-        it = _pick(rng, items, lambda i: _valued(i) and i.opt.dest not in ("out", "gif"))
+        it = _pick(rng, items, lambda i: _valued(i) and i.opt.dest not in OUT_DESTS)
         if it is None:
             return mutate(rng, cmd, opts, items, "unknown")
         num = rng.choice(NUMBERS)
@@ -585,14 +661,15 @@ def mutate(rng: random.Random, cmd: str, opts: Sequence[Opt], items: list[Item],
                     add("over", "vision.period=" + ",".join(["0.1"] * 1001))
         return op
     if op == "path":
-        it = _pick(rng, items, lambda i: i.opt is not None and i.opt.dest in ("out", "gif"))
+        it = _pick(rng, items, lambda i: i.opt is not None and i.opt.dest in OUT_DESTS)
         if it is None:
-            if "out" in by_dest or "gif" in by_dest:
-                d = "out" if "out" in by_dest else "gif"
-                add(d, bad_path(rng, d == "gif"))
+            present = [d for d in OUT_DESTS if d in by_dest]
+            if present:
+                d = present[0]
+                add(d, bad_path(rng, d in FILE_OUT_DESTS))
                 return op
             return mutate(rng, cmd, opts, items, "scenario")
-        it.words = [bad_path(rng, it.opt is not None and it.opt.dest == "gif")]
+        it.words = [bad_path(rng, it.opt is not None and it.opt.dest in FILE_OUT_DESTS)]
         return op
     if op == "scenario":
         it = _pick(rng, items, lambda i: i.opt is not None and i.opt.kind == "positional")
@@ -600,12 +677,12 @@ def mutate(rng: random.Random, cmd: str, opts: Sequence[Opt], items: list[Item],
             pos = [o for o in opts if o.kind == "positional"]
             if not pos:
                 return mutate(rng, cmd, opts, items, "unknown")
-            items.insert(0, Item(pos[0], [bad_scenario(rng)]))
+            items.insert(0, Item(pos[0], [bad_scenario(rng, cmd)]))
             return op
         if rng.random() < 0.2 and it.opt is not None and it.opt.nargs in ("*", "+"):
-            items.append(Item(it.opt, [bad_scenario(rng)]))  # a second file, broken
+            items.append(Item(it.opt, [bad_scenario(rng, cmd)]))  # a second file, broken
         else:
-            it.words = [bad_scenario(rng)]
+            it.words = [bad_scenario(rng, cmd)]
         return op
     if op == "unknown":
         word = rng.choice(UNKNOWN)

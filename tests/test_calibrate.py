@@ -394,3 +394,31 @@ def test_the_dropin_starts_from_a_fitted_file(tmp_path) -> None:
         np.testing.assert_allclose(st["P"][3:7, 3:7], want, rtol=1e-9, atol=1e-30)
     with pytest.raises(MecanumError, match="no such calibration file"):
         est.load_calibration(tmp_path / "missing.json")
+
+
+def test_a_simulated_log_end_to_end(tmp_path, capsys) -> None:
+    """``mecanum simulate --wpilog`` then ``mecanum calibrate run.wpilog``: the fitted kappa
+    are the scenario's 1 - s (uneven slip: 0.05, 0.08, 0.03, 0.06) within 0.01, each 95 %
+    interval around its value and the truth, and the file loads as a calibration."""
+    pytest.importorskip("wpiutil")
+    from mecanum import cli
+
+    scen = tmp_path / "drive.toml"
+    scen.write_text(
+        'name = "drive"\n[timing]\nduration = 30.0\n[trajectory]\nkind = "benchmark"\n'
+        '[slip]\nkind = "uneven"\n[vision]\nperiod = 0.5\nlatency = 0.05\nnoise_xy = 0.01\n'
+        'noise_heading = 0.005\nseed = 7777\n[estimator]\nkind = "odometry"\n'
+    )
+    run = tmp_path / "run"
+    assert cli.main(["-q", "simulate", str(scen), "--out", str(run), "--wpilog"]) == 0
+    out = tmp_path / "cal.json"
+    assert cli.main(["calibrate", str(run / "run.wpilog"), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "kappa_1" in printed and "wrote" in printed
+    cal = calibration.load(out)
+    truth = np.array([0.95, 0.92, 0.97, 0.94])
+    assert np.abs(np.array(cal.kappa) - truth).max() < 0.01, cal.kappa
+    for i, k in enumerate(cal.kappa):
+        lo, hi = cal.ci95[f"kappa_{i + 1}"]
+        assert lo < k < hi and hi - lo < 0.02
+        assert lo < truth[i] < hi  # this seed's; the coverage rate is tested above

@@ -397,19 +397,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         from . import scenario
 
         vehicle = scenario.load(args.vehicle).vehicle
-    try:
-        logs = importlib.import_module("mecanum.logs")
-        read = logs.read
-    except (ImportError, AttributeError) as exc:
-        raise _CommandUnavailable(
-            "the 'calibrate' command is not available (this installation has no log reader, "
-            "mecanum.logs.read)"
-        ) from exc
+    from .logs import read
+
     log = read(args.log, mapping=args.map)
-    _progress(f"calibrate: {log.duration:.1f} s of odometry, {log.fix_capture.size} fixes")
     result = calibrate.fit(log, vehicle)
     cal = calibrate.to_calibration(result, source=str(args.log))
     calibration.save(cal, out)
+    print(f"log         {args.log}: {log.duration:.1f} s of odometry, {log.fix_capture.size} fixes")
     print(calibrate.table(result))
     print(f"wrote       {text}")
     return EXIT_OK
