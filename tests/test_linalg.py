@@ -32,8 +32,6 @@ def _cases():
                 "x": RNG.normal(size=n).tolist(),
                 "i": int(RNG.integers(0, n)),
                 "a": float(RNG.uniform(0.5, 1.0)),
-                "b": RNG.normal(size=(3, 4)).tolist(),
-                "v": RNG.normal(size=4).tolist(),
             }
         )
     return out
@@ -54,13 +52,10 @@ def _run(lin, case) -> dict[str, list]:
     lin.add_gain(x, gain, np.array(case["nu"]), n)
     ps = p.copy()
     lin.scale_row_col(ps, case["i"], case["a"])
-    out = np.zeros((3, 4))
-    lin.scale_cols(np.array(case["b"]), np.array(case["v"]), out)
     return {
         "joseph": pj.tolist(),
         "add_gain": x.tolist(),
         "scale_row_col": ps.tolist(),
-        "scale_cols": out.tolist(),
     }
 
 
@@ -77,7 +72,6 @@ def _expected(case) -> dict[str, np.ndarray]:
         "joseph": 0.5 * (joseph + joseph.T),
         "add_gain": np.array(case["x"]) + k @ np.array(case["nu"]),
         "scale_row_col": np.diag(d) @ p @ np.diag(d),
-        "scale_cols": np.array(case["b"]) @ np.diag(case["v"]),
     }
 
 

@@ -236,15 +236,6 @@ def joseph(p, gain, rx, ry, rh, ikh, fp):
 
 
 @njit
-def scale_cols(a, v, out):
-    """out[r, c] = a[r, c] · v[c] (a times diag(v); out must not alias a)."""
-    n, m = a.shape
-    for r in range(n):
-        for c in range(m):
-            out[r, c] = a[r, c] * v[c]
-
-
-@njit
 def scale_row_col(p, i, a):
     """Row i and column i of p times a (p[i, i] times a²): the covariance of a state
     scaled by a."""
@@ -356,7 +347,3 @@ if not COMPILED:  # the Python backend: NumPy's whole-array forms of the same op
         scaled by a."""
         p[i, :] *= a
         p[:, i] *= a
-
-    def scale_cols(a, v, out):
-        """out[r, c] = a[r, c] · v[c] (a times diag(v); out must not alias a)."""
-        np.multiply(a, v[: a.shape[1]], out=out[: a.shape[0], : a.shape[1]])

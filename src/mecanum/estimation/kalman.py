@@ -121,7 +121,6 @@ from .._linalg import (
     matmul_identity_below,
     minus_outer,
     put_flat,
-    scale_cols,
     scale_row_col,
     set_identity,
     symmetrize,
@@ -518,19 +517,17 @@ def _predict(cfg, jp_r, x, p, d, f, fp, g, kbar):
     if full:
         f[0, LAT] = -sm * dy0
         f[1, LAT] = cm * dy0
-    # B = Rot(th_mid)·diag(1, lambda, 1)·R_w J^+ (3 x 4): the world pose's change per radian
-    # of each wheel (rot and b in fp, scratch until F P is formed below)
-    rot = fp[:3, :3]
-    b = fp[3:6, :4]
-    set_identity(rot, 3)
-    rot[0, 0] = cm
-    rot[0, 1] = -sm * lam
-    rot[1, 0] = sm
-    rot[1, 1] = cm * lam
-    matmul(rot, jp_r, b)
-    if full:
-        scale_cols(b, d, f[:3, 3:7])  # dF/dkappa: B·diag(d)
-    scale_cols(b, x[3:7], g[:3])  # the travel noise's input: B·diag(kappa)
+    for c in range(4):
+        dc = d[c]
+        bx = cm * jp_r[0, c] - sm * lam * jp_r[1, c]
+        by = sm * jp_r[0, c] + cm * lam * jp_r[1, c]
+        if full:
+            f[0, 3 + c] = bx * dc
+            f[1, 3 + c] = by * dc
+            f[2, 3 + c] = jp_r[2, c] * dc
+        g[0, c] = bx * x[3 + c]
+        g[1, c] = by * x[3 + c]
+        g[2, c] = jp_r[2, c] * x[3 + c]
     # P <- F P Fᵀ; F differs from the identity in the pose rows only
     matmul_identity_below(fn, p, fpn, 3)
     matmul_bt_identity_below(fpn, fn, p, 3)
