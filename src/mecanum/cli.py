@@ -371,6 +371,26 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from . import replay
+
+    names = None
+    if args.estimator is not None:
+        names = [n.strip() for n in args.estimator.split(",") if n.strip()]
+        if not names:
+            raise MecanumError(f"--estimator: expected one or more names, got {args.estimator!r}")
+    result, lines = replay.run(args.log, args.out, args.map, names, args.vehicle)
+    for line in lines:
+        print(fit_line(f"mecanum: replay: {line}"), file=sys.stderr)
+    for name, r in result.runs.items():
+        m = r.metrics
+        rms = m["fix_prediction_rms_m"]
+        score = "no fix scored" if rms is None else f"fix prediction RMS {rms * 1e3:.2f} mm"
+        print(f"{name}: {score} ({m['fixes_scored']} fixes)")
+    print(f"replay: {Path(args.out) / replay.MD_NAME}")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -580,6 +600,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="most frames (300)")
     p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser(
+        "replay",
+        help="run every estimator offline over a drive log; score each on the fixes it predicts",
+        description="Replay a drive log (.wpilog or .csv; --map names its entries) through "
+        "every estimator, each fed what the robot program was, and score each fix against "
+        "the estimate before the fix was fed (with truth in the log, the estimate's error "
+        "too). Writes replay.csv, replay.md, fix_error.png and estimates.wpilog into DIR "
+        "(whole, or not at all). docs/logs.md#replay.",
+    )
+    p.add_argument("log", metavar="LOG", help="the drive log: .wpilog or .csv")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--map", metavar="MAP.toml", default=None, help="entry names of the log")
+    p.add_argument(
+        "--estimator",
+        metavar="E,...",
+        default=None,
+        help="estimators to run, comma-separated: registry names (odometry, both, kalman, "
+        "...), dropin, wpilib (default: odometry, symptomatic, preventive-per-wheel, both, "
+        "kalman, dropin, wpilib)",
+    )
+    p.add_argument(
+        "--vehicle",
+        metavar="SCENARIO.toml",
+        default=None,
+        help="take the vehicle geometry from this scenario (default: the log's)",
+    )
+    p.set_defaults(func=_cmd_replay)
     _quiet_everywhere(sub)
     return parser
 

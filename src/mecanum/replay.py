@@ -75,7 +75,6 @@ import numpy as np
 from . import _checks
 from .errors import MecanumError
 from .estimation import registry
-from .estimation.kalman import Kalman
 from .estimation.family import (
     _kernels,
     estimator_encoder,
@@ -83,12 +82,12 @@ from .estimation.family import (
     estimator_fix,
     make_estimator,
 )
+from .estimation.kalman import Kalman
 from .geometry import wrap_angle
 from .kinematics import jacobian_pinv
 from .layout import FIX_SIZE, put_fix, record_dict
 from .logs.drive import DriveLog
 from .params import (
-    KALMAN_FIX_SIGMA_MIN,
     KalmanParams,
     RectificationParams,
     TimingParams,
@@ -764,3 +763,189 @@ def _metrics(err, nis, drive: DriveLog, t, traj, counters) -> dict:
     for key in ("fixes_used", "fixes_rejected", "late_fixes"):
         m[key] = int(counters.get(key, 0))
     return m
+
+
+# --------------------------------------------------------------------------- outputs
+
+CSV_NAME = "replay.csv"
+MD_NAME = "replay.md"
+FIGURE_NAME = "fix_error.png"
+WPILOG_NAME = "estimates.wpilog"
+
+
+def csv_text(result: ReplayResult) -> str:
+    """``replay.csv``: one row per estimator, ``estimator`` first, then :data:`METRIC_NAMES`
+    (empty where a metric is not defined for that estimator or log)."""
+    from .report.tables import rows_to_csv
+
+    header = ["estimator", *METRIC_NAMES]
+    rows = [
+        [r["estimator"], *("" if r[k] is None else r[k] for k in METRIC_NAMES)]
+        for r in result.rows()
+    ]
+    return rows_to_csv(header, rows)
+
+
+def _mm(v) -> object:
+    return "" if v is None else float(v) * 1e3
+
+
+def _deg(v) -> object:
+    return "" if v is None else math.degrees(float(v))
+
+
+def markdown(result: ReplayResult, log_name: str = "", figure: bool = True) -> str:
+    """``replay.md``: what was replayed on what, the table (mm and degrees) and the notes."""
+    from .report.tables import markdown_table
+
+    d = result.drive
+    med, lo, hi = result.period
+    lines = [
+        f"# Replay of {log_name or d.source or 'a drive log'}",
+        "",
+        f"- odometry: {d.t.shape[0]} samples over {d.duration:.3f} s, every {med * 1e3:.2f} ms "
+        f"(median; {lo * 1e3:.2f} to {hi * 1e3:.2f} ms), fed at their logged times",
+        f"- fixes: {d.fix_arrival.shape[0]}"
+        + ("" if d.fix_std is None or not np.isfinite(d.fix_std).any() else ", with std devs"),
+        f"- truth: {'yes (a simulated log)' if d.has_truth else 'no'}; gyro: "
+        + ("yes (dropin, wpilib)" if d.gyro is not None else "no (wpilib: the wheels' heading)"),
+        f"- vehicle: R_w {result.vehicle.wheel_radius:g} m, L {result.vehicle.half_wheelbase:g} m, "
+        f"l {result.vehicle.half_track:g} m",
+        f"- start: {result.start:.3f} s, at {result.anchor}",
+        "",
+    ]
+    header = [
+        "estimator",
+        "fixes scored",
+        "fix prediction RMS (mm)",
+        "max (mm)",
+        "heading RMS (deg)",
+        "NIS mean (3 expected)",
+        "NIS consistent",
+    ]
+    truth = d.has_truth
+    if truth:
+        header += ["estimate RMS vs truth (mm)", "final (mm)", "heading RMS (deg)"]
+    header += ["used", "rejected", "late", "wall (s)"]
+    rows = []
+    for name, r in result.runs.items():
+        m = r.metrics
+        nc = m["nis_consistent"]
+        row = [
+            name,
+            m["fixes_scored"],
+            _mm(m["fix_prediction_rms_m"]),
+            _mm(m["fix_prediction_max_m"]),
+            _deg(m["fix_prediction_heading_rms_rad"]),
+            "" if m["nis_mean"] is None else m["nis_mean"],
+            "" if nc is None else ("yes" if nc else "no"),
+        ]
+        if truth:
+            row += [
+                _mm(m["estimation_position_rms_m"]),
+                _mm(m["estimation_position_final_m"]),
+                _deg(m["estimation_heading_rms_rad"]),
+            ]
+        row += [m["fixes_used"], m["fixes_rejected"], m["late_fixes"], r.wall_s]
+        rows.append(row)
+    lines += [markdown_table(header, rows), ""]
+    lines += [
+        "Fix prediction: each fix against the estimate at its capture time from everything "
+        "the estimator was fed before the fix (docs/logs.md#replay).",
+        "",
+    ]
+    if figure:
+        lines += [f"![fix prediction error of every estimator over time]({FIGURE_NAME})", ""]
+    if result.notes:
+        lines += ["Notes:", "", *(f"- {n}" for n in result.notes), ""]
+    return "\n".join(lines)
+
+
+def figure_png(result: ReplayResult, path) -> None:
+    """``fix_error.png``: every estimator's fix prediction error (position, mm) over the
+    fixes' capture times (matplotlib, ``mecanum[plots]``)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 4.5), dpi=110)
+    ax = fig.add_subplot()
+    for name, r in result.runs.items():
+        if r.fix_time.size:
+            e = 1e3 * np.hypot(r.fix_error[:, 0], r.fix_error[:, 1])
+            ax.plot(r.fix_time, e, marker=".", label=name)
+    ax.set_xlabel("fix capture time (s, log clock)")
+    ax.set_ylabel("fix prediction error (mm)")
+    ax.set_title("each fix against the estimate before it was fed")
+    ax.grid(True, alpha=0.3)
+    if any(r.fix_time.size for r in result.runs.values()):
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no fix scored", ha="center", va="center", transform=ax.transAxes)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def write_outputs(result: ReplayResult, out_dir, log_name: str = "") -> list[str]:
+    """Write ``replay.csv``, ``replay.md``, ``fix_error.png`` (where matplotlib is
+    installed) and ``estimates.wpilog`` (through ``mecanum.logs.wpilog.write``) into the
+    existing directory ``out_dir``; returns one line for each file not written and why."""
+    from pathlib import Path
+
+    from .output import write_text
+
+    out = Path(out_dir)
+    missing: list[str] = []
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        missing.append(
+            f"{FIGURE_NAME} not written: it needs matplotlib: pip install 'mecanum[plots]'"
+        )
+    else:
+        figure_png(result, out / FIGURE_NAME)
+    try:
+        from .logs import wpilog
+    except ImportError:
+        missing.append(
+            f"{WPILOG_NAME} not written: mecanum.logs.wpilog is not in this installation"
+        )
+    else:
+        wpilog.write(out / WPILOG_NAME, result.drive, estimates=result.estimates())
+    write_text(out / CSV_NAME, csv_text(result))
+    write_text(
+        out / MD_NAME,
+        markdown(result, log_name, figure=not any(m.startswith(FIGURE_NAME) for m in missing)),
+    )
+    return missing
+
+
+def run(
+    log,
+    out_dir,
+    mapping=None,
+    estimators: list[str] | tuple[str, ...] | None = None,
+    vehicle_file=None,
+) -> tuple[ReplayResult, list[str]]:
+    """``mecanum replay``: read ``log`` (.wpilog or .csv, ``mapping`` a mapping TOML) with
+    :func:`mecanum.logs.read`, the vehicle from ``vehicle_file`` (a scenario) or the log,
+    replay and write the outputs into ``out_dir`` whole (:func:`mecanum.output.building`).
+    Returns the result and the lines of what was not written or not scored."""
+    from . import output
+
+    output.check_out_dir(out_dir, "--out")
+    if estimators is not None:
+        estimators = check_estimators(list(estimators), None, "--estimator")
+    vehicle = None
+    if vehicle_file is not None:
+        from . import scenario
+
+        vehicle = scenario.load(vehicle_file).vehicle
+    from . import logs
+
+    reader = getattr(logs, "read", None)
+    if reader is None:
+        raise MecanumError("LOG: mecanum.logs.read is not in this installation (no log reader)")
+    drive = reader(log, mapping)
+    result = replay(drive, estimators, vehicle)
+    with output.building(out_dir, "--out") as tmp:
+        missing = write_outputs(result, tmp, log_name=str(log))
+    return result, [*result.notes, *missing]
