@@ -324,6 +324,7 @@ def fake_reader(monkeypatch):
 
     drives = {"slip.wpilog": _drive(duration=10.0, noise=(0.005, 0.002), slip=(0.05,) * 4)}
     drives["nofix.csv"] = _drive(duration=5.0, fixes=False)
+    drives["notruth.wpilog"] = _drive(duration=5.0, truth=False)
 
     def read(path, mapping=None):
         name = str(path).rsplit("/", 1)[-1]
@@ -358,6 +359,7 @@ def test_cli_no_fixes_says_why(tmp_path, fake_reader, capsys):
         ["slip.wpilog", "--estimator", ","],
         ["missing.wpilog"],
         ["slip.wpilog", "--vehicle", "no-such-scenario.toml"],
+        ["notruth.wpilog", "--estimator", "oracle"],
     ],
 )
 def test_cli_bad_input(tmp_path, fake_reader, capsys, extra):

@@ -379,7 +379,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         names = [n.strip() for n in args.estimator.split(",") if n.strip()]
         if not names:
             raise MecanumError(f"--estimator: expected one or more names, got {args.estimator!r}")
-    result, lines = replay.run(args.log, args.out, args.map, names, args.vehicle)
+    result, lines = replay.run(
+        args.log, args.out, args.map, names, args.vehicle, progress=_progress
+    )
     for line in lines:
         print(fit_line(f"mecanum: replay: {line}"), file=sys.stderr)
     for name, r in result.runs.items():

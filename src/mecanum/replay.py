@@ -76,7 +76,6 @@ from . import _checks
 from .errors import MecanumError
 from .estimation import registry
 from .estimation.family import (
-    _kernels,
     estimator_encoder,
     estimator_estimate,
     estimator_fix,
@@ -294,18 +293,6 @@ class _Compiled:
         self._given = np.zeros(3)
         self._out = np.zeros(3)
         self._theta = np.zeros(4)
-        from . import _jit
-
-        enc, fix, est = _kernels(self.est)[:3]
-        z4 = s.wheels0 / v.wheel_radius
-        _jit.warm(
-            f"the {name!r} estimator's kernels",
-            [
-                (enc, (self.est, self.jp_r, 0.0, z4)),
-                (fix, (self.est, self.jp_r, self._fix)),
-                (est, (self.est, self._given, self._out)),
-            ],
-        )
 
     def encoder(self, t: float, wheels: np.ndarray, gyro: float) -> None:
         np.divide(wheels, self.radius, out=self._theta)
@@ -485,8 +472,7 @@ class _Oracle:
         self._out = np.zeros(3)
 
     def encoder(self, t: float, wheels: np.ndarray, gyro: float) -> None:
-        for j in range(3):
-            self._out[j] = np.interp(t, self.t, self.true[:, j])
+        self._out[:] = _interp_rows(self.t, self.true, t)
 
     def fix(self, capture: float, pose: np.ndarray, std: np.ndarray) -> None:
         pass
@@ -584,6 +570,7 @@ def replay(
     vehicle: VehicleParams | None = None,
     initial_pose: object = None,
     history_s: float = DEFAULT_HISTORY_S,
+    progress=None,
 ) -> ReplayResult:
     """Run every estimator of ``estimators`` (names of :data:`REPLAYABLE`; None:
     :func:`default_estimators`) over ``drive`` and score it (see the module docstring).
@@ -592,7 +579,10 @@ def replay(
     them is needed. ``initial_pose`` (3,) starts the replay at the first sample at that pose
     (every fix scored) instead of at the first fix. ``history_s`` (s): the span of samples
     each estimator keeps for late fixes (raised to twice the log's longest latency).
-    A :class:`MecanumError` names what is refused."""
+    ``progress`` (a callable taking one line, or None) is told each estimator as it starts
+    (the first replay of an installation compiles the kernels' entry points it calls: a
+    minute or more each; later ones load them from the cache). A :class:`MecanumError`
+    names what is refused."""
     if not isinstance(drive, DriveLog):
         raise MecanumError(f"drive: expected a DriveLog, got {_checks.show(drive)}")
     if vehicle is None:
@@ -647,7 +637,11 @@ def replay(
         vision_period=min(max(vision_period, 1e-3), 1e4),
         fix_std=fix_std,
     )
-    runs = {name: _run(name, setup, drive, first_fed) for name in names}
+    runs = {}
+    for name in names:
+        if progress is not None:
+            progress(f"replaying {name} over {drive.t.shape[0]} samples")
+        runs[name] = _run(name, setup, drive, first_fed)
     late = [
         k
         for k in range(first_fed, drive.fix_arrival.shape[0])
@@ -924,6 +918,7 @@ def run(
     mapping=None,
     estimators: list[str] | tuple[str, ...] | None = None,
     vehicle_file=None,
+    progress=None,
 ) -> tuple[ReplayResult, list[str]]:
     """``mecanum replay``: read ``log`` (.wpilog or .csv, ``mapping`` a mapping TOML) with
     :func:`mecanum.logs.read`, the vehicle from ``vehicle_file`` (a scenario) or the log,
@@ -945,7 +940,9 @@ def run(
     if reader is None:
         raise MecanumError("LOG: mecanum.logs.read is not in this installation (no log reader)")
     drive = reader(log, mapping)
-    result = replay(drive, estimators, vehicle)
+    if estimators is not None:  # again with the log: an oracle needs its truth
+        check_estimators(list(estimators), drive, "--estimator")
+    result = replay(drive, estimators, vehicle, progress=progress)
     with output.building(out_dir, "--out") as tmp:
         missing = write_outputs(result, tmp, log_name=str(log))
     return result, [*result.notes, *missing]
