@@ -157,8 +157,11 @@ def test_anchor_between_samples():
 # --------------------------------------------------------------------------- scores
 
 
-def test_exact_fixes_no_slip_predict_exactly():
-    d = _drive(latency=0.04)
+@pytest.mark.parametrize("jitter", [0.0, 0.005])
+def test_exact_fixes_no_slip_predict_exactly(jitter):
+    """Exact fixes, 40 ms late, no slip: nothing to correct, every prediction exact (also
+    with the loop's period jittering by +-5 ms around 20 ms, fed at the true times)."""
+    d = _drive(latency=0.04, jitter=jitter)
     r = replay.replay(d, ALL)
     for name, run in r.runs.items():
         m = run.metrics

@@ -845,7 +845,7 @@ def markdown(result: ReplayResult, log_name: str = "", figure: bool = True) -> s
     lines += [markdown_table(header, rows), ""]
     lines += [
         "Fix prediction: each fix against the estimate at its capture time from everything "
-        "the estimator was fed before the fix (docs/logs.md#replay).",
+        "the estimator was fed before the fix (the Replay documentation: docs/replay.md).",
         "",
     ]
     if figure:
