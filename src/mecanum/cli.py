@@ -180,9 +180,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 "a file name; give --out"
             )
         check_out_dir(out_dir, "--out (default out/<scenario name>)")
+    extra = None
+    if args.wpilog:
+        from .logs import simulated, wpilog
+
+        wpilog.require()  # the extra is missing: say so before the run
+        simulated.check_scenario(scenario)
+        extra = simulated.write_run_wpilog
     compiling_notice(_progress)
     try:
-        result, paths = simulate_to_dir(scenario, out_dir)
+        result, paths = simulate_to_dir(scenario, out_dir, extra)
     except ImportError as exc:
         raise _CommandUnavailable(
             f"estimator {scenario.estimator!r} is not available in this installation ({exc})"
@@ -393,6 +400,43 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- calibrate
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from . import calibrate, calibration, output
+
+    text = os.fspath(args.cal_out)
+    if text == "":
+        raise MecanumError("--out: expected a calibration file name, got an empty string")
+    out = Path(os.path.abspath(text))
+    output.check_path_length(out, "--out", text)
+    if out.is_dir():
+        raise MecanumError(f"--out: {text} is an existing directory, expected a .json file")
+    output.check_writable_parent(out, "--out", text)
+    vehicle = None
+    if args.vehicle is not None:
+        from . import scenario
+
+        vehicle = scenario.load(args.vehicle).vehicle
+    try:
+        logs = importlib.import_module("mecanum.logs")
+        read = logs.read
+    except (ImportError, AttributeError) as exc:
+        raise _CommandUnavailable(
+            "the 'calibrate' command is not available (this installation has no log reader, "
+            "mecanum.logs.read)"
+        ) from exc
+    log = read(args.log, mapping=args.map)
+    _progress(f"calibrate: {log.duration:.1f} s of odometry, {log.fix_capture.size} fixes")
+    result = calibrate.fit(log, vehicle)
+    cal = calibrate.to_calibration(result, source=str(args.log))
+    calibration.save(cal, out)
+    print(calibrate.table(result))
+    print(f"wrote       {text}")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -419,6 +463,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("scenario", metavar="SCENARIO.toml", help="scenario file")
     p.add_argument("--out", metavar="DIR", help="output directory (default: out/<scenario name>)")
+    p.add_argument(
+        "--wpilog",
+        action="store_true",
+        help="also write DIR/run.wpilog: what a robot would log, the truth and the estimate "
+        "(robotpy-wpiutil: mecanum[wpilib]; entries: docs/logs.md)",
+    )
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
@@ -630,6 +680,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="take the vehicle geometry from this scenario (default: the log's)",
     )
     p.set_defaults(func=_cmd_replay)
+
+    p = sub.add_parser(
+        "calibrate",
+        help="fit kappa, lateral efficiency, lever and gyro scale from one drive's log",
+        description="Fit, from one drive with vision fixes (a .wpilog or .csv log), each "
+        "wheel's effective-radius factor, the lateral efficiency, the lever scale and the "
+        "gyro scale with 95 % intervals, by least squares over the whole log, and write "
+        "them as a calibration file ([estimator] calibration = CAL.json). What the drive "
+        "did not determine is said and left at its nominal value (docs/calibrate.md).",
+    )
+    p.add_argument("log", metavar="LOG", help="the drive's log (.wpilog or .csv)")
+    p.add_argument(
+        "--out", dest="cal_out", metavar="CAL.json", required=True, help="calibration to write"
+    )
+    p.add_argument("--map", metavar="MAP.toml", default=None, help="the log's entry names")
+    p.add_argument(
+        "--vehicle",
+        metavar="SCENARIO.toml",
+        default=None,
+        help="the nominal geometry (its [vehicle]; default: the log's, else the default vehicle)",
+    )
+    p.set_defaults(func=_cmd_calibrate)
     _quiet_everywhere(sub)
     return parser
 
