@@ -75,16 +75,17 @@ def _drive(
     fixes=True,
     truth=True,
     told=None,
+    t0=0.0,
 ):
     """A drive on a smooth path; ``told`` the std devs the fixes are logged with (default:
     their noise, at least 0.1 mm / 0.01 mrad)."""
     rng = np.random.default_rng(seed)
     n = round(duration / dt) + 1
-    t = np.arange(n) * dt
+    t = t0 + np.arange(n) * dt
     if jitter:
         t[1:] += rng.uniform(-jitter, jitter, n - 1)
     J = _jacobian(VEHICLE)
-    mid = 0.5 * (t[1:] + t[:-1])
+    mid = 0.5 * (t[1:] + t[:-1]) - t0
     h = np.diff(t)
     xi = np.column_stack(
         [0.6 * np.cos(0.3 * mid), 0.4 * np.sin(0.21 * mid), 0.3 * np.sin(0.5 * mid)]
@@ -314,6 +315,7 @@ def test_outputs(tmp_path):
     assert text[0].split(",")[:3] == ["estimator", "fixes_scored", "fix_prediction_rms_m"]
     assert [row.split(",")[0] for row in text[1:]] == ["odometry", "kalman"]
     assert "| kalman |" in (tmp_path / "replay.md").read_text()
+    assert any(m.startswith("estimates.wpilog not written") for m in missing)  # t starts at 0
     for line in missing:
         assert "not written" in line
     if not any(m.startswith("fix_error.png") for m in missing):
@@ -372,3 +374,28 @@ def test_cli_bad_input(tmp_path, fake_reader, capsys, extra):
     assert len(err) == 1 and err[0].startswith("mecanum: error: ") and len(err[0]) <= 200
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []  # no partial output, no temporary left
+
+
+@pytest.mark.skipif(not WPIMATH, reason="robotpy-wpiutil (mecanum[wpilib]) is not installed")
+def test_cli_wpilog_end_to_end(tmp_path, capsys):
+    """A drive written as a .wpilog (mecanum.logs.wpilog), replayed by the command line: the
+    scores those of the drive itself (the file's microsecond stamps aside), the estimates
+    written back as /RealOutputs/Estimates/<name>."""
+    from mecanum.logs import wpilog
+
+    d = _drive(duration=12.0, noise=(0.005, 0.002), slip=(0.05,) * 4, latency=0.05, t0=2.0)
+    log = wpilog.write(tmp_path / "drive.wpilog", d)
+    out = tmp_path / "out"
+    code = cli.main(["replay", str(log), "--out", str(out), "--estimator", "odometry,both,dropin"])
+    assert code == 0, capsys.readouterr().err
+    rows = (out / "replay.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    direct = replay.replay(d, ["odometry", "both", "dropin"])
+    for line in rows[1:]:
+        cells = dict(zip(head, line.split(","), strict=True))
+        want = direct.runs[cells["estimator"]].metrics["fix_prediction_rms_m"]
+        assert float(cells["fix_prediction_rms_m"]) == pytest.approx(want, rel=1e-3)
+    data = (out / "estimates.wpilog").read_bytes()
+    for name in ("odometry", "both", "dropin"):
+        assert f"/RealOutputs/Estimates/{name}".encode() in data
+    assert (out / "fix_error.png").exists()

@@ -660,7 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
         "every estimator, each fed what the robot program was, and score each fix against "
         "the estimate before the fix was fed (with truth in the log, the estimate's error "
         "too). Writes replay.csv, replay.md, fix_error.png and estimates.wpilog into DIR "
-        "(whole, or not at all). docs/replay.md.",
+        "(whole, or not at all). docs/logs.md#replay.",
     )
     p.add_argument("log", metavar="LOG", help="the drive log: .wpilog or .csv")
     p.add_argument("--out", metavar="DIR", required=True, help="output directory")

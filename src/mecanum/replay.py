@@ -845,7 +845,7 @@ def markdown(result: ReplayResult, log_name: str = "", figure: bool = True) -> s
     lines += [markdown_table(header, rows), ""]
     lines += [
         "Fix prediction: each fix against the estimate at its capture time from everything "
-        "the estimator was fed before the fix (the Replay documentation: docs/replay.md).",
+        "the estimator was fed before the fix (docs/logs.md#replay).",
         "",
     ]
     if figure:
@@ -896,14 +896,20 @@ def write_outputs(result: ReplayResult, out_dir, log_name: str = "") -> list[str
         )
     else:
         figure_png(result, out / FIGURE_NAME)
+    from .logs import wpilog
+
     try:
-        from .logs import wpilog
-    except ImportError:
-        missing.append(
-            f"{WPILOG_NAME} not written: mecanum.logs.wpilog is not in this installation"
-        )
+        wpilog.require()
+    except MecanumError as exc:
+        missing.append(f"{WPILOG_NAME} not written: {exc}")
     else:
-        wpilog.write(out / WPILOG_NAME, result.drive, estimates=result.estimates())
+        if result.drive.t[0] < 1e-6:  # a CSV's clock may start at 0
+            missing.append(
+                f"{WPILOG_NAME} not written: the log starts at {result.drive.t[0]:g} s and a "
+                ".wpilog timestamp must be >= 1 us"
+            )
+        else:
+            wpilog.write(out / WPILOG_NAME, result.drive, estimates=result.estimates())
     write_text(out / CSV_NAME, csv_text(result))
     write_text(
         out / MD_NAME,
@@ -936,10 +942,7 @@ def run(
         vehicle = scenario.load(vehicle_file).vehicle
     from . import logs
 
-    reader = getattr(logs, "read", None)
-    if reader is None:
-        raise MecanumError("LOG: mecanum.logs.read is not in this installation (no log reader)")
-    drive = reader(log, mapping)
+    drive = logs.read(log, mapping)
     if estimators is not None:  # again with the log: an oracle needs its truth
         check_estimators(list(estimators), drive, "--estimator")
     result = replay(drive, estimators, vehicle, progress=progress)
