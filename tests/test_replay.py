@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from mecanum import cli, replay
+from mecanum import cli, logs, replay
 from mecanum.errors import MecanumError
 from mecanum.logs.drive import DriveLog
 from mecanum.params import VehicleParams
@@ -399,3 +399,16 @@ def test_cli_wpilog_end_to_end(tmp_path, capsys):
     for name in ("odometry", "both", "dropin"):
         assert f"/RealOutputs/Estimates/{name}".encode() in data
     assert (out / "fix_error.png").exists()
+
+
+@pytest.mark.skipif(not WPIMATH, reason="robotpy-wpiutil (mecanum[wpilib]) is not installed")
+def test_estimates_wpilog_of_a_long_drive(tmp_path):
+    """30,000 samples and three estimates (about 6 MB of records): written whole (the
+    DataLogWriter hung for good on a 54 s drive with two estimates when nothing flushed)."""
+    from mecanum.logs import wpilog
+
+    d = _drive(duration=60.0, dt=0.002, fixes=False, t0=1.0)
+    est = {name: (d.t, d.true_pose) for name in ("a", "b", "c")}
+    path = wpilog.write(tmp_path / "long.wpilog", d, est)
+    back = replay.replay(logs.read(path), ["odometry"])
+    assert back.runs["odometry"].estimate.shape == (d.t.size, 3)

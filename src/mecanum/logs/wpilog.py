@@ -85,6 +85,12 @@ _WIDTH = {
 US = 1e6
 """Log timestamps per second (microseconds)."""
 
+FLUSH_RECORDS = 4096
+"""Records written between flushes: robotpy-wpiutil 2026.2.2's ``DataLogWriter`` hung for
+good (a futex wait in ``appendRaw``) once about 4 MB had been appended unflushed (120,000
+records of 24 bytes; a 54 s drive at 100 Hz with two estimates); flushed every 1,000 it
+wrote them."""
+
 
 def _wpiutil():
     try:
@@ -210,7 +216,9 @@ def write(
             blobs = [[v.tobytes() for v in vals] for _, _, _, vals in series]
             doubles = [kind == "double" for _, kind, _, _ in series]
             arrays = [kind == "double[]" for _, kind, _, _ in series]
-            for j in order.tolist():
+            for n, j in enumerate(order.tolist()):
+                if n and n % FLUSH_RECORDS == 0:
+                    log.flush()  # DataLogWriter deadlocks once a few MB wait unflushed
                 k, r, ts = int(which[j]), int(row[j]), int(stamps[j])
                 if doubles[k]:
                     log.appendDouble(ids[k], float(series[k][3][r, 0]), ts)
