@@ -364,6 +364,17 @@ class _Wpimath:
         return tuple(float(v) for v in std) if np.isfinite(std).all() else None
 
 
+def _wpilib_std_devs(vision_std) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(stateStdDevs, visionMeasurementStdDevs) that both WPILib's estimator and the drop-in
+    are constructed with: the project's WPILib comparator's state std devs
+    (:class:`~mecanum.params.WpilibParams`) and the log's fix std devs (their median), else
+    the comparator's vision std devs (a fix's own std devs, where logged, are handed with
+    it to both)."""
+    params = WpilibParams()
+    vision = vision_std or tuple(float(v) for v in params.vision_std)
+    return tuple(float(v) for v in params.state_std), tuple(vision)
+
+
 class _Dropin(_Wpimath):
     def __init__(self, name: str, s: _Setup) -> None:
         from .wpilib import SlipAwareMecanumDrivePoseEstimator
@@ -371,14 +382,15 @@ class _Dropin(_Wpimath):
         self._setup(s)
         self.no_gyro = s.gyro0 is None
         gyro = math.nan if s.gyro0 is None else s.gyro0
-        kw = {} if self._vision_std is None else {"visionMeasurementStdDevs": self._vision_std}
+        state, vision = _wpilib_std_devs(self._vision_std)  # the arguments WPILib's gets
         self.est = SlipAwareMecanumDrivePoseEstimator(
             self.kinematics,
             self.geo.Rotation2d(s.pose0[2] if self.no_gyro else gyro),
             self._wp(s.wheels0),
             self._pose(s.pose0),
+            stateStdDevs=state,
+            visionMeasurementStdDevs=vision,
             history_s=s.history_s,
-            **kw,
         )
         self._last = np.array(s.pose0, dtype=float)
 
@@ -415,8 +427,7 @@ class _Dropin(_Wpimath):
 class _Wpilib(_Wpimath):
     def __init__(self, name: str, s: _Setup) -> None:
         self._setup(s)
-        params = WpilibParams()
-        vision = self._vision_std or tuple(float(v) for v in params.vision_std)
+        state, vision = _wpilib_std_devs(self._vision_std)
         self.no_gyro = s.gyro0 is None
         gyro0 = float(s.pose0[2]) if self.no_gyro else s.gyro0
         self.est = self.est_mod.MecanumDrivePoseEstimator(
@@ -424,7 +435,7 @@ class _Wpilib(_Wpimath):
             self.geo.Rotation2d(gyro0),
             self._wp(s.wheels0),
             self._pose(s.pose0),
-            tuple(float(v) for v in params.state_std),
+            state,
             vision,
         )
         self._t = 0.0
