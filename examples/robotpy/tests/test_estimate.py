@@ -159,3 +159,21 @@ def test_log_is_a_drive_log(control, tmp_path):
     cam = physics.CAMERA
     want = [[cam.noise_xy, cam.noise_xy, cam.noise_heading]] * len(drive.fix_std)
     np.testing.assert_allclose(drive.fix_std, want)
+
+
+def test_the_project_reads_and_calibrates_the_log(control, tmp_path):
+    """``mecanum.logs.read`` (what ``mecanum replay`` and ``mecanum calibrate`` read with)
+    takes the robot's log as written; ``mecanum.calibrate`` finds each wheel's steady slip
+    from it (kappa = 1 - WHEEL_SLIP, the encoders' over-read) within 0.01; ``mecanum.replay``
+    runs the Kalman filter over it."""
+    from mecanum import calibrate, logs, replay
+
+    path = tmp_path / "auto.wpilog"
+    run_autonomous(control, path, 2)
+    drive = logs.read(path)
+    assert drive.vehicle == drivetrain.VEHICLE and drive.gyro is not None
+    kappa = calibrate.to_calibration(calibrate.fit(drive)).kappa
+    want = 1.0 - np.array(physics.WHEEL_SLIP)
+    assert np.abs(np.array(kappa) - want).max() < 0.01, kappa
+    rows = {r["estimator"]: r for r in replay.replay(drive, ["odometry", "kalman"]).rows()}
+    assert rows["kalman"]["fix_prediction_rms_m"] < rows["odometry"]["fix_prediction_rms_m"]
