@@ -637,3 +637,40 @@ def test_without_robotpy_wpiutil_a_wpilog_is_one_line_naming_the_extra(
     out = tmp_path / "run"
     assert cli.main(["-q", "simulate", str(path), "--out", str(out), "--wpilog"]) == 2
     assert "mecanum[wpilib]" in capsys.readouterr().err and not out.exists()
+
+
+def test_four_wheel_entries_make_the_wheel_positions(tmp_path: Path) -> None:
+    """AdvantageKit logs each module's input as its own ``double`` entry: a mapping file's
+    ``wheel_positions`` may name four (FL, FR, RL, RR). A wheel logged at other times is
+    interpolated onto the first wheel's; a missing or mistyped one is one line naming it."""
+    names = [f"/Drive/Module{i}/PositionMeters" for i in range(4)]
+    recs = []
+    for k in range(1, 6):
+        for i, name in enumerate(names):
+            ts = 20_000 * k + (0 if i < 3 else 10_000)  # RR logged half a loop later
+            recs.append((name, "double", ts, struct.pack("<d", 0.1 * k * (i + 1))))
+    path = _raw_log(tmp_path / "ak.wpilog", recs)
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(
+        "[entries]\nwheel_positions = [" + ", ".join(f'"{n}"' for n in names) + "]\n"
+    )
+    drive = logs.read(path, mapping)
+    np.testing.assert_allclose(drive.t, 0.02 * np.arange(1, 6))
+    k = np.arange(1, 6)
+    want = np.column_stack([0.1 * k, 0.2 * k, 0.3 * k, 0.4 * (k - 0.5)])
+    want[0, 3] = 0.4  # before its first record: the first value
+    np.testing.assert_allclose(drive.wheel_positions, want, atol=1e-12)
+    short = tmp_path / "short.toml"
+    short.write_text(f'[entries]\nwheel_positions = ["{names[0]}", "{names[1]}"]\n')
+    with pytest.raises(MecanumError) as exc:
+        logs.read(path, short)
+    _one_line(exc, "entries.wheel_positions", "four")
+    other = tmp_path / "other.toml"
+    other.write_text(
+        "[entries]\nwheel_positions = ["
+        + ", ".join(f'"{n}"' for n in [*names[:3], "/Drive/Module9/PositionMeters"])
+        + "]\n"
+    )
+    with pytest.raises(MecanumError) as exc:
+        logs.read(path, other)
+    _one_line(exc, "/Drive/Module9/PositionMeters", "missing")

@@ -3,7 +3,8 @@
 ::
 
     [entries]                      # .wpilog only: input key = the log's entry name
-    wheel_positions = "/MyDrive/Positions"
+    wheel_positions = "/MyDrive/Positions"   # or four double entries, FL, FR, RL, RR:
+    # wheel_positions = ["/Drive/FL/Position", "/Drive/FR/Position", "/Drive/RL/Position", ...]
     gyro = ""                      # empty: not read
 
     [vehicle]                      # the geometry, when the log holds none (or to override it)
@@ -38,7 +39,7 @@ class Mapping:
     """A parsed mapping file: entry names by input key (only those given), the vehicle (or
     None), the scale factors by input key."""
 
-    entries: dict[str, str] = field(default_factory=dict)
+    entries: dict[str, str | list[str]] = field(default_factory=dict)
     vehicle: VehicleParams | None = None
     scale: dict[str, float] = field(default_factory=dict)
 
@@ -72,8 +73,17 @@ def load(path: str | os.PathLike[str]) -> Mapping:
             raise MecanumError(
                 f"{where}: entries.{key[:40]}: unknown input (expected one of {expected})"[:200]
             )
-        if not isinstance(value, str):
-            raise MecanumError(f"{where}: entries.{key}: expected an entry name (a string)")
+        four = (
+            key == "wheel_positions"
+            and isinstance(value, list)
+            and len(value) == 4
+            and all(isinstance(v, str) and v for v in value)
+        )
+        if not (isinstance(value, str) or four):
+            raise MecanumError(
+                f"{where}: entries.{key}: expected an entry name (a string)"
+                + (", or four (FL, FR, RL, RR)" if key == "wheel_positions" else "")
+            )
         entries[key] = value
     known = {f.name for f in fields(VehicleParams)}
     vehicle = None

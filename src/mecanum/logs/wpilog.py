@@ -31,7 +31,7 @@ from __future__ import annotations
 import errno
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
 
@@ -406,10 +406,30 @@ def _at(t_src: np.ndarray, v: np.ndarray, t: np.ndarray, hold: bool) -> np.ndarr
     return np.column_stack([np.interp(t, t_src, v[:, j]) for j in range(v.shape[1])])
 
 
-def read(path: str | os.PathLike[str], entries: Mapping[str, str] | None = None) -> DriveLog:
+def _per_wheel(
+    where: str, found: dict[str, _Entry], names: Sequence[str]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t us, (n, 4) positions) from four ``double`` entries (FL, FR, RL, RR; AdvantageKit logs
+    each module's input as its own entry): the first wheel's records are the odometry
+    samples, the others taken at those times (as logged when logged at the same
+    timestamps, else interpolated linearly)."""
+    cols = []
+    for name in names:
+        e = found.get(name)
+        if e is None or not e.values:
+            raise MecanumError(f"{where}: entry {name}: missing (a wheel's position)")
+        cols.append(_numbers(where, name, e, 1))
+    t0 = cols[0][0]
+    return t0, np.column_stack([_at(t, v, t0, hold=False)[:, 0] for t, v in cols])
+
+
+def read(
+    path: str | os.PathLike[str], entries: Mapping[str, str | Sequence[str]] | None = None
+) -> DriveLog:
     """The :class:`DriveLog` of a ``.wpilog``; ``entries`` maps input keys
     (:data:`entries.INPUTS`) to the log's entry names (missing keys: the defaults; an empty
-    name: not read).
+    name: not read; ``wheel_positions`` may be four names of ``double`` entries, FL, FR, RL,
+    RR, one per wheel: :func:`_per_wheel`).
 
     Odometry samples are the wheel-position records (required, times strictly increasing).
     The gyro, commands, true pose and true slip are taken at those times: as logged when
@@ -428,11 +448,21 @@ def read(path: str | os.PathLike[str], entries: Mapping[str, str] | None = None)
             raise MecanumError(
                 f"{where}: unknown input {key!r} (expected one of {', '.join(E.INPUTS)})"
             )
-        if not isinstance(value, str):
-            raise MecanumError(f"{where}: input {key}: expected an entry name, got {value!r}")
+        four = key == "wheel_positions" and isinstance(value, list | tuple) and len(value) == 4
+        if not (isinstance(value, str) or (four and all(isinstance(v, str) and v for v in value))):
+            raise MecanumError(
+                f"{where}: input {key}: expected an entry name, got {str(value)[:60]!r}"
+            )
         names[key] = value
-    wanted = {n for n in names.values() if n}
+    per_wheel = names["wheel_positions"] if not isinstance(names["wheel_positions"], str) else ()
+    if per_wheel:
+        names["wheel_positions"] = ""  # read from the four below
+    wanted = {n for n in names.values() if n} | set(per_wheel)
     found = _scan(path, wanted)
+    for name in per_wheel:
+        e = found.get(name)
+        if e is not None and e.kind != "double":
+            raise MecanumError(f"{where}: entry {name}: type {e.kind[:60]}, expected double")
     for key, name in names.items():
         e = found.get(name) if name else None
         if e is not None and e.kind not in ACCEPTED_TYPES[key]:
@@ -449,7 +479,9 @@ def read(path: str | os.PathLike[str], entries: Mapping[str, str] | None = None)
         return _numbers(where, name, e, _WIDTH[key], nan=key == "vision_std_devs")
 
     wname = names["wheel_positions"]
-    wheels = numbers("wheel_positions")
+    wheels = _per_wheel(where, found, per_wheel) if per_wheel else numbers("wheel_positions")
+    if per_wheel:
+        wname = per_wheel[0]
     if wheels is None:
         raise MecanumError(f"{where}: entry {wname or '(wheel_positions)'}: missing (the odometry)")
     t_us, wheel_positions = wheels
