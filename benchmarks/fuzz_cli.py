@@ -1036,10 +1036,15 @@ WARM_UP = [["simulate", f"{FIX}/{name}", "--out", f"{RUN}/w-{name}"] for name in
     ["animate", f"{FIX}/tiny.toml", "--out", f"{RUN}/a.gif", "--max-frames", "5"],
     ["-q", "precompile", "--simulator"],
     ["-q", "compare", "--out", f"{RUN}/c"],
+    ["-q", "compare", "--out", f"{RUN}/c2", "--plant", "traction"],
+    ["-q", "replay", f"{FIX}/drive.csv", "--out", f"{RUN}/r"],
+    ["-q", "calibrate", f"{FIX}/drive.csv", "--out", f"{RUN}/cal.json"],
 ]
 """Valid invocations every worker runs once when it starts (compiles, or loads from the
-cache, every kernel: not timed as a case). ``reproduce`` is left out (20 s); the figures'
-imports are warmed by ``tune`` and ``animate``."""
+cache, every kernel: not timed as a case; ``compare --plant traction`` compiles every
+estimator's loop on the traction plant: minutes on an empty cache, which a case would
+otherwise be timed out on). ``reproduce`` is left out (20 s); the figures' imports are
+warmed by ``tune`` and ``animate``."""
 
 
 def warm_up(
