@@ -334,3 +334,18 @@ def test_an_option_given_the_double_dash_is_a_usage_error(
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].endswith("expected one value, got '--'"), err
     assert "Traceback" not in "\n".join(err)
+
+
+def test_a_wpilib_sweep_without_the_kinematic_plant_is_refused_up_front(tmp_path, capsys) -> None:
+    """``compare --sweep-wpilib`` scores WPILib's settings against the kinematic plant's
+    oracle: with ``--plant`` leaving that plant out it was a KeyError traceback after every
+    run (fuzz_cli seed 23, case 6810); now one line naming both options, nothing run."""
+    pytest.importorskip("wpimath")
+    from mecanum import cli
+
+    out = tmp_path / "cmp"
+    argv = ["compare", "--out", str(out), "--sweep-wpilib", "--plant", "traction,traction"]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--sweep-wpilib" in err[0] and "--plant" in err[0], err
+    assert not out.exists()

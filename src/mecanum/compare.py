@@ -599,6 +599,11 @@ def run(
     wp = registry.spec(registry.WPILIB)
     if sweep_wpilib and not registry.available(wp):
         raise MecanumError(f"--sweep-wpilib: needs robotpy-wpimath ({registry.install_hint(wp)})")
+    if sweep_wpilib and "kinematic" not in plants:  # its ratios are to that plant's oracle
+        raise MecanumError(
+            "--sweep-wpilib: WPILib's sweep runs on the kinematic plant, scored against its "
+            "oracle: --plant must include kinematic"
+        )
     reporter = as_reporter(progress)
     with building(out) as tmp:
         compiling_notice(reporter)
