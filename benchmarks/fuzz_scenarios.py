@@ -511,8 +511,9 @@ def _worker(conn, seed: int) -> None:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def run(n: int, seed: int, workers: int, timeout: float, progress: bool = True):
-    """Run cases 0..n-1; returns (Counter of outcomes, {outcome: (index, detail)})."""
+def run(n: int, seed: int, workers: int, timeout: float, progress: bool = True, start: int = 0):
+    """Run cases start..start + n - 1; returns (Counter of outcomes, {outcome: (index,
+    detail)})."""
     here = str(Path(__file__).resolve().parent)
     if here not in sys.path:  # the spawned workers import this module by name
         sys.path.insert(0, here)
@@ -535,7 +536,7 @@ def run(n: int, seed: int, workers: int, timeout: float, progress: bool = True):
             print(f"[{done}/{n}] {dict(counts)} ({rate:.1f} cases/s)", file=sys.stderr)
 
     try:
-        _pool.run_cases(slots, range(n), timeout, record)
+        _pool.run_cases(slots, range(start, start + n), timeout, record)
     finally:
         for s in slots:
             s.close()
@@ -546,13 +547,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=10000, help="number of cases")
     parser.add_argument("--seed", type=int, default=0, help="seed of the cases")
+    parser.add_argument("--start", type=int, default=0, help="index of the first case")
     parser.add_argument("--workers", type=int, default=2, help="worker processes")
     parser.add_argument("--timeout", type=float, default=60.0, help="per-case timeout, s")
     parser.add_argument("--json", action="store_true", help="print the counts as JSON")
     args = parser.parse_args(argv)
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     t0 = time.monotonic()
-    counts, examples = run(args.n, args.seed, args.workers, args.timeout)
+    counts, examples = run(args.n, args.seed, args.workers, args.timeout, start=args.start)
     elapsed = time.monotonic() - t0
     if args.json:
         print(json.dumps({k: counts.get(k, 0) for k in OUTCOMES}))
