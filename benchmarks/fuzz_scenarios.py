@@ -123,10 +123,13 @@ _SCHEMA: dict[str, set[str]] | None = None
 
 def names_field(head: str) -> bool:
     """Whether a message head (``section``, ``section.key[i]``, ``section.a/b``,
-    ``trajectory.moves[0].pieces[1].to[0]``) names a real field of the schema."""
+    ``trajectory.moves[0].pieces[1].to[0]``, or several of them joined by ``", "``: ``slip.
+    offset, slip.amplitude``) names a real field of the schema."""
     global _SCHEMA
     if _SCHEMA is None:
         _SCHEMA = schema()
+    if ", " in head:
+        return all(names_field(h) for h in head.split(", "))
     for alt in head.split("/"):
         if "." not in alt and alt in _SCHEMA:
             return True

@@ -156,3 +156,12 @@ def test_docs_give_every_range_and_limit() -> None:
         assert f"| {getattr(scenario, name):.0e} |".replace("e+0", "e") in text, name
     assert f"| {scenario.MAX_DURATION_S:g} s (24 h) |" in text
     assert f"| {scenario.MAX_MEMORY_BYTES // 2**30} GiB |" in text
+
+
+def test_a_message_naming_two_fields_names_fields() -> None:
+    """``slip.offset, slip.amplitude: ...`` (a refusal of two keys together) names fields;
+    a list with a key the schema lacks does not."""
+    assert F.names_field("slip.offset, slip.amplitude")
+    assert F.names_field("vision.period")
+    assert not F.names_field("slip.offset, slip.bogus")
+    assert not F.names_field("bogus")
