@@ -15,8 +15,9 @@ from mecanum import cli
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "mecanum"
 
-DRAWING = {"report/figures.py", "animate.py", "tune.py"}
-"""The modules allowed to import matplotlib (tune only inside its figure function)."""
+DRAWING = {"report/figures.py", "animate.py", "tune.py", "replay.py"}
+"""The modules allowed to import matplotlib (tune and replay only inside their figure
+functions)."""
 
 
 def _imports_matplotlib(tree: ast.AST) -> list[ast.AST]:
@@ -38,10 +39,11 @@ def test_only_the_drawing_modules_import_matplotlib() -> None:
         if _imports_matplotlib(ast.parse(p.read_text("utf-8")))
     }
     assert users == DRAWING
-    # tune imports it only inside functions (its tables and laws need no matplotlib)
-    tree = ast.parse((SRC / "tune.py").read_text("utf-8"))
-    top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
-    assert _imports_matplotlib(ast.Module(body=top, type_ignores=[])) == []
+    # tune and replay import it only inside functions (their tables need no matplotlib)
+    for name in ("tune.py", "replay.py"):
+        tree = ast.parse((SRC / name).read_text("utf-8"))
+        top = [n for n in tree.body if isinstance(n, ast.Import | ast.ImportFrom)]
+        assert _imports_matplotlib(ast.Module(body=top, type_ignores=[])) == [], name
 
 
 def test_matplotlib_is_an_extra_not_a_dependency() -> None:
