@@ -16,8 +16,9 @@ through their family kernels (:func:`~mecanum.estimation.family.estimator_encode
 :class:`mecanum.wpilib.SlipAwareMecanumDrivePoseEstimator`, and ``wpilib``, WPILib's own
 ``wpimath.estimator.MecanumDrivePoseEstimator`` (both ``mecanum[wpilib]``), fed through their
 ``updateWithTime`` and ``addVisionMeasurement`` with the fix's logged standard deviations
-where the log has them. ``oracle`` and ``oracle-slip`` hand out the true pose: they run only
-on a log with truth (their fix prediction error is then the fixes' own error).
+where the log has them, both constructed with the same arguments (:func:`_wpilib_std_devs`).
+``oracle`` and ``oracle-slip`` hand out the true pose: they run only on a log with truth
+(their fix prediction error is then the fixes' own error).
 
 Clock and sampling: the estimators run on the log's own sample times, shifted so that the
 replay's start is 0 (their histories start there). The compiled kernels are configured for
