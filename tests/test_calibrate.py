@@ -306,11 +306,13 @@ def test_the_cli_writes_the_file_and_prints_the_table(tmp_path, monkeypatch, cap
 
     monkeypatch.setattr(mecanum.logs, "read", read, raising=False)
     out = tmp_path / "cal.json"
-    assert cli.main(["calibrate", "drive.wpilog", "--out", str(out), "--map", "m.toml"]) == 0
+    m = tmp_path / "m.toml"
+    m.write_text("[vehicle]\nwheel_radius = 0.1\n")
+    assert cli.main(["calibrate", "drive.wpilog", "--out", str(out), "--map", str(m)]) == 0
     printed = capsys.readouterr().out
     for name in calibrate.PARAMETERS:
         assert name in printed
-    assert seen["args"] == ("drive.wpilog", "m.toml")
+    assert seen["args"] == ("drive.wpilog", str(m))
     cal = calibration.load(out)
     assert cal.source == "drive.wpilog" and cal.ci95["kappa_1"] is not None
 

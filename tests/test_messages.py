@@ -349,3 +349,15 @@ def test_a_wpilib_sweep_without_the_kinematic_plant_is_refused_up_front(tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--sweep-wpilib" in err[0] and "--plant" in err[0], err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["replay", "calibrate"])
+def test_a_bad_mapping_file_names_the_map_option(tmp_path, capsys, command) -> None:
+    """A ``--map`` that cannot be read or is not a mapping file: one line naming ``--map``
+    (it named only the path given, ``-0: cannot be read``; fuzz_cli seed 29, case 34)."""
+    out = ["--out", str(tmp_path / ("o" if command == "replay" else "c.json"))]
+    log = tmp_path / "d.csv"
+    log.write_text("t\n")
+    assert cli.main([command, str(log), *out, "--map", str(tmp_path / "missing.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("mecanum: error: --map: "), err

@@ -378,9 +378,21 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _check_map(args: argparse.Namespace) -> None:
+    """``--map`` read and checked before the log, its problems naming the option."""
+    if args.map is not None:
+        from .logs import mapping
+
+        try:
+            mapping.load(args.map)
+        except MecanumError as exc:
+            raise MecanumError(f"--map: {exc}") from None
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from . import replay
 
+    _check_map(args)
     names = None
     if args.estimator is not None:
         names = [n.strip() for n in args.estimator.split(",") if n.strip()]
@@ -421,6 +433,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         vehicle = scenario.load(args.vehicle).vehicle
     from .logs import read
 
+    _check_map(args)
     log = read(args.log, mapping=args.map)
     result = calibrate.fit(log, vehicle)
     cal = calibrate.to_calibration(result, source=str(args.log))
